@@ -1,0 +1,85 @@
+"""Score events: simulate, compute the cost terms, normalise by per-scenario references.
+
+The paper normalises "each metric by a scenario-specific reference value drawn from the
+baseline simulations". Here the baseline is the same event in the same topology at the
+heuristic gain mp = 0.0235 the paper compares against, so J(0.0235) = Σ w = 42.0015.
+"""
+
+from __future__ import annotations
+
+import functools
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from gfm_env.devices import ModelConfig
+from gfm_env.metrics import TERMS, CostSpec, total_cost, trajectory_terms
+from gfm_env.scenarios import Disturbance, default_disturbance
+from gfm_env.simulator import System, Trajectory, get_system, simulate
+
+#: The paper's heuristic base gain, used as the normalisation baseline [pu].
+REFERENCE_MP = 0.0235
+
+
+@dataclass(frozen=True, eq=False)
+class EventScore:
+    """Cost of B events.
+
+    Attributes:
+        J: Total cost per event (B,).
+        raw: Raw terms and standard metrics, each (B,).
+        normalised: Each term divided by its reference, (B,).
+        stable: Stability flag per event (B,).
+        trajectory: The simulation behind the score.
+    """
+
+    J: np.ndarray
+    raw: dict[str, np.ndarray]
+    normalised: dict[str, np.ndarray]
+    stable: np.ndarray
+    trajectory: Trajectory
+
+
+@functools.lru_cache(maxsize=256)
+def reference_terms(topology: str, config: ModelConfig, disturbance: Disturbance, spec: CostSpec,
+                    t_end: float = 10.0, dt_out: float = 0.01, mp_ref: float = REFERENCE_MP) -> dict[str, float]:
+    """Raw terms of the baseline run (mp = ``mp_ref``) of one event in one topology (cached).
+
+    Raises:
+        ValueError: A reference term is zero (the event does not excite that term).
+    """
+    traj = simulate(get_system(topology, config), disturbance, mp_ref, t_end=t_end, dt_out=dt_out)
+    raw = trajectory_terms(traj, spec)
+    ref = {k: float(raw[k][0]) for k in TERMS}
+    for k, v in ref.items():
+        if not (np.isfinite(v) and v > 0):
+            raise ValueError(f"reference term {k}={v!r} of {disturbance.name!r} in {topology} is not > 0")
+    return ref
+
+
+def score(system: System, disturbance: Disturbance | Sequence[Disturbance] | None, mp: object, *,
+          spec: CostSpec | None = None, t_end: float = 10.0, dt_out: float = 0.01,
+          **sim_kwargs: object) -> EventScore:
+    """Simulate B events and return their costs with per-event references.
+
+    Args:
+        system: Topology and model.
+        disturbance: One event or one per row (default the paper's load pulse).
+        mp: Droop gain(s) as accepted by :func:`gfm_env.simulator.simulate`.
+        spec: Cost definition (weights, frequency signal, v_inertia).
+        t_end, dt_out: Window and sampling [s].
+        **sim_kwargs: Passed to :func:`simulate` (tolerances, fixed_step, record).
+    """
+    spec = spec if spec is not None else CostSpec()
+    traj = simulate(system, disturbance, mp, t_end=t_end, dt_out=dt_out, **sim_kwargs)
+    raw = trajectory_terms(traj, spec)
+    events = traj.disturbances
+    refs = {ev: reference_terms(system.topology, system.config, ev, spec, t_end, dt_out)
+            for ev in dict.fromkeys(events)}
+    ref_rows = {k: np.array([refs[ev][k] for ev in events]) for k in TERMS}
+    J, normalised = total_cost(raw, ref_rows, spec.weights)
+    return EventScore(J=J, raw=raw, normalised=normalised, stable=traj.stable, trajectory=traj)
+
+
+__all__ = ["REFERENCE_MP", "EventScore", "reference_terms", "score", "default_disturbance"]
