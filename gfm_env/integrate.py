@@ -104,7 +104,7 @@ def dopri5_segment(
         fixed_step: If set, take steps of this size (shortened to hit ``t_end``) with no
             error control.
         is_bad: Returns a (B,) mask of rows to freeze given the new states.
-        h_min: Smallest step [s]; rows whose error still fails there are frozen.
+        h_min: Smallest step [s]; a step at h_min is accepted whatever its error.
         max_steps: Cap on steps in the segment (a hang guard).
         stats: Counters to update.
 
@@ -143,11 +143,8 @@ def dopri5_segment(
                 stats.n_rejected += 1
                 h = max(h_min, h * max(0.2, 0.9 * err ** -0.2))
                 continue
-            if err > 1.0:
-                # Step cannot shrink further: the rows still failing are diverging.
-                stiff = alive & (err_rows > 1.0)
-                alive &= ~stiff
-                t_fail[stiff] = t
+            # A step forced through at h_min (a switching instant of a limiter) is kept;
+            # divergence is judged by the state (``finite``, ``is_bad``), not the error.
         newly_dead = alive & ~finite
         if is_bad is not None:
             newly_dead |= alive & finite & is_bad(y_new)

@@ -373,10 +373,11 @@ def simulate(
     *,
     t_end: float = 10.0,
     dt_out: float = 0.01,
-    rtol: float = 1e-6,
+    rtol: float = 1e-5,
     atol: float = 1e-8,
     fixed_step: float | None = None,
     record: Literal["frequency", "full"] = "frequency",
+    engine: Literal["numba", "numpy"] = "numba",
 ) -> Trajectory:
     """Simulate B disturbance events from equilibrium, in one batched integration.
 
@@ -388,9 +389,13 @@ def simulate(
             default the configuration's ``mp``.
         t_end: Window length [s].
         dt_out: Sampling interval of the output (and of the metrics) [s].
-        rtol, atol: Integrator tolerances (adaptive Dormand-Prince 5(4)).
+        rtol, atol: Integrator tolerances (adaptive Dormand-Prince 5(4)); the defaults
+            keep frequencies within ~5e-7 pu of a 1e-10 reference (``scripts/bench_sim.py``).
         fixed_step: Fixed integration step [s] instead of adaptive stepping.
         record: ``"frequency"`` (frequencies only) or ``"full"`` (also GFM P, Q, V).
+        engine: ``"numba"``: compiled, each row with its own adaptive step (fast; a
+            batch row equals its single run exactly); ``"numpy"``: the vectorised
+            reference devices with one step size shared by the batch.
 
     Returns:
         The trajectory. Divergence never raises: the row gets ``stable=False``.
@@ -408,56 +413,117 @@ def simulate(
         raise ValueError(f"fixed_step must be in (0, t_end] s, got {fixed_step!r}")
     if record not in ("frequency", "full"):
         raise ValueError(f"record must be 'frequency' or 'full', got {record!r}")
+    if engine not in ("numba", "numpy"):
+        raise ValueError(f"engine must be 'numba' or 'numpy', got {engine!r}")
     events, mp_arr = _as_batch(system, disturbance, mp)
     B = len(events)
     n_t = int(round(t_end / dt_out)) + 1
     t_out = np.linspace(0.0, (n_t - 1) * dt_out, n_t)
+    run = _run_numba if engine == "numba" else _run_numpy
+    rec, alive, t_fail, stats = run(system, events, mp_arr, t_out, rtol, atol, fixed_step, record == "full")
     M = system.sg.M
-    rec = {
-        "dw_sg": np.empty((B, n_t, system.n_sg)),
-        "dw_gfm": np.empty((B, n_t, system.n_gfm)),
-    }
-    if record == "full":
+    dw_coi = rec["dw_sg"] @ M / M.sum()
+    if not np.all(alive):
+        logger.info("%d of %d events unstable in %s", int((~alive).sum()), B, system.topology)
+    return Trajectory(
+        t=t_out, dw_coi=dw_coi, stable=alive, t_fail=t_fail, mp=mp_arr,
+        topology=system.topology, disturbances=events, stats=stats, **rec,
+    )
+
+
+class _Segments:
+    """Piecewise-constant networks of a batch of events.
+
+    Row b's segment s ends at ``end[b, s]`` and sees the reduced matrix
+    ``mats[idx[b, s]]``; ``count[b]`` segments are used (the rest is padding).
+    """
+
+    def __init__(self, system: System, events: tuple[Disturbance, ...], t_end: float,
+                 shared_breaks: bool = False):
+        union = sorted({b for ev in events for b in ev.breakpoints() if b < t_end} | {t_end})
+        self.mats: list[np.ndarray] = []
+        ids: dict[int, int] = {}
+        per_row = [union if shared_breaks else sorted({b for b in ev.breakpoints() if b < t_end} | {t_end})
+                   for ev in events]
+        width = max(len(r) for r in per_row)
+        self.end = np.full((len(events), width), t_end)
+        self.idx = np.zeros((len(events), width), dtype=np.int64)
+        self.count = np.array([len(r) for r in per_row], dtype=np.int64)
+        for b, (ev, ends) in enumerate(zip(events, per_row)):
+            t_start = 0.0
+            for s, t_stop in enumerate(ends):
+                Y = system.network_at(ev, 0.5 * (t_start + t_stop))
+                if id(Y) not in ids:
+                    ids[id(Y)] = len(self.mats)
+                    self.mats.append(Y)
+                self.end[b, s], self.idx[b, s] = t_stop, ids[id(Y)]
+                t_start = t_stop
+
+
+def _empty_record(B: int, n_t: int, system: System, full: bool) -> dict[str, np.ndarray]:
+    rec = {"dw_sg": np.empty((B, n_t, system.n_sg)), "dw_gfm": np.empty((B, n_t, system.n_gfm))}
+    if full:
         for name in ("P_gfm", "Q_gfm", "V_gfm"):
             rec[name] = np.empty((B, n_t, system.n_gfm))
         rec["n_limited"] = np.empty((B, n_t))
-    breaks = sorted({b for ev in events for b in ev.breakpoints() if b < t_end} | {t_end})
+    return rec
+
+
+def _run_numba(system: System, events: tuple[Disturbance, ...], mp: np.ndarray, t_out: np.ndarray,
+               rtol: float, atol: float, fixed_step: float | None, full: bool
+               ) -> tuple[dict[str, np.ndarray], np.ndarray, np.ndarray, SolverStats]:
+    """Per-row compiled integration (rows in parallel, each on its own breakpoints)."""
+    from gfm_env import kernel
+
+    B, n_t = len(mp), len(t_out)
+    seg = _Segments(system, events, float(t_out[-1]))
+    sgp, gp, sc = kernel.pack_params(system, OMEGA_LIMIT, ANGLE_LIMIT)
+    o_sg = np.empty((B, n_t, system.n_sg))
+    o_g = np.empty((B, n_t, system.n_gfm))
+    o_net = np.empty((B, 4, n_t if full else 1, system.n_gfm))
+    counters = np.zeros((B, 3), dtype=np.int64)
+    t_fail = np.full(B, np.inf)
+    x0 = np.ascontiguousarray(np.repeat(system.x0[None, :], B, axis=0))
+    kernel.integrate_batch(x0, np.ascontiguousarray(np.stack(seg.mats)), seg.idx, seg.end, seg.count,
+                           mp, sgp, gp, sc,
+                           t_out, rtol, atol, -1.0 if fixed_step is None else fixed_step, full,
+                           o_sg, o_g, o_net, counters, t_fail)
+    rec = {"dw_sg": o_sg, "dw_gfm": o_g}
+    if full:
+        rec.update(P_gfm=o_net[:, 0], Q_gfm=o_net[:, 1], V_gfm=o_net[:, 2], n_limited=o_net[:, 3].sum(axis=-1))
+    tot = counters.sum(axis=0)
+    stats = SolverStats(n_steps=int(tot[0]), n_rejected=int(tot[1]), n_fev=int(tot[2]))
+    return rec, np.isinf(t_fail), t_fail, stats
+
+
+def _run_numpy(system: System, events: tuple[Disturbance, ...], mp: np.ndarray, t_out: np.ndarray,
+               rtol: float, atol: float, fixed_step: float | None, full: bool
+               ) -> tuple[dict[str, np.ndarray], np.ndarray, np.ndarray, SolverStats]:
+    """Reference engine: the numpy devices with one shared adaptive step for the batch."""
+    B = len(mp)
+    seg = _Segments(system, events, float(t_out[-1]), shared_breaks=True)
+    mats, seg_idx, seg_end = seg.mats, seg.idx, seg.end[0]
+    rec = _empty_record(B, len(t_out), system, full)
     state = SolverState(t=0.0, y=np.repeat(system.x0[None, :], B, axis=0), alive=np.ones(B, bool),
                         t_fail=np.full(B, np.inf), h=1e-3)
     stats = SolverStats()
-    t_start = 0.0
-    for t_stop in breaks:
-        Y = _segment_network(system, events, 0.5 * (t_start + t_stop))
+    for s, t_stop in enumerate(seg_end):
+        ids = seg_idx[:, s]
+        Y = mats[ids[0]] if np.all(ids == ids[0]) else np.stack([mats[i] for i in ids])
 
         def rhs(t: float, y: np.ndarray, Y: np.ndarray = Y) -> np.ndarray:
-            return system.derivatives(y, Y, mp_arr)
+            return system.derivatives(y, Y, mp)
 
         def out(k: int, y: np.ndarray, Y: np.ndarray = Y) -> None:
             xs, xg = system.split(y)
             rec["dw_sg"][:, k] = xs[:, 1]
-            rec["dw_gfm"][:, k] = system.gfm.omega(xg, mp_arr)
-            if record == "full":
+            rec["dw_gfm"][:, k] = system.gfm.omega(xg, mp)
+            if full:
                 net = system.network(y, Y)
                 rec["P_gfm"][:, k], rec["Q_gfm"][:, k], rec["V_gfm"][:, k] = net["P"], net["Q"], net["Vt"]
                 rec["n_limited"][:, k] = net["limited"].sum(axis=1)
 
         with np.errstate(all="ignore"):
-            state = dopri5_segment(rhs, state, t_stop, t_out, out, rtol=rtol, atol=atol,
+            state = dopri5_segment(rhs, state, float(t_stop), t_out, out, rtol=rtol, atol=atol,
                                    fixed_step=fixed_step, is_bad=system.is_bad, stats=stats)
-        t_start = t_stop
-    dw_coi = rec["dw_sg"] @ M / M.sum()
-    if not np.all(state.alive):
-        logger.info("%d of %d events unstable in %s", int((~state.alive).sum()), B, system.topology)
-    return Trajectory(
-        t=t_out, dw_coi=dw_coi, stable=state.alive.copy(), t_fail=state.t_fail, mp=mp_arr,
-        topology=system.topology, disturbances=events, stats=stats, **rec,
-    )
-
-
-def _segment_network(system: System, events: tuple[Disturbance, ...], t_mid: float) -> np.ndarray:
-    """Reduced matrix for a segment: shared (n, n) if every row sees the same network."""
-    mats = [system.network_at(ev, t_mid) for ev in dict.fromkeys(events)]
-    if len(mats) == 1:
-        return mats[0]
-    by_event = dict(zip(dict.fromkeys(events), mats))
-    return np.stack([by_event[ev] for ev in events])
+    return rec, state.alive, state.t_fail, stats

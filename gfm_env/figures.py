@@ -1,0 +1,48 @@
+"""Figures drawn from result files (CSV/JSON); nothing here simulates."""
+
+from __future__ import annotations
+
+import csv
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+
+#: The paper's reported optimum per topology (section V).
+PAPER_OPTIMA = {"S1": 0.011, "S2": 0.012, "S3": 0.015, "S4": 0.014}
+
+
+def read_csv(path: Path) -> list[dict[str, str]]:
+    with open(path, newline="") as fh:
+        return list(csv.DictReader(fh))
+
+
+def plot_sweep(csv_path: Path, png_path: Path) -> None:
+    """J vs mp, one curve per scenario, our minimum and the paper's optimum marked."""
+    rows = read_csv(csv_path)
+    scenarios = sorted({r["scenario"] for r in rows})
+    fig, axes = plt.subplots(1, len(scenarios), figsize=(3.2 * len(scenarios), 3.2), sharey=True)
+    axes = [axes] if len(scenarios) == 1 else axes
+    for ax, sc in zip(axes, scenarios):
+        pts = sorted((float(r["mp"]), float(r["J"]), r["stable"] == "True") for r in rows if r["scenario"] == sc)
+        mp = [p[0] for p in pts]
+        J = [p[1] for p in pts]
+        ax.plot(mp, J, "o-", ms=3, color="C0")
+        unstable = [(m, j) for m, j, ok in pts if not ok]
+        if unstable:
+            ax.plot(*zip(*unstable), "x", color="C3", label="unstable")
+        inside = [(j, m) for m, j, _ in pts if m <= 0.022]
+        j_min, m_min = min(inside)
+        ax.axvline(m_min, color="C0", ls=":", lw=1)
+        ax.axvline(PAPER_OPTIMA.get(sc, float("nan")), color="C1", ls="--", lw=1, label="paper optimum")
+        ax.set_title(f"{sc}: min at {m_min:.4f}")
+        ax.set_xlabel("droop gain mp [pu]")
+        ax.grid(alpha=0.3)
+    axes[0].set_ylabel("cost J")
+    axes[0].legend(fontsize=7)
+    fig.tight_layout()
+    png_path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(png_path, dpi=120)
+    plt.close(fig)

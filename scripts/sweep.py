@@ -1,0 +1,77 @@
+"""Sweep the droop gain over S1-S4 (paper Fig. 3): J and its raw terms per gain.
+
+Writes ``results/sweep.csv`` (one row per scenario and gain) and ``results/sweep.png``.
+Usage::
+
+    python scripts/sweep.py [--step 0.0005] [--quick] [--config default|bare]
+    python scripts/sweep.py --plot-only          # redraw the figure from the CSV
+"""
+
+from __future__ import annotations
+
+import os
+
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+
+import argparse
+import csv
+import time
+from pathlib import Path
+
+import numpy as np
+from tqdm import tqdm
+
+COLUMNS = ["scenario", "mp", "J", "E_avg", "R_mean", "R_max", "F_final", "E_avg_norm", "R_mean_norm",
+           "R_max_norm", "F_final_norm", "nadir_hz", "rocof_hz_s", "settling_time", "stable"]
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--step", type=float, default=0.0005, help="gain step over 0.003-0.022 [pu]")
+    parser.add_argument("--quick", action="store_true", help="coarse sweep (step 0.002) for a smoke run")
+    parser.add_argument("--config", default="default", help="model preset: default or bare")
+    parser.add_argument("--out", type=Path, default=Path("results"))
+    parser.add_argument("--plot-only", action="store_true", help="redraw sweep.png from sweep.csv")
+    args = parser.parse_args()
+    csv_path, png_path = args.out / "sweep.csv", args.out / "sweep.png"
+
+    from gfm_env.figures import plot_sweep
+
+    if not args.plot_only:
+        from gfm_env.devices import preset
+        from gfm_env.evaluate import score
+        from gfm_env.scenarios import TOPOLOGIES
+        from gfm_env.simulator import get_system
+
+        step = 0.002 if args.quick else args.step
+        if not 0 < step <= 0.019:
+            raise SystemExit(f"--step must be in (0, 0.019] pu, got {step}")
+        gains = np.append(np.round(np.arange(0.003, 0.022 + 1e-9, step), 6), 0.0235)
+        config = preset(args.config)
+        rows = []
+        t0 = time.perf_counter()
+        for topology in tqdm(TOPOLOGIES, desc="sweep", unit="topology"):
+            sc = score(get_system(topology, config), None, gains)
+            for i, mp in enumerate(gains):
+                row = {"scenario": topology, "mp": float(mp), "J": float(sc.J[i]), "stable": bool(sc.stable[i])}
+                row.update({k: float(sc.raw[k][i]) for k in COLUMNS if k in sc.raw})
+                row.update({f"{k}_norm": float(v[i]) for k, v in sc.normalised.items()})
+                rows.append(row)
+        args.out.mkdir(parents=True, exist_ok=True)
+        tmp = csv_path.with_suffix(".tmp")
+        with open(tmp, "w", newline="") as fh:
+            writer = csv.DictWriter(fh, fieldnames=COLUMNS)
+            writer.writeheader()
+            writer.writerows(rows)
+        tmp.replace(csv_path)
+        print(f"{len(rows)} events in {time.perf_counter() - t0:.1f} s -> {csv_path}")
+        for topology in TOPOLOGIES:
+            inside = [r for r in rows if r["scenario"] == topology and r["mp"] <= 0.022]
+            best = min(inside, key=lambda r: r["J"])
+            print(f"  {topology}: min J {best['J']:.2f} at mp {best['mp']:.4f}")
+    plot_sweep(csv_path, png_path)
+    print(f"figure -> {png_path}")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,84 @@
+"""Devices: REGFM_A1 reduces to the paper's (2a)-(2d); parameters are validated."""
+
+import numpy as np
+import pytest
+
+from gfm_env.case68 import OMEGA_B
+from gfm_env.devices import GFMSizing, ModelConfig, REGFMA1Params, preset
+from gfm_env.simulator import System
+
+
+def test_regfm_a1_reduces_to_paper_equations():
+    tau, kpv = 0.02, 0.4
+    cfg = ModelConfig(gfm=REGFMA1Params(kpv=kpv, kiv=8.0, mq=0.04).unlimited(tau=tau))
+    system = System("S1", cfg)
+    g = system.gfm
+    rng = np.random.default_rng(1)
+    x = system.x0 + 0.02 * rng.standard_normal((4, system.n_states))
+    mp = np.full((4, system.n_gfm), 0.013)
+    Y = system.network_at(None, 0.0)
+    dx = system.derivatives(x, Y, mp)
+    net = system.network(x, Y)
+    _, xg = system.split(x)
+    _, dg = system.split(dx)
+    Pf, Qf, Vf, xv = xg[:, 1], xg[:, 2], xg[:, 3], xg[:, 4]
+    P, Q, V = net["P"], net["Q"], net["Vt"]
+    # The paper's states as functions of REGFM_A1's.
+    omega = 1 + mp * (g.Pset - Pf)
+    Ve = g.Vset + 0.04 * (g.Qset - Qf) - Vf
+    # (2a): δ' = ω - ω0 (in rad/s)
+    assert np.allclose(dg[:, 0], OMEGA_B * (omega - 1))
+    # (2b): ω' = (ω0 - ω + mp (Pset - P)) / τ
+    assert np.allclose(-mp * dg[:, 1], (1 - omega + mp * (g.Pset - P)) / tau)
+    # (2c): Ve' = (Vset - V - Ve + mq (Qset - Q)) / τ
+    dVe = -0.04 * dg[:, 2] - dg[:, 3]
+    assert np.allclose(dVe, (g.Vset - V - Ve + 0.04 * (g.Qset - Q)) / tau)
+    # (2d): E' = kpv Ve' + kiv Ve, with E = kpv Ve + xv
+    assert np.allclose(kpv * dVe + dg[:, 4], kpv * dVe + 8.0 * Ve)
+    E_mag = np.abs(system.gfm.emf(xg))
+    assert np.allclose(E_mag, kpv * Ve + xv)
+
+
+def test_pmax_limiter_adds_loop_gain_above_pmax():
+    system = System("S1")
+    _, xg = system.split(system.x0[None].copy())
+    xg[:, 1] = system.gfm.p.Pmax + 0.1  # measured power above Pmax, integrator at 0
+    mp = 0.011
+    dw = system.gfm.omega(xg, mp)
+    expected = mp * (system.gfm.Pset - xg[:, 1]) + system.gfm.p.kppmax * (-0.1)
+    assert np.allclose(dw, expected)
+
+
+@pytest.mark.parametrize(
+    "kwargs, match",
+    [
+        ({"mp": 0.0}, "mp"),
+        ({"mp": float("nan")}, "mp"),
+        ({"TPf": -0.01}, "TPf"),
+        ({"Pmin": 1.2}, "Pmin"),
+        ({"Imax": 0.0}, "Imax"),
+    ],
+)
+def test_bad_gfm_parameters(kwargs, match):
+    with pytest.raises(ValueError, match=match):
+        REGFMA1Params(**kwargs)
+
+
+def test_bad_config_values():
+    with pytest.raises(ValueError, match="inertia_scale"):
+        ModelConfig(inertia_scale=0.0)
+    with pytest.raises(ValueError, match="rating_factor"):
+        GFMSizing(rating_factor=-1)
+    with pytest.raises(ValueError, match="preset"):
+        preset("nope")
+
+
+def test_dispatch_above_pmax_is_refused():
+    with pytest.raises(ValueError, match="Pset"):
+        System("S1", ModelConfig(sizing=GFMSizing(dispatch=1.1)))
+
+
+def test_config_replace_routes_fields():
+    cfg = ModelConfig().replace(Xe=0.1, inertia_scale=0.5)
+    assert cfg.gfm.Xe == 0.1 and cfg.inertia_scale == 0.5
+    assert preset("bare").gfm.p_limiter is False
