@@ -1,0 +1,42 @@
+"""gfm_env: grid-forming droop tuning on the IEEE 68-bus system, as Gymnasium environments.
+
+Importing the package registers the environments (idempotently):
+
+- ``gfm_env/DroopTuning-v0``: topology S1, the paper's repeatable load pulse.
+- ``gfm_env/DroopTuningSwitching-v0``: the paper's topology schedules (``case=1|2|3``).
+- ``gfm_env/DroopTuningRandom-v0``: random topologies and random events.
+- ``gfm_env/DroopTuningMIMO-v0``: one droop gain per GFM (35 actions), S1, paper event.
+
+Each has ``max_episode_steps=60`` and a ``vector_entry_point`` that steps all copies in
+one batched simulation: ``gym.make_vec(id, num_envs=64, vectorization_mode="vector_entry_point")``.
+"""
+
+from __future__ import annotations
+
+import gymnasium as gym
+
+__version__ = "0.1.0"
+
+ENV_IDS = {
+    "gfm_env/DroopTuning-v0": {},
+    "gfm_env/DroopTuningSwitching-v0": {"schedule": "case", "case": 1},
+    "gfm_env/DroopTuningRandom-v0": {"schedule": "random", "disturbance": "random"},
+    "gfm_env/DroopTuningMIMO-v0": {"per_gfm": True},
+}
+
+
+def register_envs() -> None:
+    """Register every id of :data:`ENV_IDS` that is not registered yet."""
+    for env_id, kwargs in ENV_IDS.items():
+        if env_id in gym.registry:
+            continue
+        gym.register(
+            id=env_id,
+            entry_point="gfm_env.env:DroopTuningEnv",
+            vector_entry_point="gfm_env.env:DroopTuningVectorEnv",
+            max_episode_steps=60,
+            kwargs=dict(kwargs),
+        )
+
+
+register_envs()

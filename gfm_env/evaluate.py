@@ -15,7 +15,7 @@ import numpy as np
 
 from gfm_env.devices import ModelConfig
 from gfm_env.metrics import TERMS, CostSpec, total_cost, trajectory_terms
-from gfm_env.scenarios import Disturbance, default_disturbance
+from gfm_env.scenarios import Disturbance
 from gfm_env.simulator import System, Trajectory, get_system, simulate
 
 #: The paper's heuristic base gain, used as the normalisation baseline [pu].
@@ -60,7 +60,7 @@ def reference_terms(topology: str, config: ModelConfig, disturbance: Disturbance
 
 def score(system: System, disturbance: Disturbance | Sequence[Disturbance] | None, mp: object, *,
           spec: CostSpec | None = None, t_end: float = 10.0, dt_out: float = 0.01,
-          **sim_kwargs: object) -> EventScore:
+          refs: Sequence[dict[str, float]] | None = None, **sim_kwargs: object) -> EventScore:
     """Simulate B events and return their costs with per-event references.
 
     Args:
@@ -69,17 +69,22 @@ def score(system: System, disturbance: Disturbance | Sequence[Disturbance] | Non
         mp: Droop gain(s) as accepted by :func:`gfm_env.simulator.simulate`.
         spec: Cost definition (weights, frequency signal, v_inertia).
         t_end, dt_out: Window and sampling [s].
+        refs: Reference terms per event (default: each event's own baseline run at
+            :data:`REFERENCE_MP`, see :func:`reference_terms`).
         **sim_kwargs: Passed to :func:`simulate` (tolerances, fixed_step, record).
     """
     spec = spec if spec is not None else CostSpec()
     traj = simulate(system, disturbance, mp, t_end=t_end, dt_out=dt_out, **sim_kwargs)
     raw = trajectory_terms(traj, spec)
     events = traj.disturbances
-    refs = {ev: reference_terms(system.topology, system.config, ev, spec, t_end, dt_out)
-            for ev in dict.fromkeys(events)}
-    ref_rows = {k: np.array([refs[ev][k] for ev in events]) for k in TERMS}
+    if refs is None:
+        own = {ev: reference_terms(system.topology, system.config, ev, spec, t_end, dt_out)
+               for ev in dict.fromkeys(events)}
+        refs = [own[ev] for ev in events]
+    elif len(refs) != len(events):
+        raise ValueError(f"refs must hold one dict per event ({len(events)}), got {len(refs)}")
+    ref_rows = {k: np.array([r[k] for r in refs]) for k in TERMS}
     J, normalised = total_cost(raw, ref_rows, spec.weights)
     return EventScore(J=J, raw=raw, normalised=normalised, stable=traj.stable, trajectory=traj)
 
 
-__all__ = ["REFERENCE_MP", "EventScore", "reference_terms", "score", "default_disturbance"]

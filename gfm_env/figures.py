@@ -6,6 +6,7 @@ import csv
 from pathlib import Path
 
 import matplotlib
+import numpy as np
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
@@ -46,3 +47,27 @@ def plot_sweep(csv_path: Path, png_path: Path) -> None:
     png_path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(png_path, dpi=120)
     plt.close(fig)
+
+
+def render_event(traj: object | None, gains: list[float], mp_range: tuple[float, float]) -> np.ndarray:
+    """RGB image of the last event's frequencies and the gain history (env rendering)."""
+
+    fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(8, 3), dpi=80)
+    if traj is not None:
+        t = traj.t
+        ax1.plot(t, 60 * traj.dw_gfm[-1], color="C0", lw=0.5, alpha=0.4)
+        ax1.plot(t, 60 * traj.dw_coi[-1], color="k", lw=1.5, label="SG COI")
+        ax1.legend(fontsize=7)
+    ax1.set_xlabel("t [s]")
+    ax1.set_ylabel("Δf [Hz]")
+    ax1.set_title("last event (GFMs thin)")
+    ax2.plot(range(1, len(gains) + 1), gains, "o-", ms=3)
+    ax2.set_ylim(*mp_range)
+    ax2.set_xlabel("event")
+    ax2.set_ylabel("mp [pu]")
+    ax2.set_title("droop gain")
+    fig.tight_layout()
+    fig.canvas.draw()
+    image = np.asarray(fig.canvas.buffer_rgba())[..., :3].copy()
+    plt.close(fig)
+    return image

@@ -57,6 +57,25 @@ def main() -> None:
         dt, tr = _timed(lambda mps=mps: simulate(system, event, mps), 3 if B < 256 else 2)
         batched[str(B)] = B / dt
 
+    import gymnasium as gym
+
+    import gfm_env  # noqa: F401  (registers the environments)
+
+    # Env overheads: a vector_entry_point step of 64 envs vs the batched simulation it runs,
+    # and one env step vs one simulate call (same gains, same event).
+    venv = gym.make_vec("gfm_env/DroopTuning-v0", num_envs=64, vectorization_mode="vector_entry_point")
+    venv.reset(seed=0)
+    actions = np.linspace(-1, 1, 64, dtype=np.float32)[:, None]
+    gains = 0.003 + 0.5 * (actions[:, 0] + 1) * 0.019
+    venv.step(actions)  # references cached
+    vec_s, _ = _timed(lambda: venv.step(actions), 2)
+    sim64_s, _ = _timed(lambda: simulate(system, event, gains), 2)
+    env = gym.make("gfm_env/DroopTuning-v0")
+    env.reset(seed=0)
+    mid = np.zeros(1, dtype=np.float32)
+    env_s, _ = _timed(lambda: env.step(mid), args.repeats)
+    sim1_s, _ = _timed(lambda: simulate(system, event, 0.0125), args.repeats)
+
     ref = simulate(system, event, 0.011, rtol=1e-10, atol=1e-12)
     err = max(np.max(np.abs(traj.dw_sg - ref.dw_sg)), np.max(np.abs(traj.dw_gfm - ref.dw_gfm)))
 
@@ -67,6 +86,8 @@ def main() -> None:
         "derivative_calls_per_event": fev,
         "us_per_derivative_call": single_s / fev * 1e6,
         "numpy_engine_single_event_s": numpy_s,
+        "vector_env_step_64_over_batched_sim": vec_s / sim64_s,
+        "single_env_step_overhead": env_s / sim1_s - 1.0,
         "kernel_warmup_s": warmup_s,
         "event": event.name,
         "window_s": 10.0,
@@ -83,6 +104,8 @@ def main() -> None:
     print(f"  numpy reference engine:      {numpy_s * 1e3:8.1f} ms")
     for B, rate in batched.items():
         print(f"batched B={B:>3}:                {rate:8.1f} events/s" + ("   target >= 500" if B == "256" else ""))
+    print(f"vector env step (64) / batched simulate: {vec_s / sim64_s:6.3f}   target <= 1.2")
+    print(f"single env step overhead over simulate:  {100 * (env_s / sim1_s - 1):+6.1f} %  target <= 5 %")
     print(f"max frequency error:           {err:8.1e} pu   target <= 1e-6 (vs rtol 1e-10)")
     print(f"wrote {args.out}")
 

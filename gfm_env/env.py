@@ -1,0 +1,406 @@
+"""Gymnasium environments: one step is one disturbance event, reward is minus the cost.
+
+:class:`DroopTuningEnv` is a thin adapter over :func:`gfm_env.evaluate.score`;
+:class:`DroopTuningVectorEnv` steps N of them in one batched simulation (per topology).
+Both share :class:`_Episodes`, which keeps the per-environment state (random generator,
+event counter, topology, last gain and cost) for a batch of environments.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from typing import Any, Literal
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+from gymnasium.vector import AutoresetMode, VectorEnv
+
+from gfm_env.devices import ModelConfig
+from gfm_env.evaluate import reference_terms, score
+from gfm_env.metrics import PAPER_WEIGHTS, TERMS, CostSpec
+from gfm_env.scenarios import (
+    PAPER_CASES,
+    TOPOLOGIES,
+    Disturbance,
+    DisturbanceSampler,
+    check_topology,
+    default_disturbance,
+    topology_schedule,
+)
+from gfm_env.simulator import get_system
+
+TOPOLOGY_NAMES = tuple(TOPOLOGIES)
+#: Clip of the cost and its normalised terms in the observation (J of the reference gain = 42).
+OBS_CAP = 25.0
+
+
+@dataclass(frozen=True)
+class EnvConfig:
+    """Everything that defines an environment (the arguments of :class:`DroopTuningEnv`).
+
+    Attributes:
+        schedule: ``"fixed"`` (always ``topology``), ``"case"`` (paper case ``case``) or
+            ``"random"`` (a random topology at reset, switching with ``switch_probability``
+            before each event).
+        topology: Topology of the fixed schedule.
+        case: Paper case 1, 2 or 3 for ``schedule="case"``.
+        disturbance: ``"paper"`` (the repeatable load pulse) or ``"random"`` (one drawn
+            each step by ``sampler`` from the env's generator).
+        n_events: Events per episode.
+        mp_range: Gain range the action [-1, 1] maps onto [pu].
+        per_gfm: One gain per GFM (35 actions) instead of one shared gain.
+        observe_topology: Append a one-hot of the current topology to the observation.
+        unstable_penalty: J charged for an unstable event (reward = -penalty).
+        terminate_on_instability: End the episode at an unstable event.
+        switch_probability: Chance per event that the random schedule switches topology.
+        normalise: ``"scenario"``: terms divided by the paper event's terms at mp = 0.0235
+            in the same topology; ``"event"``: by the same event's own terms at 0.0235
+            (one extra simulation per new random event).
+        t_end: Window of one event [s].
+        model: Model configuration.
+        cost: Cost definition (weights, frequency signal).
+        sampler: Random event distribution.
+    """
+
+    schedule: Literal["fixed", "case", "random"] = "fixed"
+    topology: str = "S1"
+    case: int = 1
+    disturbance: Literal["paper", "random"] = "paper"
+    n_events: int = 60
+    mp_range: tuple[float, float] = (0.003, 0.022)
+    per_gfm: bool = False
+    observe_topology: bool = False
+    unstable_penalty: float = 100.0
+    terminate_on_instability: bool = False
+    switch_probability: float = 0.05
+    normalise: Literal["scenario", "event"] = "scenario"
+    t_end: float = 10.0
+    model: ModelConfig = field(default_factory=ModelConfig)
+    cost: CostSpec = field(default_factory=CostSpec)
+    sampler: DisturbanceSampler = field(default_factory=DisturbanceSampler)
+
+    def __post_init__(self) -> None:
+        if self.schedule not in ("fixed", "case", "random"):
+            raise ValueError(f"schedule must be 'fixed', 'case' or 'random', got {self.schedule!r}")
+        check_topology(self.topology)
+        if self.case not in PAPER_CASES:
+            raise ValueError(f"case must be one of {sorted(PAPER_CASES)}, got {self.case!r}")
+        if self.disturbance not in ("paper", "random"):
+            raise ValueError(f"disturbance must be 'paper' or 'random', got {self.disturbance!r}")
+        if not (isinstance(self.n_events, (int, np.integer)) and self.n_events > 0):
+            raise ValueError(f"n_events must be a positive integer, got {self.n_events!r}")
+        lo, hi = self.mp_range
+        if not (math.isfinite(lo) and math.isfinite(hi) and 0 < lo < hi):
+            raise ValueError(f"mp_range must be finite with 0 < low < high [pu], got {self.mp_range!r}")
+        if not (math.isfinite(self.unstable_penalty) and self.unstable_penalty > 0):
+            raise ValueError(f"unstable_penalty must be finite and > 0, got {self.unstable_penalty!r}")
+        if not 0.0 <= self.switch_probability <= 1.0:
+            raise ValueError(f"switch_probability must be in [0, 1], got {self.switch_probability!r}")
+        if self.normalise not in ("scenario", "event"):
+            raise ValueError(f"normalise must be 'scenario' or 'event', got {self.normalise!r}")
+        if not (math.isfinite(self.t_end) and self.t_end > 0):
+            raise ValueError(f"t_end must be finite and > 0 s, got {self.t_end!r}")
+
+    @property
+    def n_actions(self) -> int:
+        return 35 if self.per_gfm else 1
+
+
+def make_config(**kwargs: Any) -> EnvConfig:
+    """An :class:`EnvConfig` from keyword arguments, rejecting unknown names clearly."""
+    known = set(EnvConfig.__dataclass_fields__)
+    unknown = sorted(set(kwargs) - known)
+    if unknown:
+        raise ValueError(f"unknown argument(s) {unknown}; DroopTuningEnv takes {sorted(known)}")
+    if "mp_range" in kwargs:
+        kwargs["mp_range"] = tuple(float(v) for v in kwargs["mp_range"])
+    return EnvConfig(**kwargs)
+
+
+def observation_space(cfg: EnvConfig) -> spaces.Box:
+    n = cfg.n_actions + 1 + len(TERMS) + 1 + (len(TOPOLOGY_NAMES) if cfg.observe_topology else 0)
+    low = np.zeros(n, dtype=np.float32)
+    high = np.full(n, OBS_CAP, dtype=np.float32)
+    low[: cfg.n_actions] = -1.0
+    high[: cfg.n_actions] = 1.0
+    high[cfg.n_actions + 1 + len(TERMS):] = 1.0  # progress and the one-hot
+    return spaces.Box(low, high, dtype=np.float32)
+
+
+class _Episodes:
+    """Per-environment episode state for a batch of N environments, stepped together."""
+
+    def __init__(self, cfg: EnvConfig, n: int):
+        self.cfg, self.n = cfg, n
+        self.rngs: list[np.random.Generator] = [np.random.default_rng() for _ in range(n)]
+        self.k = np.zeros(n, dtype=np.int64)
+        self.topology = [cfg.topology] * n
+        self.action = np.zeros((n, cfg.n_actions))
+        self.J = np.zeros(n)
+        self.norm = np.zeros((n, len(TERMS)))
+        self.history: list[list[float]] = [[] for _ in range(n)]
+        self.last_score = None
+        self.limit = cfg.n_events
+
+    # -- topology and events ---------------------------------------------------------
+    def _topology_for_event(self, i: int) -> str:
+        cfg = self.cfg
+        if cfg.schedule == "fixed":
+            return cfg.topology
+        if cfg.schedule == "case":
+            return topology_schedule(cfg.case, max(cfg.n_events, int(self.k[i]) + 1))[self.k[i]]
+        rng = self.rngs[i]
+        if self.k[i] > 0 and rng.random() < cfg.switch_probability:
+            others = [t for t in TOPOLOGY_NAMES if t != self.topology[i]]
+            return others[int(rng.integers(len(others)))]
+        return self.topology[i]
+
+    def _event(self, i: int, topology: str) -> Disturbance:
+        if self.cfg.disturbance == "paper":
+            return default_disturbance()
+        return self.cfg.sampler.sample(self.rngs[i], topology)
+
+    def _refs(self, topology: str, event: Disturbance) -> dict[str, float]:
+        base = event if self.cfg.normalise == "event" else default_disturbance()
+        return reference_terms(topology, self.cfg.model, base, self.cfg.cost, self.cfg.t_end)
+
+    # -- the two verbs -----------------------------------------------------------------
+    def reset(self, i: int, rng: np.random.Generator) -> None:
+        self.rngs[i] = rng
+        self.k[i] = 0
+        if self.cfg.schedule == "random":
+            self.topology[i] = TOPOLOGY_NAMES[int(rng.integers(len(TOPOLOGY_NAMES)))]
+        elif self.cfg.schedule == "case":
+            self.topology[i] = PAPER_CASES[self.cfg.case][0][1]
+        else:
+            self.topology[i] = self.cfg.topology
+        self.action[i] = 0.0
+        self.J[i] = 0.0
+        self.norm[i] = 0.0
+        self.history[i] = []
+
+    def step(self, rows: np.ndarray, actions: np.ndarray) -> list[dict[str, Any]]:
+        """Simulate one event for each env in ``rows`` (one batched call per topology)."""
+        cfg = self.cfg
+        lo, hi = cfg.mp_range
+        clipped = np.any((actions < -1.0) | (actions > 1.0), axis=1)
+        a = np.clip(actions, -1.0, 1.0)
+        mp = lo + 0.5 * (a + 1.0) * (hi - lo)
+        plan = []
+        for r, i in enumerate(rows):
+            topology = self._topology_for_event(i)
+            self.topology[i] = topology
+            plan.append((r, i, topology, self._event(i, topology)))
+        infos: list[dict[str, Any]] = [{} for _ in rows]
+        for topology in dict.fromkeys(p[2] for p in plan):
+            group = [p for p in plan if p[2] == topology]
+            gains = np.array([mp[r] for r, *_ in group])
+            gains = gains if cfg.per_gfm else gains[:, 0]
+            events = [p[3] for p in group]
+            sc = score(get_system(topology, cfg.model), events, gains, spec=cfg.cost, t_end=cfg.t_end,
+                       refs=[self._refs(topology, ev) for ev in events])
+            self.last_score = sc
+            for g, (r, i, _, ev) in enumerate(group):
+                stable = bool(sc.stable[g])
+                J = float(sc.J[g]) if stable else cfg.unstable_penalty
+                self.J[i] = J
+                self.norm[i] = [min(float(sc.normalised[k][g]), OBS_CAP) if stable else OBS_CAP for k in TERMS]
+                self.action[i] = a[r]
+                self.k[i] += 1
+                self.history[i].append(float(np.mean(mp[r])))
+                infos[r] = {
+                    "J": J, "mp": float(np.mean(mp[r])), "topology": topology, "disturbance": ev.name,
+                    "stable": stable, "action_clipped": bool(clipped[r]), "event": int(self.k[i]),
+                    **{k: float(sc.raw[k][g]) for k in TERMS},
+                    **{f"{k}_norm": float(sc.normalised[k][g]) for k in TERMS},
+                    **{k: float(sc.raw[k][g]) for k in ("nadir_hz", "rocof_hz_s", "settling_time")},
+                }
+                if cfg.per_gfm:
+                    infos[r]["mp_per_gfm"] = mp[r].copy()
+        return infos
+
+    def observation(self, i: int) -> np.ndarray:
+        cfg = self.cfg
+        parts = [self.action[i], [min(self.J[i] / sum(PAPER_WEIGHTS.values()), OBS_CAP)], self.norm[i],
+                 [min(self.k[i] / cfg.n_events, 1.0)]]
+        if cfg.observe_topology:
+            parts.append([float(t == self.topology[i]) for t in TOPOLOGY_NAMES])
+        return np.concatenate(parts).astype(np.float32)
+
+    def done(self, i: int, info: dict[str, Any]) -> tuple[bool, bool]:
+        terminated = bool(self.cfg.terminate_on_instability and not info["stable"])
+        truncated = bool(self.k[i] >= self.limit) and not terminated
+        return terminated, truncated
+
+
+def _check_actions(action: Any, n: int, n_actions: int) -> np.ndarray:
+    a = np.asarray(action, dtype=float)
+    if a.size != n * n_actions:
+        raise ValueError(f"action must have shape ({n_actions},) per environment, got shape {a.shape}")
+    a = a.reshape(n, n_actions)
+    if not np.all(np.isfinite(a)):
+        raise ValueError(f"action must be finite (in [-1, 1]), got {a.ravel()[:5]}")
+    return a
+
+
+class DroopTuningEnv(gym.Env):
+    """Tune the P-f droop gain of the 35 GFMs of the IEEE 68-bus system, one event per step.
+
+    ## Description
+
+    The system of Kwon et al. (IEEE 68-bus, 16 classical SGs, 35 REGFM_A1 droop GFMs, one
+    per load bus). Each step applies the droop gain the action sets and simulates one
+    disturbance event (by default the paper's "completed load change": +10 % load from
+    t = 0+ to 5 s) from equilibrium in the current topology over a 10-s window; the
+    reward is minus the paper's multi-objective cost J. The task is to keep the gain at
+    the cost-optimal value while the topology changes (paper cases 1-3) or events vary.
+
+    ## Action Space
+
+    ``Box(-1, 1, (1,), float32)``, mapped linearly onto ``mp_range`` (default 0.003-0.022
+    pu); with ``per_gfm=True`` ``Box(-1, 1, (35,))``, one gain per GFM (load-bus order).
+    Out-of-range actions are clipped (``info["action_clipped"]``); non-finite actions or a
+    wrong shape raise ``ValueError``.
+
+    ## Observation Space
+
+    ``Box(float32)``: the last action (1 or 35 values in [-1, 1]); the last J divided by
+    42.0015 (the J of the reference gain 0.0235), clipped to [0, 25]; the last four
+    normalised terms (E_avg, R_mean, R_max, F_final over their references) in [0, 25];
+    the fraction of the episode elapsed in [0, 1]; with ``observe_topology=True`` a
+    one-hot of the topology (S1-S4), information an operator's SCADA has but the
+    paper's ESC does not use. After reset everything but the progress is 0 (no event yet).
+
+    ## Rewards
+
+    ``-J`` with ``J = 6 E/E_ref + R_mean/R_mean,ref + 0.0015 R_max/R_max,ref + 35 F/F_ref``
+    on the SG centre-of-inertia frequency; references are the paper event's terms at mp =
+    0.0235 in the same topology (``normalise="event"``: the same event's). An unstable
+    event gives ``-unstable_penalty`` (default -100, below any stable cost seen). ``info``
+    holds J, the raw and normalised terms, the applied gain, the topology, the
+    disturbance, ``stable``, nadir, windowed RoCoF and settling time.
+
+    ## Starting State
+
+    Every event starts from the power-flow equilibrium of the current topology (the
+    events are independent, as in the paper's ESC iterations). ``reset`` draws the first
+    topology (random schedule) from the env's generator; it does not simulate.
+
+    ## Episode End
+
+    Truncation after ``n_events`` events (default 60, the paper's horizon). Termination
+    only on an unstable event with ``terminate_on_instability=True``.
+
+    ## Arguments
+
+    ``gym.make("gfm_env/DroopTuning-v0", **kwargs)`` with the fields of :class:`EnvConfig`
+    (schedule, topology, case, disturbance, n_events, mp_range, per_gfm, observe_topology,
+    unstable_penalty, terminate_on_instability, switch_probability, normalise, t_end,
+    model, cost, sampler) and ``render_mode="rgb_array"``.
+
+    ## Version History
+
+    - v0: initial release.
+    """
+
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 4}
+
+    def __init__(self, render_mode: str | None = None, **kwargs: Any):
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(f"render_mode must be None or one of {self.metadata['render_modes']}, got {render_mode!r}")
+        self.render_mode = render_mode
+        self.config = make_config(**kwargs)
+        self.action_space = spaces.Box(-1.0, 1.0, (self.config.n_actions,), dtype=np.float32)
+        self.observation_space = observation_space(self.config)
+        self._ep = _Episodes(self.config, 1)
+
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None
+              ) -> tuple[np.ndarray, dict[str, Any]]:
+        super().reset(seed=seed)
+        self._ep.reset(0, self.np_random)
+        return self._ep.observation(0), {"topology": self._ep.topology[0]}
+
+    def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
+        a = _check_actions(action, 1, self.config.n_actions)
+        info = self._ep.step(np.array([0]), a)[0]
+        terminated, truncated = self._ep.done(0, info)
+        return self._ep.observation(0), -info["J"], terminated, truncated, info
+
+    def render(self) -> np.ndarray | None:
+        if self.render_mode != "rgb_array":
+            return None
+        from gfm_env.figures import render_event
+
+        sc = self._ep.last_score
+        traj = None if sc is None else sc.trajectory
+        return render_event(traj, self._ep.history[0], self.config.mp_range)
+
+
+class DroopTuningVectorEnv(VectorEnv):
+    """N :class:`DroopTuningEnv` stepped in one batched simulation per topology.
+
+    Sub-environment i reset with ``seed + i`` behaves exactly as a single env reset with
+    that seed. Autoreset follows Gymnasium's next-step mode: the step after an episode
+    ends resets that environment and returns its first observation with reward 0.
+    """
+
+    metadata = {"render_modes": [], "autoreset_mode": AutoresetMode.NEXT_STEP}
+
+    def __init__(self, num_envs: int = 1, render_mode: str | None = None, max_episode_steps: int | None = None,
+                 **kwargs: Any):
+        if not (isinstance(num_envs, (int, np.integer)) and num_envs > 0):
+            raise ValueError(f"num_envs must be a positive integer, got {num_envs!r}")
+        if render_mode is not None:
+            raise ValueError("DroopTuningVectorEnv does not render; use DroopTuningEnv")
+        self.num_envs = int(num_envs)
+        self.config = make_config(**kwargs)
+        self.single_action_space = spaces.Box(-1.0, 1.0, (self.config.n_actions,), dtype=np.float32)
+        self.single_observation_space = observation_space(self.config)
+        self.action_space = gym.vector.utils.batch_space(self.single_action_space, self.num_envs)
+        self.observation_space = gym.vector.utils.batch_space(self.single_observation_space, self.num_envs)
+        self._ep = _Episodes(self.config, self.num_envs)
+        # gym.make_vec passes the registered time limit; it truncates like TimeLimit would.
+        if max_episode_steps is not None:
+            self._ep.limit = min(self._ep.limit, int(max_episode_steps))
+        self._needs_reset = np.zeros(self.num_envs, dtype=bool)
+
+    def reset(self, *, seed: int | Sequence[int] | None = None, options: dict[str, Any] | None = None
+              ) -> tuple[np.ndarray, dict[str, Any]]:
+        if seed is None:
+            seeds = [None] * self.num_envs
+        elif isinstance(seed, (int, np.integer)):
+            seeds = [int(seed) + i for i in range(self.num_envs)]
+        else:
+            seeds = list(seed)
+            if len(seeds) != self.num_envs:
+                raise ValueError(f"seed must be an int or {self.num_envs} ints, got {len(seeds)}")
+        infos: dict[str, Any] = {}
+        for i, s in enumerate(seeds):
+            rng, _ = gym.utils.seeding.np_random(s)
+            self._ep.reset(i, rng)
+            infos = self._add_info(infos, {"topology": self._ep.topology[i]}, i)
+        self._needs_reset[:] = False
+        return self._observations(), infos
+
+    def step(self, actions: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
+        a = _check_actions(actions, self.num_envs, self.config.n_actions)
+        rewards = np.zeros(self.num_envs)
+        terminated = np.zeros(self.num_envs, dtype=bool)
+        truncated = np.zeros(self.num_envs, dtype=bool)
+        infos: dict[str, Any] = {}
+        for i in np.flatnonzero(self._needs_reset):
+            self._ep.reset(i, self._ep.rngs[i])
+        rows = np.flatnonzero(~self._needs_reset)
+        if len(rows):
+            for i, info in zip(rows, self._ep.step(rows, a[rows])):
+                rewards[i] = -info["J"]
+                terminated[i], truncated[i] = self._ep.done(i, info)
+                infos = self._add_info(infos, info, i)
+        self._needs_reset = terminated | truncated
+        return self._observations(), rewards, terminated, truncated, infos
+
+    def _observations(self) -> np.ndarray:
+        return np.stack([self._ep.observation(i) for i in range(self.num_envs)])

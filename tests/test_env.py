@@ -1,0 +1,205 @@
+"""The Gymnasium environments: API checks, determinism, vectorisation, bad input."""
+
+import pickle
+import subprocess
+import sys
+import warnings
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env
+from stable_baselines3.common.env_checker import check_env as sb3_check_env
+
+import gfm_env
+from gfm_env.env import DroopTuningEnv
+
+
+@pytest.mark.parametrize("env_id", sorted(gfm_env.ENV_IDS))
+def test_checkers_pass_without_warnings(env_id):
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        env = gym.make(env_id, render_mode="rgb_array")
+        check_env(env.unwrapped)
+        sb3_check_env(env.unwrapped)
+    assert env.spec.max_episode_steps == 60
+
+
+def test_registration_is_idempotent():
+    gfm_env.register_envs()
+    gfm_env.register_envs()
+    assert all(env_id in gym.registry for env_id in gfm_env.ENV_IDS)
+
+
+def rollout(env_id, seed, n=6, **kwargs):
+    env = gym.make(env_id, **kwargs)
+    obs, _ = env.reset(seed=seed)
+    actions = np.random.default_rng(seed).uniform(-1.2, 1.2, (n, *env.action_space.shape))
+    out = [obs]
+    for a in actions:
+        obs, r, term, trunc, info = env.step(a.astype(np.float32))
+        out.append((obs, r, info["J"], info["topology"], info["disturbance"], info["mp"], info["action_clipped"]))
+    return out
+
+
+def test_same_seed_same_rollout_different_seed_differs():
+    a = rollout("gfm_env/DroopTuningRandom-v0", seed=3)
+    b = rollout("gfm_env/DroopTuningRandom-v0", seed=3)
+    c = rollout("gfm_env/DroopTuningRandom-v0", seed=4)
+    assert repr(a) == repr(b)
+    assert repr(a) != repr(c)
+
+
+def test_same_rollout_in_another_process():
+    code = (
+        "import numpy as np, gymnasium as gym, gfm_env\n"
+        "e = gym.make('gfm_env/DroopTuningRandom-v0'); e.reset(seed=3)\n"
+        "a = np.random.default_rng(3).uniform(-1.2, 1.2, (6, 1))\n"
+        "print(repr([float(e.step(x.astype(np.float32))[1]) for x in a]))\n"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
+    here = [float(step[1]) for step in rollout("gfm_env/DroopTuningRandom-v0", seed=3)[1:]]
+    assert out.strip() == repr(here)
+
+
+def test_reward_info_and_clipping():
+    env = gym.make("gfm_env/DroopTuning-v0")
+    obs, _ = env.reset(seed=0)
+    assert obs[-1] == 0.0 and obs[1] == 0.0  # no event yet
+    obs, r, term, trunc, info = env.step(np.array([2.0], dtype=np.float32))
+    assert info["action_clipped"] and info["mp"] == pytest.approx(0.022)
+    assert r == pytest.approx(-info["J"]) and info["stable"]
+    for key in ("E_avg", "R_mean", "R_max", "F_final", "E_avg_norm", "F_final_norm", "nadir_hz", "rocof_hz_s",
+                "settling_time", "topology", "disturbance"):
+        assert key in info
+    J = sum(w * info[f"{k}_norm"] for k, w in gfm_env.metrics.PAPER_WEIGHTS.items())
+    assert info["J"] == pytest.approx(J)
+    assert obs[0] == 1.0 and obs[1] == pytest.approx(info["J"] / 42.0015, rel=1e-6)
+    obs, r, *_ = env.step(np.array([-1.0], dtype=np.float32))
+    assert info["mp"] != env.unwrapped._ep.history[0][-1]
+
+
+def test_paper_case_2_switches_at_event_30():
+    env = gym.make("gfm_env/DroopTuningSwitching-v0", case=2)
+    env.reset(seed=0)
+    tops = [env.step(np.zeros(1, dtype=np.float32))[4]["topology"] for _ in range(32)]
+    assert tops[:30] == ["S1"] * 30 and tops[30:] == ["S4", "S4"]
+
+
+def test_episode_truncates_after_n_events():
+    env = gym.make("gfm_env/DroopTuning-v0", n_events=3)
+    env.reset(seed=0)
+    flags = [env.step(np.zeros(1, dtype=np.float32))[2:4] for _ in range(3)]
+    assert flags == [(False, False), (False, False), (False, True)]
+
+
+def test_random_mode_draws_only_from_np_random():
+    env = DroopTuningEnv(schedule="random", disturbance="random", switch_probability=0.5)
+    env.reset(seed=11)
+    np.random.seed(0)
+    first = [env.step(np.zeros(1, dtype=np.float32))[4]["disturbance"] for _ in range(3)]
+    env.reset(seed=11)
+    np.random.seed(12345)  # the global generator must not matter
+    second = [env.step(np.zeros(1, dtype=np.float32))[4]["disturbance"] for _ in range(3)]
+    assert first == second
+
+
+def test_unstable_event_gets_the_penalty():
+    from gfm_env.scenarios import DisturbanceSampler
+
+    sampler = DisturbanceSampler(size_range=(0.6, 0.6), n_buses_range=(35, 35), trip_probability=0.0,
+                                 pulse_probability=0.0)
+    env = DroopTuningEnv(disturbance="random", sampler=sampler, terminate_on_instability=True)
+    env.reset(seed=0)
+    obs, r, term, trunc, info = env.step(np.zeros(1, dtype=np.float32))
+    assert not info["stable"] and r == -100.0 and term and not trunc
+    assert np.all(np.isfinite(obs))
+
+
+def test_vector_env_equals_single_envs():
+    n, seed = 5, 20
+    venv = gym.make_vec("gfm_env/DroopTuningRandom-v0", num_envs=n, vectorization_mode="vector_entry_point")
+    venv.reset(seed=seed)
+    actions = np.random.default_rng(0).uniform(-1, 1, (3, n, 1)).astype(np.float32)
+    vec = np.array([venv.step(a)[1] for a in actions])
+    single = np.zeros_like(vec)
+    for i in range(n):
+        env = gym.make("gfm_env/DroopTuningRandom-v0")
+        env.reset(seed=seed + i)
+        single[:, i] = [env.step(a[i])[1] for a in actions]
+    assert np.array_equal(vec, single)
+    sync = gym.make_vec("gfm_env/DroopTuningRandom-v0", num_envs=n, vectorization_mode="sync")
+    sync.reset(seed=seed)
+    assert np.array_equal(np.array([sync.step(a)[1] for a in actions]), vec)
+
+
+def test_vector_env_autoresets_next_step():
+    venv = gym.make_vec("gfm_env/DroopTuning-v0", num_envs=2, vectorization_mode="vector_entry_point", n_events=2)
+    venv.reset(seed=0)
+    a = np.zeros((2, 1), dtype=np.float32)
+    venv.step(a)
+    *_, trunc, _ = venv.step(a)
+    assert trunc.all()
+    obs, r, term, trunc, _ = venv.step(a)
+    assert np.all(r == 0) and not trunc.any() and np.all(obs[:, -1] == 0)
+
+
+@pytest.mark.slow
+def test_async_vector_env_spawn():
+    venv = gym.make_vec("gfm_env/DroopTuning-v0", num_envs=2, vectorization_mode="async",
+                        vector_kwargs={"context": "spawn"})
+    venv.reset(seed=0)
+    _, r, *_ = venv.step(np.zeros((2, 1), dtype=np.float32))
+    venv.close()
+    assert np.all(r < 0)
+
+
+def test_env_pickles_mid_episode():
+    env = gym.make("gfm_env/DroopTuning-v0")
+    env.reset(seed=0)
+    env.step(np.array([0.3], dtype=np.float32))
+    clone = pickle.loads(pickle.dumps(env))
+    assert clone.step(np.array([0.1], dtype=np.float32))[1] == env.step(np.array([0.1], dtype=np.float32))[1]
+
+
+def test_mimo_env_per_gfm_gains():
+    env = gym.make("gfm_env/DroopTuningMIMO-v0")
+    env.reset(seed=0)
+    a = np.linspace(-1, 1, 35).astype(np.float32)
+    obs, r, _, _, info = env.step(a)
+    assert obs.shape == (35 + 6,) and np.allclose(obs[:35], a)
+    assert info["mp_per_gfm"].min() == pytest.approx(0.003) and info["mp_per_gfm"].max() == pytest.approx(0.022)
+
+
+def test_render_rgb_array():
+    env = gym.make("gfm_env/DroopTuning-v0", render_mode="rgb_array")
+    env.reset(seed=0)
+    env.step(np.zeros(1, dtype=np.float32))
+    img = env.render()
+    assert img.ndim == 3 and img.shape[2] == 3 and img.dtype == np.uint8 and img.std() > 0
+
+
+@pytest.mark.parametrize(
+    "make, match",
+    [
+        (lambda: gym.make("gfm_env/DroopTuningSwitching-v0", case=7), "case must be one of"),
+        (lambda: gym.make("gfm_env/DroopTuning-v0", topology="S9"), "topology must be one of"),
+        (lambda: gym.make("gfm_env/DroopTuning-v0", n_events=-5), "n_events"),
+        (lambda: gym.make("gfm_env/DroopTuning-v0", mp_range=(0.02, 0.01)), "mp_range"),
+        (lambda: gym.make("gfm_env/DroopTuning-v0", schedule="weekly"), "schedule"),
+        (lambda: gym.make("gfm_env/DroopTuning-v0", speed=3), "unknown argument"),
+        (lambda: DroopTuningEnv(render_mode="human"), "render_mode"),
+    ],
+)
+def test_bad_arguments(make, match):
+    with pytest.raises(ValueError, match=match):
+        make()
+
+
+def test_bad_actions():
+    env = gym.make("gfm_env/DroopTuning-v0")
+    env.reset(seed=0)
+    with pytest.raises(ValueError, match="finite"):
+        env.step(np.array([np.nan], dtype=np.float32))
+    with pytest.raises(ValueError, match="shape"):
+        env.step(np.zeros(3, dtype=np.float32))
