@@ -30,9 +30,10 @@ def _check_positive(name: str, value: float, allow_zero: bool = False) -> None:
 class REGFMA1Params:
     """REGFM_A1 droop grid-forming inverter parameters (inverter MVA base).
 
-    Defaults follow the calibrated configuration of DESIGN.md section 2 ("both
-    together"); typical values across PowerWorld, PSS/E and PSTess ``gfma.m`` are in
-    brackets where they differ.
+    Defaults: the REGFM_A1 values of the calibration study (``docs/calibration.md``);
+    typical values across PowerWorld, PSS/E and PSTess ``gfma.m`` are in brackets where
+    they differ. TPf = 0.05 s and Xe = 0.08 follow the design notes' finding that a slower
+    P measurement and a stiffer coupling bring the inverter loop's damping down at large mp.
 
     Attributes:
         mp: P-f droop gain [pu freq / pu power]; one value or one per GFM.
@@ -323,6 +324,10 @@ def _pi_limiter(out: np.ndarray, i_max: int, i_min: int, x: np.ndarray, on: bool
 class GFMSizing:
     """Where the GFMs sit and how big they are.
 
+    Defaults (calibration study, ``docs/calibration.md``): GFMs rated at their bus's
+    load dispatching 30 % of it, the sizing under which the cost optimum moves with
+    topology in the paper's order (S1 < S2 < S3, S4 apart).
+
     Attributes:
         rating_factor: GFM rating as a multiple of its bus's load |S| [-].
         dispatch: Active power set-point as a fraction of the rating [-]
@@ -331,8 +336,8 @@ class GFMSizing:
             not absorb it.
     """
 
-    rating_factor: float = 0.3
-    dispatch: float = 0.7
+    rating_factor: float = 1.0
+    dispatch: float = 0.3
     rebalance_sg: bool = True
 
     def __post_init__(self) -> None:
@@ -369,17 +374,25 @@ class ModelConfig:
         return replace(cfg, gfm=replace(cfg.gfm, **gfm_changes)) if gfm_changes else cfg
 
 
+PRESETS = ("default", "bare", "limited")
+
+
 def preset(name: str) -> ModelConfig:
     """Named model configurations.
 
-    - ``"default"``: the calibrated REGFM_A1 configuration (see :class:`REGFMA1Params`).
+    - ``"default"``: the calibrated configuration (:class:`REGFMA1Params`,
+      :class:`GFMSizing` and ``inertia_scale`` defaults).
     - ``"bare"``: a plain reading of the paper's equations (2a)-(2d): limiters off,
       τ = 0.01 s, Xe 0.15, kiv 5.86, GFMs rated at their bus load dispatching 30 % of it,
       H halved (DESIGN.md section 2, "what a plain reading gives").
+    - ``"limited"``: the design notes' "both together" sizing, GFMs rated 0.3 x bus load
+      dispatching 0.7 of rating, so the Pmax and current limiters engage in large events.
     """
     if name == "default":
         return ModelConfig()
+    if name == "limited":
+        return ModelConfig(sizing=GFMSizing(rating_factor=0.3, dispatch=0.7))
     if name == "bare":
         gfm = REGFMA1Params(Xe=0.15, kiv=5.86).unlimited(tau=0.01)
         return ModelConfig(gfm=gfm, sizing=GFMSizing(rating_factor=1.0, dispatch=0.3), inertia_scale=0.5)
-    raise ValueError(f"preset name must be one of 'default', 'bare'; got {name!r}")
+    raise ValueError(f"preset name must be one of {PRESETS}; got {name!r}")

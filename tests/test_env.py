@@ -107,7 +107,7 @@ def test_random_mode_draws_only_from_np_random():
 def test_unstable_event_gets_the_penalty():
     from gfm_env.scenarios import DisturbanceSampler
 
-    sampler = DisturbanceSampler(size_range=(0.6, 0.6), n_buses_range=(35, 35), trip_probability=0.0,
+    sampler = DisturbanceSampler(size_range=(1.5, 1.5), n_buses_range=(35, 35), trip_probability=0.0,
                                  pulse_probability=0.0)
     env = DroopTuningEnv(disturbance="random", sampler=sampler, terminate_on_instability=True)
     env.reset(seed=0)

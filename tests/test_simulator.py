@@ -100,7 +100,8 @@ def test_droop_steady_state():
     """Sustained step, limiters inactive: Δf = -ΔP / (Σ S_gfm/mp + Σ D)."""
     system = get_system("S1")
     size, mp = 0.05, 0.011
-    tr = simulate(system, Disturbance(loads=(LoadChange(size),)), mp, t_end=15.0)
+    # 30 s: the SG electromechanical modes (zeta ~ 0.01 at 2 Hz) need ~20 s to die out.
+    tr = simulate(system, Disturbance(loads=(LoadChange(size),)), mp, t_end=30.0)
     dP = size * system.case.p_load.sum()
     expected = -dP / (system.gfm.S.sum() / mp + system.sg.D.sum())
     # Constant-admittance loads draw less at the lower voltages: a few percent less ΔP.
@@ -112,7 +113,7 @@ def test_droop_steady_state():
 
 def test_divergence_is_a_result_not_a_crash():
     system = get_system("S1")
-    events = [default_disturbance(), Disturbance(loads=(LoadChange(0.5),))]
+    events = [default_disturbance(), Disturbance(loads=(LoadChange(1.5),))]  # +150 %: loses synchronism
     for engine in ("numba", "numpy"):
         tr = simulate(system, events, 0.011, t_end=5.0, engine=engine)
         assert tr.stable.tolist() == [True, False]

@@ -1,0 +1,58 @@
+"""Small-signal analysis: Jacobian of the dynamics at equilibrium and its modes."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from gfm_env.scenarios import Disturbance
+from gfm_env.simulator import System
+
+
+def jacobian(system: System, mp: float | np.ndarray, disturbance: Disturbance | None = None,
+             t: float = 0.0, eps: float = 1e-6) -> np.ndarray:
+    """Central-difference Jacobian of the dynamics at the system's equilibrium.
+
+    All 2n perturbed states go through one batched derivative call.
+
+    Args:
+        system: System (its ``x0`` is the linearisation point).
+        mp: Droop gain [pu], scalar or one per GFM.
+        disturbance: Network configuration to linearise in (default: pre-event).
+        t: Time of that configuration [s].
+        eps: Perturbation [state units].
+    """
+    n = system.n_states
+    Y = system.network_at(disturbance, t)
+    X = np.repeat(system.x0[None], 2 * n, axis=0)
+    X[np.arange(n), np.arange(n)] += eps
+    X[n + np.arange(n), np.arange(n)] -= eps
+    gains = np.broadcast_to(np.asarray(mp, float), (system.n_gfm,))
+    F = system.derivatives(X, Y, np.repeat(gains[None], 2 * n, axis=0))
+    return ((F[:n] - F[n:]) / (2 * eps)).T
+
+
+def modes(system: System, mp: float | np.ndarray, gfm_only: bool = False, **kwargs: object
+          ) -> dict[str, np.ndarray]:
+    """Oscillatory modes (Im > 0.1 rad/s) sorted from least to most damped.
+
+    Args:
+        system: System to linearise at its equilibrium.
+        mp: Droop gain [pu].
+        gfm_only: Keep only modes whose participation lies mostly (> 50 %) in GFM states
+            (the inverter loops; the others are SG electromechanical modes).
+        **kwargs: Passed to :func:`jacobian`.
+
+    Returns:
+        ``eig`` (complex eigenvalues [1/s]), ``freq_hz``, ``damping`` (ζ = -Re/|λ|) and
+        ``gfm_share`` (participation of GFM states).
+    """
+    lam, V = np.linalg.eig(jacobian(system, mp, **kwargs))
+    participation = np.abs(V * np.linalg.inv(V).T)
+    participation /= participation.sum(axis=0, keepdims=True)
+    share = participation[2 * system.n_sg:].sum(axis=0)
+    keep = (lam.imag > 0.1) & ((share > 0.5) if gfm_only else True)
+    osc, share = lam[keep], share[keep]
+    zeta = -osc.real / np.abs(osc)
+    order = np.argsort(zeta)
+    return {"eig": osc[order], "freq_hz": osc.imag[order] / (2 * np.pi), "damping": zeta[order],
+            "gfm_share": share[order]}
