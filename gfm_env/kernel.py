@@ -519,7 +519,14 @@ def integrate_batch(x0: np.ndarray, Ys: np.ndarray, seg_idx: np.ndarray, seg_end
                     n_seg: np.ndarray, mp: np.ndarray, sgp: np.ndarray, gp: np.ndarray, sc: np.ndarray,
                     t_out: np.ndarray, rtol: float, atol: float, fixed_step: float, full: bool, o_sg: np.ndarray,
                     o_g: np.ndarray, o_net: np.ndarray, counters: np.ndarray, t_fail: np.ndarray) -> None:
-    """Integrate B rows in parallel; outputs (B, n_t, ...) and t_fail (B,)."""
-    for b in prange(x0.shape[0]):
-        t_fail[b] = integrate_row(x0[b], Ys, seg_idx[b], seg_end[b], n_seg[b], mp[b], sgp, gp, sc, t_out, rtol, atol,
-                                  fixed_step, full, o_sg[b], o_g[b], o_net[b], counters[b])
+    """Integrate B rows in parallel; outputs (B, n_t, ...) and t_fail (B,).
+
+    Rows are dealt to the threads alternately (prange splits its range into contiguous
+    blocks), so a batch sorted by cost, such as a gain sweep, still loads every core.
+    """
+    B = x0.shape[0]
+    order = np.concatenate((np.arange(0, B, 2), np.arange(1, B, 2)))
+    for k in prange(B):
+        b = order[k]
+        t_fail[b] = integrate_row(x0[b], Ys, seg_idx[b], seg_end[b], n_seg[b], mp[b], sgp, gp, sc, t_out, rtol,
+                                  atol, fixed_step, full, o_sg[b], o_g[b], o_net[b], counters[b])

@@ -71,6 +71,7 @@ class System:
         self.mp_default = np.broadcast_to(np.asarray(cfg.gfm.mp, float), (self.n_gfm,)).copy()
         self.x0 = np.concatenate([x_sg.ravel(), x_gfm.ravel()])
         self._yred_cache: dict[tuple, np.ndarray] = {}
+        self._validated: set[Disturbance] = set()
 
     # -- sizes and layout --------------------------------------------------------------
     @property
@@ -110,6 +111,8 @@ class System:
         negative, trips a branch that is already out, or islands the network."""
         if not isinstance(disturbance, Disturbance):
             raise ValueError(f"disturbance must be a Disturbance, got {type(disturbance).__name__}")
+        if disturbance in self._validated:
+            return
         for ld in disturbance.loads:
             ld.delta_pq(self.case)
         trips = [self.case.branch_index(tr.branch) for tr in disturbance.trips]
@@ -120,6 +123,7 @@ class System:
         if not is_connected(self.case, list(self.out_branches) + trips):
             names = [tr.branch for tr in disturbance.trips]
             raise ValueError(f"LineTrip branches {names} island the network in topology {self.topology}")
+        self._validated.add(disturbance)
 
     def network_at(self, disturbance: Disturbance | None, t: float) -> np.ndarray:
         """Reduced admittance matrix (n_src, n_src) seen at time ``t`` of an event [pu].
