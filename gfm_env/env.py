@@ -147,6 +147,7 @@ class _Episodes:
 
     # -- topology and events ---------------------------------------------------------
     def _topology_for_event(self, i: int) -> str:
+        """Topology of event ``k[i]``, decided before it so the observation can show it."""
         cfg = self.cfg
         if cfg.schedule == "fixed":
             return cfg.topology
@@ -189,11 +190,7 @@ class _Episodes:
         clipped = np.any((actions < -1.0) | (actions > 1.0), axis=1)
         a = np.clip(actions, -1.0, 1.0)
         mp = lo + 0.5 * (a + 1.0) * (hi - lo)
-        plan = []
-        for r, i in enumerate(rows):
-            topology = self._topology_for_event(i)
-            self.topology[i] = topology
-            plan.append((r, i, topology, self._event(i, topology)))
+        plan = [(r, i, self.topology[i], self._event(i, self.topology[i])) for r, i in enumerate(rows)]
         infos: list[dict[str, Any]] = [{} for _ in rows]
         for topology in dict.fromkeys(p[2] for p in plan):
             group = [p for p in plan if p[2] == topology]
@@ -220,6 +217,8 @@ class _Episodes:
                 }
                 if cfg.per_gfm:
                     infos[r]["mp_per_gfm"] = mp[r].copy()
+        for i in rows:
+            self.topology[i] = self._topology_for_event(i)  # the next event's, shown in the observation
         return infos
 
     def observation(self, i: int) -> np.ndarray:
@@ -271,7 +270,7 @@ class DroopTuningEnv(gym.Env):
     42.0015 (the J of the reference gain 0.0235), clipped to [0, 25]; the last four
     normalised terms (E_avg, R_mean, R_max, F_final over their references) in [0, 25];
     the fraction of the episode elapsed in [0, 1]; with ``observe_topology=True`` a
-    one-hot of the topology (S1-S4), information an operator's SCADA has but the
+    one-hot of the topology the next event happens in (S1-S4), information an operator's SCADA has but the
     paper's ESC does not use. After reset everything but the progress is 0 (no event yet).
 
     ## Rewards

@@ -1,0 +1,64 @@
+"""Reference agents: a fixed gain, and an oracle that knows the optimum per topology."""
+
+from __future__ import annotations
+
+import csv
+from pathlib import Path
+
+import numpy as np
+
+from agents.base import Agent, Observation
+from gfm_env.env import TOPOLOGY_NAMES
+
+
+class FixedGain(Agent):
+    """Always the same gain ``mp`` [pu] (e.g. the paper's heuristic 0.0235, clipped to the range)."""
+
+    def __init__(self, mp: float, **kwargs):
+        super().__init__(**kwargs)
+        if not (np.isfinite(mp) and mp > 0):
+            raise ValueError(f"mp must be finite and > 0 pu, got {mp!r}")
+        self.mp = float(mp)
+
+    def reset_rows(self, rows: np.ndarray) -> None:
+        pass
+
+    def act(self, obs: Observation, starts: np.ndarray) -> np.ndarray:
+        return np.full((self.n, self.n_actions), self.to_action(self.mp))
+
+
+class Oracle(Agent):
+    """The best gain of each topology, read off a cached sweep (the regret reference).
+
+    It needs the topology, so it only runs on envs built with ``observe_topology=True``.
+
+    Args:
+        best: Optimal gain per topology name [pu].
+    """
+
+    def __init__(self, best: dict[str, float], **kwargs):
+        super().__init__(**kwargs)
+        missing = [t for t in TOPOLOGY_NAMES if t not in best]
+        if missing:
+            raise ValueError(f"best must give a gain for every topology, missing {missing}")
+        self.best = np.array([best[t] for t in TOPOLOGY_NAMES])
+
+    @classmethod
+    def from_sweep(cls, csv_path: Path, **kwargs) -> Oracle:
+        """Optimum per scenario of a ``scripts/sweep.py`` CSV (gains within the range)."""
+        rows = list(csv.DictReader(open(csv_path, newline="")))
+        lo, hi = kwargs.get("mp_range", (0.003, 0.022))
+        best = {}
+        for t in TOPOLOGY_NAMES:
+            pts = [(float(r["J"]), float(r["mp"])) for r in rows
+                   if r["scenario"] == t and lo <= float(r["mp"]) <= hi and r["stable"] == "True"]
+            best[t] = min(pts)[1]
+        return cls(best, **kwargs)
+
+    def reset_rows(self, rows: np.ndarray) -> None:
+        pass
+
+    def act(self, obs: Observation, starts: np.ndarray) -> np.ndarray:
+        if obs.topology is None:
+            raise ValueError("Oracle needs the topology in the observation: make the env with observe_topology=True")
+        return np.repeat(self.to_action(self.best[obs.topology])[:, None], self.n_actions, axis=1)
