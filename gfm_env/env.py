@@ -401,5 +401,13 @@ class DroopTuningVectorEnv(VectorEnv):
         self._needs_reset = terminated | truncated
         return self._observations(), rewards, terminated, truncated, infos
 
+    def reset_done(self) -> np.ndarray:
+        """Reset now every environment whose episode just ended (same-step autoreset, as
+        Stable-Baselines3 expects) and return all observations."""
+        for i in np.flatnonzero(self._needs_reset):
+            self._ep.reset(i, self._ep.rngs[i])
+        self._needs_reset[:] = False
+        return self._observations()
+
     def _observations(self) -> np.ndarray:
         return np.stack([self._ep.observation(i) for i in range(self.num_envs)])

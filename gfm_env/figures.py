@@ -71,3 +71,52 @@ def render_event(traj: object | None, gains: list[float], mp_range: tuple[float,
     image = np.asarray(fig.canvas.buffer_rgba())[..., :3].copy()
     plt.close(fig)
     return image
+
+
+def write_benchmark_table(csv_path: Path, md_path: Path) -> None:
+    """Median [IQR] of every metric per agent and scenario, as Markdown."""
+    rows = read_csv(csv_path)
+    metrics = [k for k in rows[0] if k not in ("agent", "scenario", "seed")]
+    lines = ["| agent | scenario | " + " | ".join(metrics) + " |", "|---|---|" + "---|" * len(metrics)]
+    for agent in dict.fromkeys(r["agent"] for r in rows):
+        for sc in dict.fromkeys(r["scenario"] for r in rows):
+            sel = [r for r in rows if r["agent"] == agent and r["scenario"] == sc]
+            cells = []
+            for m in metrics:
+                v = np.array([float(r[m]) for r in sel])
+                v = v[np.isfinite(v)]
+                if len(v) == 0:
+                    cells.append("-")
+                    continue
+                q1, med, q3 = np.percentile(v, [25, 50, 75])
+                fmt = "{:.4f}" if m == "droop_oscillation" else "{:.2f}"
+                cells.append(f"{fmt.format(med)} [{fmt.format(q1)}, {fmt.format(q3)}]")
+            lines.append(f"| {agent} | {sc} | " + " | ".join(cells) + " |")
+    md_path.write_text("\n".join(lines) + "\n")
+
+
+def plot_benchmark(traces_csv: Path, out_dir: Path, seed: int | None = None) -> None:
+    """Droop and cost vs event for every agent, one column per scenario (first seed)."""
+    rows = read_csv(traces_csv)
+    seed = seed if seed is not None else int(rows[0]["seed"])
+    scenarios = list(dict.fromkeys(r["scenario"] for r in rows))
+    agents = list(dict.fromkeys(r["agent"] for r in rows))
+    fig, axes = plt.subplots(2, len(scenarios), figsize=(4 * len(scenarios), 6), sharex=True, squeeze=False)
+    for c, sc in enumerate(scenarios):
+        for a, agent in enumerate(agents):
+            sel = [r for r in rows if r["scenario"] == sc and r["agent"] == agent and int(r["seed"]) == seed]
+            ev = [int(r["event"]) for r in sel]
+            axes[0, c].plot(ev, [float(r["mp"]) for r in sel], lw=1, color=f"C{a}", label=agent)
+            axes[1, c].plot(ev, [float(r["J"]) for r in sel], lw=1, color=f"C{a}")
+        sel = [r for r in rows if r["scenario"] == sc and r["agent"] == agents[0] and int(r["seed"]) == seed]
+        axes[0, c].plot([int(r["event"]) for r in sel], [float(r["mp_oracle"]) for r in sel], "k--", lw=1,
+                        label="oracle")
+        axes[1, c].plot([int(r["event"]) for r in sel], [float(r["J_oracle"]) for r in sel], "k--", lw=1)
+        axes[0, c].set_title(sc)
+        axes[1, c].set_xlabel("event")
+    axes[0, 0].set_ylabel("mp [pu]")
+    axes[1, 0].set_ylabel("cost J")
+    axes[0, 0].legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(out_dir / "benchmark_droop_cost.png", dpi=110)
+    plt.close(fig)

@@ -1,0 +1,110 @@
+"""Score agents on the same seeded event lists (paper cases 1-3 and the random mode).
+
+Every agent runs on a :class:`gfm_env.env.DroopTuningVectorEnv` with one sub-env per
+seed; the events and topology switches depend only on the seed, never on the actions, so
+all agents see the same events. Regret is measured against :class:`agents.Oracle` (the
+best gain of each topology for the paper event) on the same events.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from agents.base import Agent
+from gfm_env.env import DroopTuningVectorEnv
+from gfm_env.evaluate import score
+from gfm_env.scenarios import TOPOLOGIES
+from gfm_env.simulator import get_system
+
+#: Benchmark scenarios: name -> env kwargs.
+SCENARIOS: dict[str, dict[str, Any]] = {
+    "case1": {"schedule": "case", "case": 1},
+    "case2": {"schedule": "case", "case": 2},
+    "case3": {"schedule": "case", "case": 3},
+    "random": {"schedule": "random", "disturbance": "random"},
+}
+METRICS = ("cumulative_regret", "mean_cost", "events_to_2pct", "tracking_lag", "droop_oscillation",
+           "unstable_events")
+
+
+def best_gains(step: float = 0.0005) -> dict[str, float]:
+    """Cost-optimal gain of the paper event per topology (a sweep over 0.003-0.022)."""
+    gains = np.round(np.arange(0.003, 0.022 + 1e-9, step), 6)
+    return {t: float(gains[int(np.argmin(score(get_system(t), None, gains).J))]) for t in TOPOLOGIES}
+
+
+@dataclass
+class Trace:
+    """Per-event record of one agent on one scenario: arrays (n_seeds, n_events)."""
+
+    mp: np.ndarray
+    J: np.ndarray
+    stable: np.ndarray
+    topology: np.ndarray
+
+
+Policy = Callable[[np.ndarray, np.ndarray], np.ndarray]
+
+
+def policy_of(agent: Any) -> Policy:
+    """(obs, episode_start) -> actions for a hand-written agent or an SB3 model."""
+    def act(obs: np.ndarray, starts: np.ndarray) -> np.ndarray:
+        if isinstance(agent, Agent):
+            return agent.predict(obs, episode_start=starts)[0]
+        return agent.predict(obs, deterministic=True)[0]
+    return act
+
+
+def run(policy: Policy, scenario: str, seeds: int, seed0: int = 1000, n_events: int = 60,
+        **env_overrides: Any) -> Trace:
+    """One episode per seed (``seed0 + i``) of ``scenario``, all seeds in one batched env."""
+    venv = DroopTuningVectorEnv(num_envs=seeds, n_events=n_events, **{**SCENARIOS[scenario], **env_overrides})
+    obs, _ = venv.reset(seed=seed0)
+    starts = np.ones(seeds, bool)
+    rec = {k: np.zeros((seeds, n_events)) for k in ("mp", "J", "stable")}
+    topo = np.empty((seeds, n_events), dtype=object)
+    for t in range(n_events):
+        obs, _, _, _, info = venv.step(policy(obs, starts))
+        starts[:] = False
+        for k in rec:
+            rec[k][:, t] = info[k]
+        topo[:, t] = info["topology"]
+    return Trace(mp=rec["mp"], J=rec["J"], stable=rec["stable"].astype(bool), topology=topo)
+
+
+def metrics(trace: Trace, oracle: Trace, band: float = 0.02, tail: int = 10) -> list[dict[str, float]]:
+    """The benchmark metrics per seed.
+
+    - ``cumulative_regret``: Σ_t (J_t - J*_t) against the oracle on the same events.
+    - ``mean_cost``: mean J over the episode.
+    - ``events_to_2pct``: first event with J_t <= (1 + band) J*_t (n_events if never).
+    - ``tracking_lag``: mean, over topology switches, of events until J is back within the
+      band (NaN without a switch).
+    - ``droop_oscillation``: mean over topology segments of the peak-to-peak gain over the
+      segment's last ``tail`` events [pu].
+    - ``unstable_events``: count.
+    """
+    out = []
+    n = trace.J.shape[1]
+    for s in range(trace.J.shape[0]):
+        J, Js = trace.J[s], oracle.J[s]
+        within = J <= (1 + band) * Js
+        first = int(np.argmax(within)) if within.any() else n
+        topo = trace.topology[s]
+        switches = [t for t in range(1, n) if topo[t] != topo[t - 1]]
+        lags = []
+        for t0 in switches:
+            ok = np.flatnonzero(within[t0:])
+            lags.append(float(ok[0]) if len(ok) else float(n - t0))
+        bounds = [0, *switches, n]
+        osc = [np.ptp(trace.mp[s, max(a, b - tail):b]) for a, b in zip(bounds[:-1], bounds[1:])]
+        out.append({
+            "cumulative_regret": float(np.sum(J - Js)), "mean_cost": float(np.mean(J)),
+            "events_to_2pct": float(first), "tracking_lag": float(np.mean(lags)) if lags else float("nan"),
+            "droop_oscillation": float(np.mean(osc)), "unstable_events": float(np.sum(~trace.stable[s])),
+        })
+    return out

@@ -1,0 +1,14 @@
+# rl-baselines3-zoo style: one entry per env id. One timestep = one disturbance event.
+gfm_env/DroopTuningSwitching-v0: &ppo
+  n_envs: 16
+  policy: MlpPolicy
+  n_steps: 60          # one 60-event episode per env per rollout
+  batch_size: 240
+  n_epochs: 10
+  gamma: 0.9
+  gae_lambda: 0.9
+  learning_rate: 3.0e-4
+  ent_coef: 0.0
+  policy_kwargs: "dict(net_arch=[64, 64])"
+gfm_env/DroopTuningRandom-v0: *ppo
+gfm_env/DroopTuning-v0: *ppo

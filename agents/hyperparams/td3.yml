@@ -1,0 +1,15 @@
+gfm_env/DroopTuningSwitching-v0: &td3
+  n_envs: 16
+  policy: MlpPolicy
+  learning_rate: 1.0e-3
+  buffer_size: 50000
+  learning_starts: 240
+  batch_size: 128
+  gamma: 0.9
+  train_freq: 1
+  gradient_steps: 4
+  noise_type: normal
+  noise_std: 0.2
+  policy_kwargs: "dict(net_arch=[64, 64])"
+gfm_env/DroopTuningRandom-v0: *td3
+gfm_env/DroopTuning-v0: *td3

@@ -1,0 +1,90 @@
+"""Stable-Baselines3 glue: our batched vector env as an SB3 VecEnv, and a tqdm callback."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from stable_baselines3.common.callbacks import BaseCallback
+from stable_baselines3.common.vec_env import VecEnv
+from tqdm import tqdm
+
+from gfm_env.env import DroopTuningVectorEnv
+
+
+class BatchedVecEnv(VecEnv):
+    """SB3 ``VecEnv`` over :class:`DroopTuningVectorEnv`: one batched simulation per step.
+
+    SB3 resets a finished environment in the same step and passes its last observation
+    as ``info["terminal_observation"]``; this adapter does that on top of the vector
+    env's next-step autoreset.
+    """
+
+    def __init__(self, num_envs: int, **env_kwargs: Any):
+        self.venv = DroopTuningVectorEnv(num_envs=num_envs, **env_kwargs)
+        super().__init__(num_envs, self.venv.single_observation_space, self.venv.single_action_space)
+        self._actions: np.ndarray | None = None
+        self._seed: int | None = None
+
+    def reset(self) -> np.ndarray:
+        obs, _ = self.venv.reset(seed=self._seed)
+        self._seed = None
+        return obs
+
+    def seed(self, seed: int | None = None) -> list[int | None]:
+        self._seed = seed
+        return [None if seed is None else seed + i for i in range(self.num_envs)]
+
+    def step_async(self, actions: np.ndarray) -> None:
+        self._actions = np.asarray(actions)
+
+    def step_wait(self):
+        obs, rewards, terminated, truncated, infos = self.venv.step(self._actions)
+        dones = terminated | truncated
+        per_env = [{k: v[i] for k, v in infos.items() if not k.startswith("_") and infos.get(f"_{k}", [True])[i]}
+                   for i in range(self.num_envs)]
+        for i in np.flatnonzero(dones):
+            per_env[i]["terminal_observation"] = obs[i]
+            per_env[i]["TimeLimit.truncated"] = bool(truncated[i] and not terminated[i])
+        if dones.any():
+            obs = self.venv.reset_done()
+        return obs, rewards.astype(np.float32), dones, per_env
+
+    def close(self) -> None:
+        self.venv.close()
+
+    def get_attr(self, attr_name: str, indices: Any = None) -> list[Any]:
+        return [getattr(self.venv, attr_name)] * len(self._indices(indices))
+
+    def set_attr(self, attr_name: str, value: Any, indices: Any = None) -> None:
+        setattr(self.venv, attr_name, value)
+
+    def env_method(self, method_name: str, *args: Any, indices: Any = None, **kwargs: Any) -> list[Any]:
+        return [getattr(self.venv, method_name)(*args, **kwargs)] * len(self._indices(indices))
+
+    def env_is_wrapped(self, wrapper_class: type, indices: Any = None) -> list[bool]:
+        return [False] * len(self._indices(indices))
+
+    def _indices(self, indices: Any) -> list[int]:
+        if indices is None:
+            return list(range(self.num_envs))
+        return [indices] if isinstance(indices, int) else list(indices)
+
+
+class TqdmCallback(BaseCallback):
+    """A tqdm progress bar over training timesteps (events)."""
+
+    def __init__(self, total: int, desc: str = "train"):
+        super().__init__()
+        self.total, self.desc = total, desc
+        self.bar: tqdm | None = None
+
+    def _on_training_start(self) -> None:
+        self.bar = tqdm(total=self.total, initial=self.num_timesteps, desc=self.desc, unit="event")
+
+    def _on_step(self) -> bool:
+        self.bar.update(self.model.num_timesteps - self.bar.n)
+        return True
+
+    def _on_training_end(self) -> None:
+        self.bar.close()

@@ -1,0 +1,80 @@
+"""Benchmark every agent on the same seeded event lists (paper cases 1-3, random mode).
+
+Writes ``results/benchmark.csv`` (agent x scenario x seed), ``results/benchmark_traces.csv``
+(per event), ``results/benchmark.md`` (medians and IQRs) and ``results/benchmark_*.png``.
+Usage::
+
+    python scripts/benchmark.py [--seeds 10] [--models ppo=results/rl/.../final.zip ...]
+    python scripts/benchmark.py --plot-only
+"""
+
+from __future__ import annotations
+
+import os
+
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+
+import argparse
+import csv
+import json
+from pathlib import Path
+
+from tqdm import tqdm
+
+
+def _write_csv(path: Path, rows: list[dict]) -> None:
+    tmp = path.with_suffix(".tmp")
+    with open(tmp, "w", newline="") as fh:
+        writer = csv.DictWriter(fh, fieldnames=list(rows[0]))
+        writer.writeheader()
+        writer.writerows(rows)
+    tmp.replace(path)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--seeds", type=int, default=10)
+    parser.add_argument("--events", type=int, default=60)
+    parser.add_argument("--scenarios", nargs="*", default=["case1", "case2", "case3", "random"])
+    parser.add_argument("--models", nargs="*", default=[], help="name=path of SB3 models to include")
+    parser.add_argument("--out", type=Path, default=Path("results"))
+    parser.add_argument("--plot-only", action="store_true")
+    args = parser.parse_args()
+    from gfm_env.figures import plot_benchmark, write_benchmark_table
+
+    if not args.plot_only:
+        from agents import AdaptiveRelayESC, FixedGain, Oracle, PerturbationESC, RelayESC
+        from agents.benchmark import best_gains, metrics, policy_of, run
+        from agents.training import ALGOS
+
+        best = best_gains()
+        agents = {"relay_esc": RelayESC(), "adaptive_relay_esc": AdaptiveRelayESC(),
+                  "perturbation_esc": PerturbationESC(), "fixed_0.0235": FixedGain(0.0235, mp_range=(0.003, 0.0235))}
+        for spec in args.models:
+            name, path = spec.split("=", 1)
+            algo = name.split("_")[0]
+            agents[name] = ALGOS[algo].load(path, device="cpu")
+        rows, traces = [], []
+        for scenario in tqdm(args.scenarios, desc="scenarios"):
+            oracle = run(policy_of(Oracle(best)), scenario, args.seeds, n_events=args.events, observe_topology=True)
+            for name, agent in agents.items():
+                extra = {"mp_range": (0.003, 0.0235)} if name == "fixed_0.0235" else {}
+                trace = run(policy_of(agent), scenario, args.seeds, n_events=args.events, **extra)
+                for s, m in enumerate(metrics(trace, oracle)):
+                    rows.append({"agent": name, "scenario": scenario, "seed": 1000 + s, **m})
+                for s in range(args.seeds):
+                    for t in range(args.events):
+                        traces.append({"agent": name, "scenario": scenario, "seed": 1000 + s, "event": t,
+                                       "mp": trace.mp[s, t], "J": trace.J[s, t], "J_oracle": oracle.J[s, t],
+                                       "mp_oracle": oracle.mp[s, t], "topology": trace.topology[s, t]})
+        args.out.mkdir(parents=True, exist_ok=True)
+        _write_csv(args.out / "benchmark.csv", rows)
+        _write_csv(args.out / "benchmark_traces.csv", traces)
+        (args.out / "benchmark_oracle.json").write_text(json.dumps(best, indent=2))
+    write_benchmark_table(args.out / "benchmark.csv", args.out / "benchmark.md")
+    plot_benchmark(args.out / "benchmark_traces.csv", args.out)
+    print((args.out / "benchmark.md").read_text())
+
+
+if __name__ == "__main__":
+    main()
