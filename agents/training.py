@@ -54,6 +54,11 @@ def _model(algo: str, env: Any, hp: dict[str, Any], seed: int) -> BaseAlgorithm:
     policy = hp.pop("policy", "MlpPolicy")
     if "policy_kwargs" in hp and isinstance(hp["policy_kwargs"], str):
         hp["policy_kwargs"] = eval(hp["policy_kwargs"], {"__builtins__": {}, "dict": dict})  # zoo convention
+    if "n_steps" in hp and "batch_size" in hp:  # keep PPO's minibatch a divisor of the rollout when n_envs changes
+        rollout = hp["n_steps"] * env.num_envs
+        hp["batch_size"] = min(hp["batch_size"], rollout)
+        while rollout % hp["batch_size"]:
+            hp["batch_size"] -= 1
     noise_type, noise_std = hp.pop("noise_type", None), hp.pop("noise_std", 0.1)
     if noise_type == "normal":
         n = env.action_space.shape[0]

@@ -144,7 +144,6 @@ def test_vector_env_autoresets_next_step():
     assert np.all(r == 0) and not trunc.any() and np.all(obs[:, -1] == 0)
 
 
-@pytest.mark.slow
 def test_async_vector_env_spawn():
     venv = gym.make_vec("gfm_env/DroopTuning-v0", num_envs=2, vectorization_mode="async",
                         vector_kwargs={"context": "spawn"})
