@@ -130,6 +130,17 @@ class System:
 
         Source order: the 16 SG internal nodes, then the 35 GFM internal nodes.
         """
+        trips, dY = self._configuration(disturbance, t)
+        key = (trips, dY.tobytes())
+        Y = self._yred_cache.get(key)
+        if Y is None:
+            Y = self._reduce(trips, dY)[0]
+            Y.flags.writeable = False
+            self._yred_cache[key] = Y
+        return Y
+
+    def _configuration(self, disturbance: Disturbance | None, t: float) -> tuple[tuple[int, ...], np.ndarray]:
+        """Branches tripped and load admittance added by an event at time ``t``."""
         trips: tuple[int, ...] = ()
         dY = np.zeros(self.case.n_bus, dtype=complex)
         if disturbance is not None:
@@ -139,13 +150,7 @@ class System:
                 if ld.active(t):
                     dP, dQ = ld.delta_pq(self.case)
                     dY += (dP - 1j * dQ) / absV2
-        key = (trips, dY.tobytes())
-        Y = self._yred_cache.get(key)
-        if Y is None:
-            Y = self._reduce(trips, dY)[0]
-            Y.flags.writeable = False
-            self._yred_cache[key] = Y
-        return Y
+        return trips, dY
 
     def _reduce(self, trips: tuple[int, ...], dY: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         c = self.case
@@ -172,14 +177,7 @@ class System:
         Returns:
             ``(I_src, V_bus)`` [pu].
         """
-        trips: tuple[int, ...] = ()
-        dY = np.zeros(self.case.n_bus, dtype=complex)
-        if disturbance is not None:
-            trips = tuple(sorted(self.case.branch_index(tr.branch) for tr in disturbance.trips if tr.t <= t))
-            for ld in disturbance.loads:
-                if ld.active(t):
-                    dP, dQ = ld.delta_pq(self.case)
-                    dY += (dP - 1j * dQ) / np.abs(self.pf.V) ** 2
+        trips, dY = self._configuration(disturbance, t)
         c = self.case
         Ybus = build_ybus(c, self.out_branches + trips) + np.diag(self.Y_load + dY)
         y_src = np.concatenate([1.0 / (1j * c.xd_p), 1.0 / self.gfm.Z])
