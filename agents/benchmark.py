@@ -8,7 +8,7 @@ best gain of each topology for the paper event) on the same events.
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -108,3 +108,29 @@ def metrics(trace: Trace, oracle: Trace, band: float = 0.02, tail: int = 10) -> 
             "droop_oscillation": float(np.mean(osc)), "unstable_events": float(np.sum(~trace.stable[s])),
         })
     return out
+
+
+def benchmark(agents: dict[str, Any], scenarios: Sequence[str], seeds: int, n_events: int = 60,
+              best: dict[str, float] | None = None) -> tuple[list[dict[str, Any]], list[dict[str, Any]]]:
+    """Every agent on every scenario; returns (metric rows per seed, per-event trace rows).
+
+    An agent named ``fixed_<mp>`` with mp above 0.022 runs on an env whose range reaches mp.
+    """
+    from agents.fixed import Oracle
+
+    best = best if best is not None else best_gains()
+    rows: list[dict[str, Any]] = []
+    traces: list[dict[str, Any]] = []
+    for scenario in scenarios:
+        oracle = run(policy_of(Oracle(best)), scenario, seeds, n_events=n_events, observe_topology=True)
+        for name, agent in agents.items():
+            hi = getattr(agent, "mp_range", (0.003, 0.022))[1]
+            extra = {"mp_range": (0.003, hi)} if hi != 0.022 else {}
+            trace = run(policy_of(agent), scenario, seeds, n_events=n_events, **extra)
+            rows += [{"agent": name, "scenario": scenario, "seed": 1000 + s, **m}
+                     for s, m in enumerate(metrics(trace, oracle))]
+            traces += [{"agent": name, "scenario": scenario, "seed": 1000 + s, "event": t, "mp": trace.mp[s, t],
+                        "J": trace.J[s, t], "J_oracle": oracle.J[s, t], "mp_oracle": oracle.mp[s, t],
+                        "topology": trace.topology[s, t]}
+                       for s in range(seeds) for t in range(n_events)]
+    return rows, traces

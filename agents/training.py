@@ -73,7 +73,7 @@ def _latest_checkpoint(folder: Path) -> Path | None:
 
 def train(algo: str, env_id: str = "gfm_env/DroopTuningRandom-v0", timesteps: int = 10_000, seed: int = 0,
           out_dir: Path = Path("results/rl"), n_envs: int | None = None, eval_freq: int = 2_000,
-          progress: bool = True, **env_overrides: Any) -> Path:
+          progress: bool = True, hyperparams: dict[str, Any] | None = None, **env_overrides: Any) -> Path:
     """Train (or resume) one SB3 baseline; returns the path of the final model.
 
     Args:
@@ -85,10 +85,12 @@ def train(algo: str, env_id: str = "gfm_env/DroopTuningRandom-v0", timesteps: in
         n_envs: Parallel environments (default from the YAML).
         eval_freq: Events between evaluations.
         progress: Show a progress bar.
+        hyperparams: Entries that replace the YAML's (e.g. a shorter ``n_steps``).
+        **env_overrides: Env arguments on top of the id's registered ones.
     """
     if not (isinstance(timesteps, int) and timesteps > 0):
         raise ValueError(f"timesteps must be a positive integer, got {timesteps!r}")
-    hp = load_hyperparams(algo, env_id)
+    hp = {**load_hyperparams(algo, env_id), **(hyperparams or {})}
     n_envs = int(n_envs or hp.get("n_envs", 8))
     kwargs = env_kwargs_of(env_id, **env_overrides)
     out_dir.mkdir(parents=True, exist_ok=True)

@@ -88,3 +88,24 @@ def score(system: System, disturbance: Disturbance | Sequence[Disturbance] | Non
     return EventScore(J=J, raw=raw, normalised=normalised, stable=traj.stable, trajectory=traj)
 
 
+
+
+def sweep_rows(gains: np.ndarray, config: ModelConfig | None = None, spec: CostSpec | None = None,
+               disturbance: Disturbance | None = None, t_end: float = 10.0) -> list[dict[str, object]]:
+    """J, raw and normalised terms and standard metrics for every gain in every topology.
+
+    One batched simulation per topology; one row per (topology, gain), the columns of
+    ``results/sweep.csv``.
+    """
+    from gfm_env.scenarios import TOPOLOGIES
+
+    rows = []
+    for topology in TOPOLOGIES:
+        sc = score(get_system(topology, config), disturbance, gains, spec=spec, t_end=t_end)
+        for i, mp in enumerate(gains):
+            row = {"scenario": topology, "mp": float(mp), "J": float(sc.J[i])}
+            row.update({k: float(v[i]) for k, v in sc.raw.items()})
+            row.update({f"{k}_norm": float(v[i]) for k, v in sc.normalised.items()})
+            row["stable"] = bool(sc.stable[i])
+            rows.append(row)
+    return rows

@@ -120,3 +120,51 @@ def plot_benchmark(traces_csv: Path, out_dir: Path, seed: int | None = None) -> 
     fig.tight_layout()
     fig.savefig(out_dir / "benchmark_droop_cost.png", dpi=110)
     plt.close(fig)
+
+
+def plot_esc_tracking(csv_path: Path, png_path: Path) -> None:
+    """Paper Fig. 4: relay ESC gain (left axis) and cost (right axis) per iteration, cases 1-3."""
+    rows = read_csv(csv_path)
+    cases = sorted({int(r["case"]) for r in rows})
+    fig, axes = plt.subplots(len(cases), 1, figsize=(7, 2.4 * len(cases)), sharex=True, squeeze=False)
+    for ax, case in zip(axes[:, 0], cases):
+        sel = [r for r in rows if int(r["case"]) == case]
+        it = [int(r["iteration"]) for r in sel]
+        ax.step(it, [float(r["mp"]) for r in sel], where="post", color="C0", label="ESC droop")
+        ax.step(it, [float(r["mp_oracle"]) for r in sel], where="post", color="k", ls="--", lw=1, label="optimum")
+        ax.set_ylabel("mp [pu]")
+        for k in range(1, len(sel)):
+            if sel[k]["topology"] != sel[k - 1]["topology"]:
+                ax.axvline(k, color="grey", lw=0.8)
+                ax.text(k + 0.5, ax.get_ylim()[1], sel[k]["topology"], va="top", fontsize=8)
+        twin = ax.twinx()
+        twin.plot(it, [float(r["J"]) for r in sel], color="C3", lw=1, label="cost")
+        twin.set_ylabel("J", color="C3")
+        ax.set_title(f"case {case}: {sel[0]['topology']} → ... → {sel[-1]['topology']}", fontsize=9)
+    axes[0, 0].legend(fontsize=7, loc="upper right")
+    axes[-1, 0].set_xlabel("ESC iteration (event)")
+    fig.tight_layout()
+    fig.savefig(png_path, dpi=120)
+    plt.close(fig)
+
+
+def plot_fig5(csv_path: Path, png_path: Path) -> None:
+    """Paper Fig. 5: GFM frequency band and COI frequency at the ESC gain and at 0.0235."""
+    rows = read_csv(csv_path)
+    gains = sorted({r["mp"] for r in rows}, key=float)
+    fig, axes = plt.subplots(1, len(gains), figsize=(4.5 * len(gains), 3.2), sharey=True, squeeze=False)
+    for ax, mp in zip(axes[0], gains):
+        sel = [r for r in rows if r["mp"] == mp]
+        t = [float(r["t"]) for r in sel]
+        ax.fill_between(t, [float(r["gfm_min_hz"]) for r in sel], [float(r["gfm_max_hz"]) for r in sel],
+                        color="C0", alpha=0.3, label="35 GFMs (range)")
+        ax.plot(t, [float(r["coi_hz"]) for r in sel], color="k", lw=1.2, label="SG COI")
+        ax.set_title(f"mp = {mp}")
+        ax.set_xlabel("t [s]")
+        ax.grid(alpha=0.3)
+    axes[0, 0].set_ylabel("Δf [Hz]")
+    axes[0, 0].legend(fontsize=7)
+    fig.suptitle("line 26-28 trip + 20 % load step at t = 0", fontsize=9)
+    fig.tight_layout()
+    fig.savefig(png_path, dpi=120)
+    plt.close(fig)

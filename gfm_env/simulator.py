@@ -426,7 +426,7 @@ def simulate(
     M = system.sg.M
     dw_coi = rec["dw_sg"] @ M / M.sum()
     if not np.all(alive):
-        logger.info("%d of %d events unstable in %s", int((~alive).sum()), B, system.topology)
+        logger.debug("%d of %d events unstable in %s", int((~alive).sum()), B, system.topology)
     return Trajectory(
         t=t_out, dw_coi=dw_coi, stable=alive, t_fail=t_fail, mp=mp_arr,
         topology=system.topology, disturbances=events, stats=stats, **rec,

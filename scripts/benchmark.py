@@ -19,8 +19,6 @@ import csv
 import json
 from pathlib import Path
 
-from tqdm import tqdm
-
 
 def _write_csv(path: Path, rows: list[dict]) -> None:
     tmp = path.with_suffix(".tmp")
@@ -43,8 +41,8 @@ def main() -> None:
     from gfm_env.figures import plot_benchmark, write_benchmark_table
 
     if not args.plot_only:
-        from agents import AdaptiveRelayESC, FixedGain, Oracle, PerturbationESC, RelayESC
-        from agents.benchmark import best_gains, metrics, policy_of, run
+        from agents import AdaptiveRelayESC, FixedGain, PerturbationESC, RelayESC
+        from agents.benchmark import benchmark, best_gains
         from agents.training import ALGOS
 
         best = best_gains()
@@ -52,21 +50,8 @@ def main() -> None:
                   "perturbation_esc": PerturbationESC(), "fixed_0.0235": FixedGain(0.0235, mp_range=(0.003, 0.0235))}
         for spec in args.models:
             name, path = spec.split("=", 1)
-            algo = name.split("_")[0]
-            agents[name] = ALGOS[algo].load(path, device="cpu")
-        rows, traces = [], []
-        for scenario in tqdm(args.scenarios, desc="scenarios"):
-            oracle = run(policy_of(Oracle(best)), scenario, args.seeds, n_events=args.events, observe_topology=True)
-            for name, agent in agents.items():
-                extra = {"mp_range": (0.003, 0.0235)} if name == "fixed_0.0235" else {}
-                trace = run(policy_of(agent), scenario, args.seeds, n_events=args.events, **extra)
-                for s, m in enumerate(metrics(trace, oracle)):
-                    rows.append({"agent": name, "scenario": scenario, "seed": 1000 + s, **m})
-                for s in range(args.seeds):
-                    for t in range(args.events):
-                        traces.append({"agent": name, "scenario": scenario, "seed": 1000 + s, "event": t,
-                                       "mp": trace.mp[s, t], "J": trace.J[s, t], "J_oracle": oracle.J[s, t],
-                                       "mp_oracle": oracle.mp[s, t], "topology": trace.topology[s, t]})
+            agents[name] = ALGOS[name.split("_")[0]].load(path, device="cpu")
+        rows, traces = benchmark(agents, args.scenarios, args.seeds, args.events, best)
         args.out.mkdir(parents=True, exist_ok=True)
         _write_csv(args.out / "benchmark.csv", rows)
         _write_csv(args.out / "benchmark_traces.csv", traces)

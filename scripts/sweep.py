@@ -19,10 +19,6 @@ import time
 from pathlib import Path
 
 import numpy as np
-from tqdm import tqdm
-
-COLUMNS = ["scenario", "mp", "J", "E_avg", "R_mean", "R_max", "F_final", "E_avg_norm", "R_mean_norm",
-           "R_max_norm", "F_final_norm", "nadir_hz", "rocof_hz_s", "settling_time", "stable"]
 
 
 def main() -> None:
@@ -39,35 +35,24 @@ def main() -> None:
 
     if not args.plot_only:
         from gfm_env.devices import preset
-        from gfm_env.evaluate import score
-        from gfm_env.scenarios import TOPOLOGIES
-        from gfm_env.simulator import get_system
+        from gfm_env.evaluate import sweep_rows
 
         step = 0.002 if args.quick else args.step
         if not 0 < step <= 0.019:
             raise SystemExit(f"--step must be in (0, 0.019] pu, got {step}")
         gains = np.append(np.round(np.arange(0.003, 0.022 + 1e-9, step), 6), 0.0235)
-        config = preset(args.config)
-        rows = []
         t0 = time.perf_counter()
-        for topology in tqdm(TOPOLOGIES, desc="sweep", unit="topology"):
-            sc = score(get_system(topology, config), None, gains)
-            for i, mp in enumerate(gains):
-                row = {"scenario": topology, "mp": float(mp), "J": float(sc.J[i]), "stable": bool(sc.stable[i])}
-                row.update({k: float(sc.raw[k][i]) for k in COLUMNS if k in sc.raw})
-                row.update({f"{k}_norm": float(v[i]) for k, v in sc.normalised.items()})
-                rows.append(row)
+        rows = sweep_rows(gains, preset(args.config))
         args.out.mkdir(parents=True, exist_ok=True)
         tmp = csv_path.with_suffix(".tmp")
         with open(tmp, "w", newline="") as fh:
-            writer = csv.DictWriter(fh, fieldnames=COLUMNS)
+            writer = csv.DictWriter(fh, fieldnames=list(rows[0]))
             writer.writeheader()
             writer.writerows(rows)
         tmp.replace(csv_path)
         print(f"{len(rows)} events in {time.perf_counter() - t0:.1f} s -> {csv_path}")
-        for topology in TOPOLOGIES:
-            inside = [r for r in rows if r["scenario"] == topology and r["mp"] <= 0.022]
-            best = min(inside, key=lambda r: r["J"])
+        for topology in dict.fromkeys(r["scenario"] for r in rows):
+            best = min((r for r in rows if r["scenario"] == topology and r["mp"] <= 0.022), key=lambda r: r["J"])
             print(f"  {topology}: min J {best['J']:.2f} at mp {best['mp']:.4f}")
     plot_sweep(csv_path, png_path)
     print(f"figure -> {png_path}")

@@ -1,0 +1,49 @@
+"""The main job: the quick reproduction writes every file, and figures never re-simulate."""
+
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+FILES = ("fig3_cost_vs_droop.png", "fig4_esc_tracking.png", "fig5_frequency_response.png",
+         "benchmark_droop_cost.png", "benchmark.md", "benchmark.csv", "report.md", "sweep.csv",
+         "esc_tracking.csv", "fig5.csv")
+
+
+@pytest.fixture(scope="module")
+def quick_run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("reproduce")
+    subprocess.run([sys.executable, "-m", "agents.cli", "reproduce", "--quick", "--out", str(out)], cwd=ROOT,
+                   check=True, capture_output=True, timeout=600)
+    return out
+
+
+def test_quick_reproduction_writes_every_file(quick_run):
+    for name in FILES:
+        assert (quick_run / name).stat().st_size > 0, name
+    report = (quick_run / "report.md").read_text()
+    assert "optimum S1" in report and "ESC band" in report and "Fig. 5" in report and "relay_esc" in report
+
+
+def test_figures_and_report_read_results_only(quick_run, monkeypatch):
+    import gfm_env.evaluate
+    import gfm_env.simulator
+    from agents.reproduce import draw
+
+    def forbidden(*args, **kwargs):
+        raise AssertionError("a figure step simulated")
+
+    monkeypatch.setattr(gfm_env.simulator, "simulate", forbidden)
+    monkeypatch.setattr(gfm_env.evaluate, "simulate", forbidden)
+    (quick_run / "report.md").unlink()
+    draw(quick_run)
+    assert (quick_run / "report.md").exists()
+
+
+def test_an_interrupted_run_keeps_finished_steps(quick_run):
+    before = (quick_run / "sweep.csv").stat().st_mtime_ns
+    subprocess.run([sys.executable, "-m", "agents.cli", "reproduce", "--quick", "--out", str(quick_run)], cwd=ROOT,
+                   check=True, capture_output=True, timeout=600)
+    assert (quick_run / "sweep.csv").stat().st_mtime_ns == before  # present results are not recomputed
