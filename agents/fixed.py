@@ -2,13 +2,13 @@
 
 from __future__ import annotations
 
-import csv
 from pathlib import Path
 
 import numpy as np
 
 from agents.base import Agent, Observation
 from gfm_env.env import TOPOLOGY_NAMES
+from gfm_env.results import read_csv
 
 
 class FixedGain(Agent):
@@ -46,7 +46,7 @@ class Oracle(Agent):
     @classmethod
     def from_sweep(cls, csv_path: Path, **kwargs) -> Oracle:
         """Optimum per scenario of a ``scripts/sweep.py`` CSV (gains within the range)."""
-        rows = list(csv.DictReader(open(csv_path, newline="")))
+        rows = read_csv(csv_path)
         lo, hi = kwargs.get("mp_range", (0.003, 0.022))
         best = {}
         for t in TOPOLOGY_NAMES:

@@ -7,7 +7,6 @@ and the report are drawn from the result files only.
 
 from __future__ import annotations
 
-import csv
 import json
 import logging
 import time
@@ -16,6 +15,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+
+from gfm_env.results import read_csv, write_csv
 
 logger = logging.getLogger(__name__)
 
@@ -45,21 +46,6 @@ FULL = Budget(sweep_step=0.0005, seeds=10, train_events={"ppo": 6000, "sac": 300
               scenarios=("case1", "case2", "case3", "random"))
 
 
-def _write_csv(path: Path, rows: list[dict]) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_suffix(".tmp")
-    with open(tmp, "w", newline="") as fh:
-        writer = csv.DictWriter(fh, fieldnames=list(rows[0]))
-        writer.writeheader()
-        writer.writerows(rows)
-    tmp.replace(path)
-
-
-def _read_csv(path: Path) -> list[dict[str, str]]:
-    with open(path, newline="") as fh:
-        return list(csv.DictReader(fh))
-
-
 # -- simulation steps (each writes CSV) --------------------------------------------------
 def run_sweep(out: Path, step: float) -> None:
     """Fig. 3 data: J and its terms vs mp in S1-S4 (``sweep.csv``)."""
@@ -67,7 +53,7 @@ def run_sweep(out: Path, step: float) -> None:
 
     gains = np.append(np.round(np.arange(0.003, 0.022 + 1e-9, step), 6), 0.0235)
     rows = sweep_rows(gains)
-    _write_csv(out / "sweep.csv", rows)
+    write_csv(out / "sweep.csv", rows)
 
 
 def run_esc_tracking(out: Path) -> None:
@@ -83,7 +69,7 @@ def run_esc_tracking(out: Path) -> None:
         for t in range(esc.J.shape[1]):
             rows.append({"case": case, "iteration": t, "mp": esc.mp[0, t], "J": esc.J[0, t],
                          "topology": esc.topology[0, t], "mp_oracle": oracle.mp[0, t], "J_oracle": oracle.J[0, t]})
-    _write_csv(out / "esc_tracking.csv", rows)
+    write_csv(out / "esc_tracking.csv", rows)
 
 
 def run_fig5(out: Path) -> None:
@@ -92,7 +78,7 @@ def run_fig5(out: Path) -> None:
     from gfm_env.scenarios import fig5_disturbance
     from gfm_env.simulator import get_system, simulate
 
-    tracking = [r for r in _read_csv(out / "esc_tracking.csv") if r["case"] == "1" and r["topology"] == "S1"]
+    tracking = [r for r in read_csv(out / "esc_tracking.csv") if r["case"] == "1" and r["topology"] == "S1"]
     mp_esc = float(np.round(np.mean([float(r["mp"]) for r in tracking[-10:]]), 4))
     traj = simulate(get_system("S1"), fig5_disturbance(size=0.2), np.array([mp_esc, 0.0235]), t_end=10.0)
     rows = []
@@ -101,7 +87,7 @@ def run_fig5(out: Path) -> None:
             f = 60 * traj.dw_gfm[b, k]
             rows.append({"mp": mp, "t": float(t), "coi_hz": float(60 * traj.dw_coi[b, k]), "gfm_min_hz": float(f.min()),
                          "gfm_max_hz": float(f.max()), "gfm_mean_hz": float(f.mean()), "stable": bool(traj.stable[b])})
-    _write_csv(out / "fig5.csv", rows)
+    write_csv(out / "fig5.csv", rows)
 
 
 def run_rl_and_benchmark(out: Path, budget: Budget) -> None:
@@ -119,13 +105,13 @@ def run_rl_and_benchmark(out: Path, budget: Budget) -> None:
     agents = {"relay_esc": RelayESC(), "adaptive_relay_esc": AdaptiveRelayESC(), "perturbation_esc": PerturbationESC(),
               "fixed_0.0235": FixedGain(0.0235, mp_range=(0.003, 0.0235)), **models}
     rows, traces = benchmark(agents, budget.scenarios, budget.seeds, best=_optima(out))
-    _write_csv(out / "benchmark_traces.csv", traces)
-    _write_csv(out / "benchmark.csv", rows)
+    write_csv(out / "benchmark_traces.csv", traces)
+    write_csv(out / "benchmark.csv", rows)
     (out / "rl_budget.json").write_text(json.dumps(budget.train_events))
 
 
 def _optima(out: Path) -> dict[str, float]:
-    rows = [r for r in _read_csv(out / "sweep.csv") if float(r["mp"]) <= 0.022 and r["stable"] == "True"]
+    rows = [r for r in read_csv(out / "sweep.csv") if float(r["mp"]) <= 0.022 and r["stable"] == "True"]
     return {t: min((float(r["J"]), float(r["mp"])) for r in rows if r["scenario"] == t)[1]
             for t in ("S1", "S2", "S3", "S4")}
 
@@ -155,7 +141,7 @@ FIG5_NOTE = "not reproduced: the inverter loop stays damped at 0.0235 (ζ 0.20);
 def write_report(out: Path) -> None:
     """``report.md``: the figures and each paper number beside ours."""
     best = _optima(out)
-    sweep = _read_csv(out / "sweep.csv")
+    sweep = read_csv(out / "sweep.csv")
     paper_opt = {"S1": 0.011, "S2": 0.012, "S3": 0.015, "S4": 0.014}
     lines = ["# gfm_env reproduction report", "",
              "Model: `ModelConfig()` defaults (docs/calibration.md); event: +10 % load pulse 0-5 s, 10-s window; "
@@ -171,12 +157,12 @@ def write_report(out: Path) -> None:
                      "ours is normalised at mp = 0.0235 (J = 42 there); the paper's baseline is unstated |")
     order = best["S1"] <= best["S2"] <= best["S3"] and best["S1"] < best["S3"]
     lines.append(f"| optimum order | S1 < S2 < S3 | {'S1 <= S2 <= S3' if order else 'not ordered'} | |")
-    tracking = _read_csv(out / "esc_tracking.csv")
+    tracking = read_csv(out / "esc_tracking.csv")
     for case, topo, band in ((1, "S1", "0.010-0.012"), (1, "S2", "0.012-0.014"), (2, "S4", "0.0125-0.015")):
         mp = [float(r["mp"]) for r in tracking if int(r["case"]) == case and r["topology"] == topo][-10:]
         lines.append(f"| ESC band, case {case}, {topo} | {band} | {min(mp):.4f}-{max(mp):.4f} | relay step K = "
                      "0.0019 pu (10 % of the range) |")
-    fig5 = _read_csv(out / "fig5.csv")
+    fig5 = read_csv(out / "fig5.csv")
     for mp in sorted({r["mp"] for r in fig5}):
         late = [r for r in fig5 if r["mp"] == mp and float(r["t"]) >= 8.0]
         pp = max(float(r["gfm_max_hz"]) for r in late) - min(float(r["gfm_min_hz"]) for r in late)

@@ -2,22 +2,18 @@
 
 from __future__ import annotations
 
-import csv
 from pathlib import Path
 
 import matplotlib
 import numpy as np
+
+from gfm_env.results import read_csv
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
 #: The paper's reported optimum per topology (section V).
 PAPER_OPTIMA = {"S1": 0.011, "S2": 0.012, "S3": 0.015, "S4": 0.014}
-
-
-def read_csv(path: Path) -> list[dict[str, str]]:
-    with open(path, newline="") as fh:
-        return list(csv.DictReader(fh))
 
 
 def plot_sweep(csv_path: Path, png_path: Path) -> None:

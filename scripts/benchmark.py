@@ -15,18 +15,8 @@ import os
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 import argparse
-import csv
 import json
 from pathlib import Path
-
-
-def _write_csv(path: Path, rows: list[dict]) -> None:
-    tmp = path.with_suffix(".tmp")
-    with open(tmp, "w", newline="") as fh:
-        writer = csv.DictWriter(fh, fieldnames=list(rows[0]))
-        writer.writeheader()
-        writer.writerows(rows)
-    tmp.replace(path)
 
 
 def main() -> None:
@@ -39,6 +29,7 @@ def main() -> None:
     parser.add_argument("--plot-only", action="store_true")
     args = parser.parse_args()
     from gfm_env.figures import plot_benchmark, write_benchmark_table
+    from gfm_env.results import write_csv
 
     if not args.plot_only:
         from agents import AdaptiveRelayESC, FixedGain, PerturbationESC, RelayESC
@@ -53,8 +44,8 @@ def main() -> None:
             agents[name] = ALGOS[name.split("_")[0]].load(path, device="cpu")
         rows, traces = benchmark(agents, args.scenarios, args.seeds, args.events, best)
         args.out.mkdir(parents=True, exist_ok=True)
-        _write_csv(args.out / "benchmark.csv", rows)
-        _write_csv(args.out / "benchmark_traces.csv", traces)
+        write_csv(args.out / "benchmark.csv", rows)
+        write_csv(args.out / "benchmark_traces.csv", traces)
         (args.out / "benchmark_oracle.json").write_text(json.dumps(best, indent=2))
     write_benchmark_table(args.out / "benchmark.csv", args.out / "benchmark.md")
     plot_benchmark(args.out / "benchmark_traces.csv", args.out)

@@ -17,7 +17,6 @@ import os
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 import argparse
-import csv
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -142,14 +141,9 @@ def main() -> None:
             rows.append(study(v, gains, args.base))
         except ValueError as err:  # e.g. a GFM starting beyond Emax: the variant is infeasible
             rows.append({"variant": v.name, "error": str(err)})
-    keys = list(dict.fromkeys(k for r in rows for k in r))
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = args.out.with_suffix(".tmp")
-    with open(tmp, "w", newline="") as fh:
-        writer = csv.DictWriter(fh, fieldnames=keys)
-        writer.writeheader()
-        writer.writerows(rows)
-    tmp.replace(args.out)
+    from gfm_env.results import write_csv
+
+    write_csv(args.out, rows)
     print(f"{len(rows)} variants in {time.perf_counter() - t0:.0f} s -> {args.out}")
     for r in rows:
         if "error" in r:

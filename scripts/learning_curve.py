@@ -14,7 +14,6 @@ import os
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 import argparse
-import csv
 import re
 from pathlib import Path
 
@@ -56,11 +55,9 @@ def main() -> None:
                              "median_regret": float(regret)})
                 print(f"{scenario:7} {algo:4} {model.num_timesteps:6d} events: regret {regret:8.1f} "
                       f"(relay ESC {relay:.1f})")
-    args.out.mkdir(parents=True, exist_ok=True)
-    with open(args.out / "learning_curve.csv", "w", newline="") as fh:
-        writer = csv.DictWriter(fh, fieldnames=list(rows[0]))
-        writer.writeheader()
-        writer.writerows(rows)
+    from gfm_env.results import write_csv
+
+    write_csv(args.out / "learning_curve.csv", rows)
     fig, axes = plt.subplots(1, len(args.scenarios), figsize=(4 * len(args.scenarios), 3.2), squeeze=False)
     for ax, scenario in zip(axes[0], args.scenarios):
         sel = [r for r in rows if r["scenario"] == scenario]

@@ -14,7 +14,6 @@ import os
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 import argparse
-import csv
 import time
 from pathlib import Path
 
@@ -36,6 +35,7 @@ def main() -> None:
     if not args.plot_only:
         from gfm_env.devices import preset
         from gfm_env.evaluate import sweep_rows
+        from gfm_env.results import write_csv
 
         step = 0.002 if args.quick else args.step
         if not 0 < step <= 0.019:
@@ -43,13 +43,7 @@ def main() -> None:
         gains = np.append(np.round(np.arange(0.003, 0.022 + 1e-9, step), 6), 0.0235)
         t0 = time.perf_counter()
         rows = sweep_rows(gains, preset(args.config))
-        args.out.mkdir(parents=True, exist_ok=True)
-        tmp = csv_path.with_suffix(".tmp")
-        with open(tmp, "w", newline="") as fh:
-            writer = csv.DictWriter(fh, fieldnames=list(rows[0]))
-            writer.writeheader()
-            writer.writerows(rows)
-        tmp.replace(csv_path)
+        write_csv(csv_path, rows)
         print(f"{len(rows)} events in {time.perf_counter() - t0:.1f} s -> {csv_path}")
         for topology in dict.fromkeys(r["scenario"] for r in rows):
             best = min((r for r in rows if r["scenario"] == topology and r["mp"] <= 0.022), key=lambda r: r["J"])
