@@ -149,9 +149,11 @@ def dopri5_segment(
         if is_bad is not None:
             newly_dead |= alive & finite & is_bad(y_new)
         y_new[~alive | newly_dead] = y[~alive | newly_dead]
+        Q = None
         while k_out < len(t_out) and t_out[k_out] <= t + h + 1e-12:
             theta = (t_out[k_out] - t) / h
-            Q = np.tensordot(_P.T, K, axes=1)  # (4, B, n)
+            if Q is None:
+                Q = np.tensordot(_P.T, K, axes=1)  # (4, B, n), once per step
             powers = theta ** np.arange(1, 5)
             y_k = y + h * np.tensordot(powers, Q, axes=1)
             y_k[~alive | newly_dead] = np.nan
