@@ -42,7 +42,7 @@ class Budget:
 
 QUICK = Budget(sweep_step=0.002, seeds=2, train_events={"ppo": 64}, scenarios=("case2", "random"),
                hyperparams={"ppo": {"n_envs": 4, "n_steps": 16, "batch_size": 64}})
-FULL = Budget(sweep_step=0.0005, seeds=10, train_events={"ppo": 6000, "sac": 3000, "td3": 3000},
+FULL = Budget(sweep_step=0.0005, seeds=10, train_events={"ppo": 4000, "sac": 2000, "td3": 2000},
               scenarios=("case1", "case2", "case3", "random"))
 
 
