@@ -31,6 +31,15 @@ METRICS = ("cumulative_regret", "mean_cost", "events_to_2pct", "tracking_lag", "
            "unstable_events")
 
 
+def hand_written_agents() -> dict[str, Agent]:
+    """The tuners every benchmark compares, by their table names."""
+    from agents.esc import AdaptiveRelayESC, PerturbationESC, RelayESC
+    from agents.fixed import FixedGain
+
+    return {"relay_esc": RelayESC(), "adaptive_relay_esc": AdaptiveRelayESC(), "perturbation_esc": PerturbationESC(),
+            "fixed_0.0235": FixedGain(0.0235, mp_range=(0.003, 0.0235))}
+
+
 def best_gains(step: float = 0.0005) -> dict[str, float]:
     """Cost-optimal gain of the paper event per topology (a sweep over 0.003-0.022)."""
     gains = np.round(np.arange(0.003, 0.022 + 1e-9, step), 6)

@@ -11,6 +11,15 @@ from gfm_env.env import TOPOLOGY_NAMES
 from gfm_env.results import read_csv
 
 
+def optima_from_sweep(csv_path: Path, mp_range: tuple[float, float] = (0.003, 0.022)) -> dict[str, float]:
+    """Cost-optimal stable gain per topology in a sweep CSV, gains within ``mp_range`` [pu]."""
+    rows = read_csv(csv_path)
+    lo, hi = mp_range
+    return {t: min((float(r["J"]), float(r["mp"])) for r in rows
+                   if r["scenario"] == t and lo <= float(r["mp"]) <= hi and r["stable"] == "True")[1]
+            for t in TOPOLOGY_NAMES}
+
+
 class FixedGain(Agent):
     """Always the same gain ``mp`` [pu] (e.g. the paper's heuristic 0.0235, clipped to the range)."""
 
@@ -45,15 +54,8 @@ class Oracle(Agent):
 
     @classmethod
     def from_sweep(cls, csv_path: Path, **kwargs) -> Oracle:
-        """Optimum per scenario of a ``scripts/sweep.py`` CSV (gains within the range)."""
-        rows = read_csv(csv_path)
-        lo, hi = kwargs.get("mp_range", (0.003, 0.022))
-        best = {}
-        for t in TOPOLOGY_NAMES:
-            pts = [(float(r["J"]), float(r["mp"])) for r in rows
-                   if r["scenario"] == t and lo <= float(r["mp"]) <= hi and r["stable"] == "True"]
-            best[t] = min(pts)[1]
-        return cls(best, **kwargs)
+        """The oracle of a ``scripts/sweep.py`` CSV (see :func:`optima_from_sweep`)."""
+        return cls(optima_from_sweep(csv_path, kwargs.get("mp_range", (0.003, 0.022))), **kwargs)
 
     def reset_rows(self, rows: np.ndarray) -> None:
         pass

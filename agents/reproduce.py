@@ -92,8 +92,7 @@ def run_fig5(out: Path) -> None:
 
 def run_rl_and_benchmark(out: Path, budget: Budget) -> None:
     """Train the SB3 baselines, then benchmark every agent (``benchmark.csv`` and traces)."""
-    from agents import AdaptiveRelayESC, FixedGain, PerturbationESC, RelayESC
-    from agents.benchmark import benchmark
+    from agents.benchmark import benchmark, hand_written_agents
     from agents.training import ALGOS, train
 
     models = {}
@@ -102,18 +101,16 @@ def run_rl_and_benchmark(out: Path, budget: Budget) -> None:
         path = train(algo, "gfm_env/DroopTuningRandom-v0", events, seed=0, out_dir=out / "rl" / f"{algo}_s0",
                      n_envs=hp.pop("n_envs", None), eval_freq=max(events // 2, 16), hyperparams=hp)
         models[algo] = ALGOS[algo].load(path, device="cpu")
-    agents = {"relay_esc": RelayESC(), "adaptive_relay_esc": AdaptiveRelayESC(), "perturbation_esc": PerturbationESC(),
-              "fixed_0.0235": FixedGain(0.0235, mp_range=(0.003, 0.0235)), **models}
-    rows, traces = benchmark(agents, budget.scenarios, budget.seeds, best=_optima(out))
+    rows, traces = benchmark({**hand_written_agents(), **models}, budget.scenarios, budget.seeds, best=_optima(out))
     write_csv(out / "benchmark_traces.csv", traces)
     write_csv(out / "benchmark.csv", rows)
     (out / "rl_budget.json").write_text(json.dumps(budget.train_events))
 
 
 def _optima(out: Path) -> dict[str, float]:
-    rows = [r for r in read_csv(out / "sweep.csv") if float(r["mp"]) <= 0.022 and r["stable"] == "True"]
-    return {t: min((float(r["J"]), float(r["mp"])) for r in rows if r["scenario"] == t)[1]
-            for t in ("S1", "S2", "S3", "S4")}
+    from agents.fixed import optima_from_sweep
+
+    return optima_from_sweep(out / "sweep.csv")
 
 
 # -- figures and report (read results only) ----------------------------------------------

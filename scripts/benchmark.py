@@ -32,13 +32,11 @@ def main() -> None:
     from gfm_env.results import write_csv
 
     if not args.plot_only:
-        from agents import AdaptiveRelayESC, FixedGain, PerturbationESC, RelayESC
-        from agents.benchmark import benchmark, best_gains
+        from agents.benchmark import benchmark, best_gains, hand_written_agents
         from agents.training import ALGOS
 
         best = best_gains()
-        agents = {"relay_esc": RelayESC(), "adaptive_relay_esc": AdaptiveRelayESC(),
-                  "perturbation_esc": PerturbationESC(), "fixed_0.0235": FixedGain(0.0235, mp_range=(0.003, 0.0235))}
+        agents = hand_written_agents()
         for spec in args.models:
             name, path = spec.split("=", 1)
             agents[name] = ALGOS[name.split("_")[0]].load(path, device="cpu")
