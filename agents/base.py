@@ -10,45 +10,20 @@ only what the observation holds (:func:`unpack`).
 
 from __future__ import annotations
 
-from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
-from gfm_env.env import TOPOLOGY_NAMES
-from gfm_env.metrics import PAPER_WEIGHTS
+from gfm_env.observation import Observation, ObservationLayout
+from gfm_env.paper import MP_RANGE
 
-J_SCALE = sum(PAPER_WEIGHTS.values())  # the observation stores J / 42.0015
-
-
-@dataclass(frozen=True)
-class Observation:
-    """The fields of a DroopTuning observation, per environment row.
-
-    Attributes:
-        action: Last action(s) applied, in [-1, 1], (n, n_actions).
-        J: Cost of the last event (0 before the first event), (n,).
-        terms: Normalised cost terms of the last event, (n, 4).
-        progress: Fraction of the episode elapsed, (n,).
-        topology: Index into S1-S4 when the env observes the topology, else None.
-    """
-
-    action: np.ndarray
-    J: np.ndarray
-    terms: np.ndarray
-    progress: np.ndarray
-    topology: np.ndarray | None
+__all__ = ["Agent", "Observation", "unpack"]
 
 
 def unpack(obs: np.ndarray, n_actions: int = 1) -> Observation:
-    """Split a batch of observations (n, obs_dim) into named fields."""
+    """Split a batch of observations (n, obs_dim) into named fields (layout inferred from obs_dim)."""
     obs = np.atleast_2d(np.asarray(obs, dtype=float))
-    k = n_actions
-    has_topology = obs.shape[1] == k + 6 + len(TOPOLOGY_NAMES)
-    return Observation(
-        action=obs[:, :k], J=obs[:, k] * J_SCALE, terms=obs[:, k + 1: k + 5], progress=obs[:, k + 5],
-        topology=np.argmax(obs[:, k + 6:], axis=1) if has_topology else None,
-    )
+    return ObservationLayout.infer(obs.shape[1], n_actions).unpack(obs)
 
 
 class Agent:
@@ -61,7 +36,7 @@ class Agent:
         n_actions: Action size of the env (1, or 35 for the MIMO env).
     """
 
-    def __init__(self, mp_range: tuple[float, float] = (0.003, 0.022), n_actions: int = 1):
+    def __init__(self, mp_range: tuple[float, float] = MP_RANGE, n_actions: int = 1):
         lo, hi = mp_range
         if not (np.isfinite(lo) and np.isfinite(hi) and 0 < lo < hi):
             raise ValueError(f"mp_range must be finite with 0 < low < high [pu], got {mp_range!r}")

@@ -7,11 +7,12 @@ from pathlib import Path
 import numpy as np
 
 from agents.base import Agent, Observation
-from gfm_env.env import TOPOLOGY_NAMES
+from gfm_env.observation import TOPOLOGY_NAMES
+from gfm_env.paper import MP_RANGE
 from gfm_env.results import read_csv
 
 
-def optima_from_sweep(csv_path: Path, mp_range: tuple[float, float] = (0.003, 0.022)) -> dict[str, float]:
+def optima_from_sweep(csv_path: Path, mp_range: tuple[float, float] = MP_RANGE) -> dict[str, float]:
     """Cost-optimal stable gain per topology in a sweep CSV, gains within ``mp_range`` [pu]."""
     rows = read_csv(csv_path)
     lo, hi = mp_range
@@ -55,7 +56,7 @@ class Oracle(Agent):
     @classmethod
     def from_sweep(cls, csv_path: Path, **kwargs) -> Oracle:
         """The oracle of a ``scripts/sweep.py`` CSV (see :func:`optima_from_sweep`)."""
-        return cls(optima_from_sweep(csv_path, kwargs.get("mp_range", (0.003, 0.022))), **kwargs)
+        return cls(optima_from_sweep(csv_path, kwargs.get("mp_range", MP_RANGE)), **kwargs)
 
     def reset_rows(self, rows: np.ndarray) -> None:
         pass

@@ -7,8 +7,10 @@ Importing the package registers the environments (idempotently):
 - ``gfm_env/DroopTuningRandom-v0``: random topologies and random events.
 - ``gfm_env/DroopTuningMIMO-v0``: one droop gain per GFM (35 actions), S1, paper event.
 
-Each has ``max_episode_steps=60`` and a ``vector_entry_point`` that steps all copies in
-one batched simulation: ``gym.make_vec(id, num_envs=64, vectorization_mode="vector_entry_point")``.
+Each has a ``vector_entry_point`` that steps all copies in one batched simulation:
+``gym.make_vec(id, num_envs=64, vectorization_mode="vector_entry_point")``. The episode
+length has one source, the env argument ``n_events`` (default 60): no
+``max_episode_steps`` is registered, so ``gym.make(id, n_events=100)`` runs 100 events.
 """
 
 from __future__ import annotations
@@ -34,7 +36,7 @@ def register_envs() -> None:
             id=env_id,
             entry_point="gfm_env.env:DroopTuningEnv",
             vector_entry_point="gfm_env.env:DroopTuningVectorEnv",
-            max_episode_steps=60,
+            max_episode_steps=None,  # the env truncates at its own n_events
             kwargs=dict(kwargs),
         )
 

@@ -8,126 +8,34 @@ event counter, topology, last gain and cost) for a batch of environments.
 
 from __future__ import annotations
 
-import math
 from collections.abc import Sequence
-from dataclasses import dataclass, field
-from typing import Any, Literal
+from typing import Any
 
 import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 from gymnasium.vector import AutoresetMode, VectorEnv
 
-from gfm_env.devices import ModelConfig
-from gfm_env.evaluate import reference_terms, score
-from gfm_env.metrics import PAPER_WEIGHTS, TERMS, CostSpec
-from gfm_env.scenarios import (
-    PAPER_CASES,
-    TOPOLOGIES,
-    Disturbance,
-    DisturbanceSampler,
-    check_topology,
-    default_disturbance,
-    topology_schedule,
-)
+from gfm_env.config import EnvConfig, make_config
+from gfm_env.evaluate import event_references, reference_terms, score
+from gfm_env.metrics import TERMS
+from gfm_env.observation import OBS_CAP, TOPOLOGY_NAMES, ObservationLayout
+from gfm_env.paper import CASES
+from gfm_env.scenarios import Disturbance, default_disturbance, topology_schedule
 from gfm_env.simulator import get_system
 
-TOPOLOGY_NAMES = tuple(TOPOLOGIES)
-#: Clip of the cost and its normalised terms in the observation (J of the reference gain = 42).
-OBS_CAP = 25.0
-
-
-@dataclass(frozen=True)
-class EnvConfig:
-    """Everything that defines an environment (the arguments of :class:`DroopTuningEnv`).
-
-    Attributes:
-        schedule: ``"fixed"`` (always ``topology``), ``"case"`` (paper case ``case``) or
-            ``"random"`` (a random topology at reset, switching with ``switch_probability``
-            before each event).
-        topology: Topology of the fixed schedule.
-        case: Paper case 1, 2 or 3 for ``schedule="case"``.
-        disturbance: ``"paper"`` (the repeatable load pulse) or ``"random"`` (one drawn
-            each step by ``sampler`` from the env's generator).
-        n_events: Events per episode.
-        mp_range: Gain range the action [-1, 1] maps onto [pu].
-        per_gfm: One gain per GFM (35 actions) instead of one shared gain.
-        observe_topology: Append a one-hot of the current topology to the observation.
-        unstable_penalty: J charged for an unstable event (reward = -penalty).
-        terminate_on_instability: End the episode at an unstable event.
-        switch_probability: Chance per event that the random schedule switches topology.
-        normalise: ``"scenario"``: terms divided by the paper event's terms at mp = 0.0235
-            in the same topology; ``"event"``: by the same event's own terms at 0.0235
-            (one extra simulation per new random event).
-        t_end: Window of one event [s].
-        model: Model configuration.
-        cost: Cost definition (weights, frequency signal).
-        sampler: Random event distribution.
-    """
-
-    schedule: Literal["fixed", "case", "random"] = "fixed"
-    topology: str = "S1"
-    case: int = 1
-    disturbance: Literal["paper", "random"] = "paper"
-    n_events: int = 60
-    mp_range: tuple[float, float] = (0.003, 0.022)
-    per_gfm: bool = False
-    observe_topology: bool = False
-    unstable_penalty: float = 100.0
-    terminate_on_instability: bool = False
-    switch_probability: float = 0.05
-    normalise: Literal["scenario", "event"] = "scenario"
-    t_end: float = 10.0
-    model: ModelConfig = field(default_factory=ModelConfig)
-    cost: CostSpec = field(default_factory=CostSpec)
-    sampler: DisturbanceSampler = field(default_factory=DisturbanceSampler)
-
-    def __post_init__(self) -> None:
-        if self.schedule not in ("fixed", "case", "random"):
-            raise ValueError(f"schedule must be 'fixed', 'case' or 'random', got {self.schedule!r}")
-        check_topology(self.topology)
-        if self.case not in PAPER_CASES:
-            raise ValueError(f"case must be one of {sorted(PAPER_CASES)}, got {self.case!r}")
-        if self.disturbance not in ("paper", "random"):
-            raise ValueError(f"disturbance must be 'paper' or 'random', got {self.disturbance!r}")
-        if not (isinstance(self.n_events, (int, np.integer)) and self.n_events > 0):
-            raise ValueError(f"n_events must be a positive integer, got {self.n_events!r}")
-        lo, hi = self.mp_range
-        if not (math.isfinite(lo) and math.isfinite(hi) and 0 < lo < hi):
-            raise ValueError(f"mp_range must be finite with 0 < low < high [pu], got {self.mp_range!r}")
-        if not (math.isfinite(self.unstable_penalty) and self.unstable_penalty > 0):
-            raise ValueError(f"unstable_penalty must be finite and > 0, got {self.unstable_penalty!r}")
-        if not 0.0 <= self.switch_probability <= 1.0:
-            raise ValueError(f"switch_probability must be in [0, 1], got {self.switch_probability!r}")
-        if self.normalise not in ("scenario", "event"):
-            raise ValueError(f"normalise must be 'scenario' or 'event', got {self.normalise!r}")
-        if not (math.isfinite(self.t_end) and self.t_end > 0):
-            raise ValueError(f"t_end must be finite and > 0 s, got {self.t_end!r}")
-
-    @property
-    def n_actions(self) -> int:
-        return 35 if self.per_gfm else 1
-
-
-def make_config(**kwargs: Any) -> EnvConfig:
-    """An :class:`EnvConfig` from keyword arguments, rejecting unknown names clearly."""
-    known = set(EnvConfig.__dataclass_fields__)
-    unknown = sorted(set(kwargs) - known)
-    if unknown:
-        raise ValueError(f"unknown argument(s) {unknown}; DroopTuningEnv takes {sorted(known)}")
-    if "mp_range" in kwargs:
-        kwargs["mp_range"] = tuple(float(v) for v in kwargs["mp_range"])
-    return EnvConfig(**kwargs)
+__all__ = ["DroopTuningEnv", "DroopTuningVectorEnv", "EnvConfig", "make_config", "observation_space", "OBS_CAP",
+           "TOPOLOGY_NAMES"]
 
 
 def observation_space(cfg: EnvConfig) -> spaces.Box:
-    n = cfg.n_actions + 1 + len(TERMS) + 1 + (len(TOPOLOGY_NAMES) if cfg.observe_topology else 0)
-    low = np.zeros(n, dtype=np.float32)
-    high = np.full(n, OBS_CAP, dtype=np.float32)
-    low[: cfg.n_actions] = -1.0
-    high[: cfg.n_actions] = 1.0
-    high[cfg.n_actions + 1 + len(TERMS):] = 1.0  # progress and the one-hot
-    return spaces.Box(low, high, dtype=np.float32)
+    """The observation space of an env with configuration ``cfg``."""
+    return layout_of(cfg).space()
+
+
+def layout_of(cfg: EnvConfig) -> ObservationLayout:
+    """The observation layout of an env with configuration ``cfg``."""
+    return ObservationLayout(cfg.n_actions, cfg.observe_topology)
 
 
 class _Episodes:
@@ -144,6 +52,7 @@ class _Episodes:
         self.history: list[list[float]] = [[] for _ in range(n)]
         self.last_score = None
         self.limit = cfg.n_events
+        self.layout = layout_of(cfg)
 
     # -- topology and events ---------------------------------------------------------
     def _topology_for_event(self, i: int) -> str:
@@ -164,9 +73,13 @@ class _Episodes:
             return default_disturbance()
         return self.cfg.sampler.sample(self.rngs[i], topology)
 
-    def _refs(self, topology: str, event: Disturbance) -> dict[str, float]:
-        base = event if self.cfg.normalise == "event" else default_disturbance()
-        return reference_terms(topology, self.cfg.model, base, self.cfg.cost, self.cfg.t_end)
+    def _refs(self, topology: str, events: list[Disturbance]) -> tuple[list[dict[str, float]], np.ndarray]:
+        """Reference terms of each event, and where event normalisation fell back."""
+        cfg = self.cfg
+        if cfg.normalise == "event":
+            return event_references(get_system(topology, cfg.model), events, cfg.cost, cfg.t_end)
+        ref = reference_terms(topology, cfg.model, default_disturbance(), cfg.cost, cfg.t_end)
+        return [ref] * len(events), np.zeros(len(events), dtype=bool)
 
     # -- the two verbs -----------------------------------------------------------------
     def reset(self, i: int, rng: np.random.Generator) -> None:
@@ -175,7 +88,7 @@ class _Episodes:
         if self.cfg.schedule == "random":
             self.topology[i] = TOPOLOGY_NAMES[int(rng.integers(len(TOPOLOGY_NAMES)))]
         elif self.cfg.schedule == "case":
-            self.topology[i] = PAPER_CASES[self.cfg.case][0][1]
+            self.topology[i] = CASES[self.cfg.case][0][1]
         else:
             self.topology[i] = self.cfg.topology
         self.action[i] = 0.0
@@ -197,20 +110,21 @@ class _Episodes:
             gains = np.array([mp[r] for r, *_ in group])
             gains = gains if cfg.per_gfm else gains[:, 0]
             events = [p[3] for p in group]
-            sc = score(get_system(topology, cfg.model), events, gains, spec=cfg.cost, t_end=cfg.t_end,
-                       refs=[self._refs(topology, ev) for ev in events])
+            refs, fallback = self._refs(topology, events)
+            sc = score(get_system(topology, cfg.model), events, gains, spec=cfg.cost, t_end=cfg.t_end, refs=refs)
             self.last_score = sc
             for g, (r, i, _, ev) in enumerate(group):
                 stable = bool(sc.stable[g])
                 J = float(sc.J[g]) if stable else cfg.unstable_penalty
                 self.J[i] = J
-                self.norm[i] = [min(float(sc.normalised[k][g]), OBS_CAP) if stable else OBS_CAP for k in TERMS]
+                self.norm[i] = [float(sc.normalised[k][g]) if stable else OBS_CAP for k in TERMS]
                 self.action[i] = a[r]
                 self.k[i] += 1
                 self.history[i].append(float(np.mean(mp[r])))
                 infos[r] = {
                     "J": J, "mp": float(np.mean(mp[r])), "topology": topology, "disturbance": ev.name,
                     "stable": stable, "action_clipped": bool(clipped[r]), "event": int(self.k[i]),
+                    "ref_fallback": bool(fallback[g]),
                     **{k: float(sc.raw[k][g]) for k in TERMS},
                     **{f"{k}_norm": float(sc.normalised[k][g]) for k in TERMS},
                     **{k: float(sc.raw[k][g]) for k in ("nadir_hz", "rocof_hz_s", "settling_time")},
@@ -222,12 +136,8 @@ class _Episodes:
         return infos
 
     def observation(self, i: int) -> np.ndarray:
-        cfg = self.cfg
-        parts = [self.action[i], [min(self.J[i] / sum(PAPER_WEIGHTS.values()), OBS_CAP)], self.norm[i],
-                 [min(self.k[i] / cfg.n_events, 1.0)]]
-        if cfg.observe_topology:
-            parts.append([float(t == self.topology[i]) for t in TOPOLOGY_NAMES])
-        return np.concatenate(parts).astype(np.float32)
+        return self.layout.pack(self.action[i], self.J[i], self.norm[i], self.k[i] / self.cfg.n_events,
+                                self.topology[i])
 
     def done(self, i: int, info: dict[str, Any]) -> tuple[bool, bool]:
         terminated = bool(self.cfg.terminate_on_instability and not info["stable"])
@@ -266,21 +176,26 @@ class DroopTuningEnv(gym.Env):
 
     ## Observation Space
 
-    ``Box(float32)``: the last action (1 or 35 values in [-1, 1]); the last J divided by
-    42.0015 (the J of the reference gain 0.0235), clipped to [0, 25]; the last four
+    ``Box(float32)``, laid out by :class:`gfm_env.observation.ObservationLayout` (named
+    slices; :meth:`~gfm_env.observation.ObservationLayout.unpack` splits a batch): the last
+    action (1 or 35 values in [-1, 1]); the last J over :data:`gfm_env.paper.J_REFERENCE`
+    (42.0015, the J of the baseline gain 0.0235), clipped to [0, 25]; the last four
     normalised terms (E_avg, R_mean, R_max, F_final over their references) in [0, 25];
     the fraction of the episode elapsed in [0, 1]; with ``observe_topology=True`` a
-    one-hot of the topology the next event happens in (S1-S4), information an operator's SCADA has but the
-    paper's ESC does not use. After reset everything but the progress is 0 (no event yet).
+    one-hot of the topology the next event happens in (S1-S4), information an operator's
+    SCADA has but the paper's ESC does not use. After reset everything but the progress
+    is 0 (no event yet).
 
     ## Rewards
 
     ``-J`` with ``J = 6 E/E_ref + R_mean/R_mean,ref + 0.0015 R_max/R_max,ref + 35 F/F_ref``
     on the SG centre-of-inertia frequency; references are the paper event's terms at mp =
-    0.0235 in the same topology (``normalise="event"``: the same event's). An unstable
-    event gives ``-unstable_penalty`` (default -100, below any stable cost seen). ``info``
-    holds J, the raw and normalised terms, the applied gain, the topology, the
-    disturbance, ``stable``, nadir, windowed RoCoF and settling time.
+    0.0235 in the same topology. With ``normalise="event"`` they are the same event's own
+    terms at 0.0235, except where that baseline run is unstable or leaves a term at 0:
+    such an event is normalised by the scenario references (``info["ref_fallback"]``). An
+    unstable event gives ``-unstable_penalty`` (default -100). ``info`` holds J, the raw
+    and normalised terms, the applied gain, the topology, the disturbance, ``stable``,
+    ``ref_fallback``, nadir, windowed RoCoF and settling time.
 
     ## Starting State
 
@@ -290,19 +205,28 @@ class DroopTuningEnv(gym.Env):
 
     ## Episode End
 
-    Truncation after ``n_events`` events (default 60, the paper's horizon). Termination
-    only on an unstable event with ``terminate_on_instability=True``.
+    Truncation after ``n_events`` events (default 60, the paper's horizon): the env's own
+    time limit, the only one (the ids register no ``max_episode_steps``, so ``gym.make``
+    adds no ``TimeLimit`` unless asked). Termination only on an unstable event with
+    ``terminate_on_instability=True``.
 
     ## Arguments
 
-    ``gym.make("gfm_env/DroopTuning-v0", **kwargs)`` with the fields of :class:`EnvConfig`
-    (schedule, topology, case, disturbance, n_events, mp_range, per_gfm, observe_topology,
-    unstable_penalty, terminate_on_instability, switch_probability, normalise, t_end,
-    model, cost, sampler) and ``render_mode="rgb_array"``.
+    ``gym.make("gfm_env/DroopTuning-v0", **kwargs)`` with the fields of
+    :class:`gfm_env.config.EnvConfig` (schedule, topology, case, disturbance, n_events,
+    mp_range, per_gfm, observe_topology, unstable_penalty, terminate_on_instability,
+    switch_probability, normalise, t_end, model, cost, sampler) and
+    ``render_mode="rgb_array"``. Arguments are checked at construction: a wrong type is a
+    ``TypeError`` and a value out of range a ``ValueError``, each naming the argument.
+    ``model`` takes a ``ModelConfig``, a preset name or a dict; ``cost`` and ``sampler``
+    their dataclasses or dicts, so an ``EnvSpec`` survives a JSON round trip.
 
     ## Version History
 
-    - v0: initial release.
+    - v0: initial release. Since then, without a change of dynamics or reward for any
+      configuration that ran before: strict argument checking at construction, the
+      episode length set by ``n_events`` alone, and the ``normalise="event"`` fallback for
+      events whose baseline run is unstable (these raised before).
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 4}

@@ -2,7 +2,8 @@
 
 The paper normalises "each metric by a scenario-specific reference value drawn from the
 baseline simulations". Here the baseline is the same event in the same topology at the
-heuristic gain mp = 0.0235 the paper compares against, so J(0.0235) = Σ w = 42.0015.
+heuristic gain :data:`gfm_env.paper.REFERENCE_MP` the paper compares against, so J there
+is Σ w = :data:`gfm_env.paper.J_REFERENCE`.
 """
 
 from __future__ import annotations
@@ -15,11 +16,9 @@ import numpy as np
 
 from gfm_env.devices import ModelConfig
 from gfm_env.metrics import TERMS, CostSpec, total_cost, trajectory_terms
-from gfm_env.scenarios import Disturbance
+from gfm_env.paper import REFERENCE_MP, TOPOLOGIES
+from gfm_env.scenarios import Disturbance, default_disturbance
 from gfm_env.simulator import System, Trajectory, get_system, simulate
-
-#: The paper's heuristic base gain, used as the normalisation baseline [pu].
-REFERENCE_MP = 0.0235
 
 
 @dataclass(frozen=True, eq=False)
@@ -58,6 +57,34 @@ def reference_terms(topology: str, config: ModelConfig, disturbance: Disturbance
     return ref
 
 
+def event_references(system: System, events: Sequence[Disturbance], spec: CostSpec, t_end: float = 10.0,
+                     dt_out: float = 0.01) -> tuple[list[dict[str, float]], np.ndarray]:
+    """Each event's own baseline terms (at :data:`REFERENCE_MP`), in one batched simulation.
+
+    A random event can be one the baseline gain does not survive (a large load change
+    with a trip destabilises mp = 0.0235 in some topologies), or one that leaves a term at
+    exactly 0; its own terms then cannot normalise anything. Such an event is normalised
+    by the topology's scenario references instead (the paper event's terms at the
+    baseline gain, :func:`reference_terms`), for all four terms, so J stays one consistent
+    weighted sum.
+
+    Returns:
+        ``(refs, fallback)``: one dict of reference terms per event, and a (B,) flag of the
+        events that fell back to the scenario references.
+    """
+    events = list(events)
+    if not events:
+        return [], np.zeros(0, dtype=bool)
+    traj = simulate(system, events, REFERENCE_MP, t_end=t_end, dt_out=dt_out)
+    raw = trajectory_terms(traj, spec)
+    ok = traj.stable.copy()
+    for k in TERMS:
+        ok &= np.isfinite(raw[k]) & (raw[k] > 0)
+    scenario = reference_terms(system.topology, system.config, default_disturbance(), spec, t_end, dt_out)
+    refs = [{k: float(raw[k][b]) for k in TERMS} if ok[b] else dict(scenario) for b in range(len(events))]
+    return refs, ~ok
+
+
 def score(system: System, disturbance: Disturbance | Sequence[Disturbance] | None, mp: object, *,
           spec: CostSpec | None = None, t_end: float = 10.0, dt_out: float = 0.01,
           refs: Sequence[dict[str, float]] | None = None, **sim_kwargs: object) -> EventScore:
@@ -88,8 +115,6 @@ def score(system: System, disturbance: Disturbance | Sequence[Disturbance] | Non
     return EventScore(J=J, raw=raw, normalised=normalised, stable=traj.stable, trajectory=traj)
 
 
-
-
 def sweep_rows(gains: np.ndarray, config: ModelConfig | None = None, spec: CostSpec | None = None,
                disturbance: Disturbance | None = None, t_end: float = 10.0) -> list[dict[str, object]]:
     """J, raw and normalised terms and standard metrics for every gain in every topology.
@@ -97,8 +122,6 @@ def sweep_rows(gains: np.ndarray, config: ModelConfig | None = None, spec: CostS
     One batched simulation per topology; one row per (topology, gain), the columns of
     ``results/sweep.csv``.
     """
-    from gfm_env.scenarios import TOPOLOGIES
-
     rows = []
     for topology in TOPOLOGIES:
         sc = score(get_system(topology, config), disturbance, gains, spec=spec, t_end=t_end)

@@ -22,10 +22,11 @@ from typing import Literal
 import numpy as np
 
 from gfm_env.case68 import F_NOM_HZ
+from gfm_env.paper import WEIGHTS as PAPER_WEIGHTS
 
 TERMS = ("E_avg", "R_mean", "R_max", "F_final")
-#: The paper's weights [w1, w2, w3, w4].
-PAPER_WEIGHTS: dict[str, float] = {"E_avg": 6.0, "R_mean": 1.0, "R_max": 0.0015, "F_final": 35.0}
+#: Window of the standard windowed RoCoF metric (common in grid codes) [s].
+ROCOF_WINDOW_S = 0.5
 
 
 def _check(f: np.ndarray, dt: float) -> np.ndarray:
@@ -67,14 +68,14 @@ def cost_terms(f: np.ndarray, dt: float, *, f_nom: float = F_NOM_HZ, v_inertia: 
     }
 
 
-def standard_metrics(f: np.ndarray, dt: float, *, f_nom: float = F_NOM_HZ, rocof_window: float = 0.5,
+def standard_metrics(f: np.ndarray, dt: float, *, f_nom: float = F_NOM_HZ, rocof_window: float = ROCOF_WINDOW_S,
                      settle_band: float = 0.02) -> dict[str, np.ndarray]:
     """Nadir, peak deviation, windowed RoCoF and settling time.
 
     Args:
         f: Frequency [Hz], shape (..., n_t).
         dt: Sampling interval [s].
-        rocof_window: RoCoF window [s] (0.5 s is common in grid codes).
+        rocof_window: RoCoF window [s].
         settle_band: Settling band as a fraction of the largest excursion from the final
             value [-].
 

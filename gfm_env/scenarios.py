@@ -16,21 +16,8 @@ import numpy as np
 
 from gfm_env.case68 import Case, load_case68
 from gfm_env.network import is_connected
-
-#: Topologies of the paper: branches out of service before the event.
-TOPOLOGIES: dict[str, tuple[str, ...]] = {
-    "S1": (),
-    "S2": ("26-28",),
-    "S3": ("26-28", "41-42"),
-    "S4": ("25-26",),
-}
-
-#: The paper's switching cases: (event index where the topology changes, new topology).
-PAPER_CASES: dict[int, tuple[tuple[int, str], ...]] = {
-    1: ((0, "S1"), (30, "S2")),
-    2: ((0, "S1"), (30, "S4")),
-    3: ((0, "S1"), (20, "S2"), (40, "S3")),
-}
+from gfm_env.paper import CASES as PAPER_CASES
+from gfm_env.paper import N_EVENTS, TOPOLOGIES
 
 
 def check_topology(name: str) -> str:
@@ -40,7 +27,7 @@ def check_topology(name: str) -> str:
     return name
 
 
-def topology_schedule(case: int, n_events: int = 60) -> tuple[str, ...]:
+def topology_schedule(case: int, n_events: int = N_EVENTS) -> tuple[str, ...]:
     """Topology of each event of paper case 1, 2 or 3 (switches at events 20/30/40).
 
     Raises:
@@ -109,6 +96,10 @@ class LoadChange:
         rows = np.array([case.check_bus(b, "LoadChange buses") for b in buses])
         p0, q0 = case.p_load[rows], case.q_load[rows]
         if self.unit == "fraction":
+            empty = [int(b) for b, p in zip(buses, p0) if p == 0]
+            if empty:
+                raise ValueError(f"LoadChange buses {empty} have no load, so a fraction of it changes nothing; "
+                                 f"use unit='pu' or buses among the load buses {case.load_buses}")
             dp = self.size * p0
         else:
             share = np.abs(p0) / np.sum(np.abs(p0)) if np.sum(np.abs(p0)) > 0 else np.full(len(rows), 1 / len(rows))

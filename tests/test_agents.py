@@ -8,21 +8,23 @@ from stable_baselines3.common.evaluation import evaluate_policy
 
 import gfm_env  # noqa: F401
 from agents import AdaptiveRelayESC, FixedGain, Oracle, PerturbationESC, RelayESC
-from agents.base import J_SCALE
+from gfm_env.observation import ObservationLayout
+from gfm_env.paper import MP_RANGE, REFERENCE_MP
 
-LO, HI = 0.003, 0.022
+LO, HI = MP_RANGE
+LAYOUT = ObservationLayout()
 
 
 def drive(agent, cost, n=60, shift_at=None, cost_after=None):
     """Run an agent on J = cost(mp) (a pure function); returns the gains applied."""
-    obs = np.zeros(7, dtype=np.float32)
+    obs = np.zeros(LAYOUT.size, dtype=np.float32)
     gains = []
     for t in range(n):
         a, _ = agent.predict(obs)
         mp = LO + 0.5 * (float(a[0]) + 1) * (HI - LO)
         gains.append(mp)
         f = cost_after if shift_at is not None and t >= shift_at else cost
-        obs = np.array([a[0], f(mp) / J_SCALE, 0, 0, 0, 0, (t + 1) / n], dtype=np.float32)
+        obs = LAYOUT.pack(a, f(mp), np.zeros(4), (t + 1) / n, "S1")
     return np.array(gains)
 
 
@@ -77,7 +79,7 @@ def test_perturbation_esc_moves_towards_the_optimum():
 
 def test_relay_beats_the_heuristic_gain_on_the_env():
     costs = {}
-    for name, agent in {"relay": RelayESC(), "fixed": FixedGain(0.0235)}.items():
+    for name, agent in {"relay": RelayESC(), "fixed": FixedGain(REFERENCE_MP)}.items():
         env = gym.make("gfm_env/DroopTuning-v0", n_events=25)
         obs, _ = env.reset(seed=0)
         J = []

@@ -5,6 +5,7 @@ import numpy as np
 
 from gfm_env.evaluate import score
 from gfm_env.linear import modes
+from gfm_env.paper import FIG5_DAMPED_MP, REFERENCE_MP
 from gfm_env.scenarios import fig5_disturbance
 from gfm_env.simulator import System, get_system, simulate
 
@@ -29,10 +30,10 @@ def test_optimum_moves_with_topology_in_the_papers_order():
 
 def test_large_gain_is_less_damped():
     system = System("S1")
-    zeta = {mp: modes(system, mp, gfm_only=True)["damping"][0] for mp in (0.0125, 0.0235)}
-    assert zeta[0.0235] < zeta[0.0125] - 0.03
+    zeta = {mp: modes(system, mp, gfm_only=True)["damping"][0] for mp in (FIG5_DAMPED_MP, REFERENCE_MP)}
+    assert zeta[REFERENCE_MP] < zeta[FIG5_DAMPED_MP] - 0.03
     # Time domain, paper Fig. 5 event: the inverter loop swings harder and longer at 0.0235.
-    tr = simulate(system, fig5_disturbance(size=0.2), np.array([0.0125, 0.0235]), t_end=10.0)
+    tr = simulate(system, fig5_disturbance(size=0.2), np.array([FIG5_DAMPED_MP, REFERENCE_MP]), t_end=10.0)
     rel = np.abs(tr.dw_gfm - tr.dw_coi[..., None])
     late = (tr.t >= 2.0) & (tr.t < 10.0)
     assert rel[1, late].max() > 1.5 * rel[0, late].max()

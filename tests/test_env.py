@@ -13,6 +13,8 @@ from stable_baselines3.common.env_checker import check_env as sb3_check_env
 
 import gfm_env
 from gfm_env.env import DroopTuningEnv
+from gfm_env.observation import ObservationLayout
+from gfm_env.paper import J_REFERENCE, MP_RANGE
 
 
 @pytest.mark.parametrize("env_id", sorted(gfm_env.ENV_IDS))
@@ -22,7 +24,8 @@ def test_checkers_pass_without_warnings(env_id):
         env = gym.make(env_id, render_mode="rgb_array")
         check_env(env.unwrapped)
         sb3_check_env(env.unwrapped)
-    assert env.spec.max_episode_steps == 60
+    # n_events is the one source of the episode length: no TimeLimit is registered.
+    assert env.spec.max_episode_steps is None
 
 
 def test_registration_is_idempotent():
@@ -65,7 +68,8 @@ def test_same_rollout_in_another_process():
 def test_reward_info_and_clipping():
     env = gym.make("gfm_env/DroopTuning-v0")
     obs, _ = env.reset(seed=0)
-    assert obs[-1] == 0.0 and obs[1] == 0.0  # no event yet
+    layout = ObservationLayout()
+    assert obs[layout.progress] == 0.0 and obs[layout.J] == 0.0  # no event yet
     obs, r, term, trunc, info = env.step(np.array([2.0], dtype=np.float32))
     assert info["action_clipped"] and info["mp"] == pytest.approx(0.022)
     assert r == pytest.approx(-info["J"]) and info["stable"]
@@ -74,7 +78,7 @@ def test_reward_info_and_clipping():
         assert key in info
     J = sum(w * info[f"{k}_norm"] for k, w in gfm_env.metrics.PAPER_WEIGHTS.items())
     assert info["J"] == pytest.approx(J)
-    assert obs[0] == 1.0 and obs[1] == pytest.approx(info["J"] / 42.0015, rel=1e-6)
+    assert obs[layout.action] == 1.0 and obs[layout.J] == pytest.approx(info["J"] / J_REFERENCE, rel=1e-6)
     obs, r, *_ = env.step(np.array([-1.0], dtype=np.float32))
     assert info["mp"] != env.unwrapped._ep.history[0][-1]
 
@@ -141,7 +145,7 @@ def test_vector_env_autoresets_next_step():
     *_, trunc, _ = venv.step(a)
     assert trunc.all()
     obs, r, term, trunc, _ = venv.step(a)
-    assert np.all(r == 0) and not trunc.any() and np.all(obs[:, -1] == 0)
+    assert np.all(r == 0) and not trunc.any() and np.all(obs[:, ObservationLayout().progress] == 0)
 
 
 def test_async_vector_env_spawn():
@@ -166,8 +170,9 @@ def test_mimo_env_per_gfm_gains():
     env.reset(seed=0)
     a = np.linspace(-1, 1, 35).astype(np.float32)
     obs, r, _, _, info = env.step(a)
-    assert obs.shape == (35 + 6,) and np.allclose(obs[:35], a)
-    assert info["mp_per_gfm"].min() == pytest.approx(0.003) and info["mp_per_gfm"].max() == pytest.approx(0.022)
+    layout = ObservationLayout(n_actions=35)
+    assert obs.shape == (layout.size,) and np.allclose(obs[layout.action], a)
+    assert (info["mp_per_gfm"].min(), info["mp_per_gfm"].max()) == pytest.approx(MP_RANGE)
 
 
 def test_render_rgb_array():

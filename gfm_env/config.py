@@ -1,0 +1,249 @@
+"""The environment's configuration: :class:`EnvConfig`, and strict coercion of its arguments.
+
+``gym.make(id, **kwargs)`` hands its keyword arguments to :func:`make_config`, which
+turns them into an :class:`EnvConfig` or raises at construction:
+
+- ``TypeError`` naming the argument when its type is wrong: booleans must be ``bool``,
+  integers ``int`` (a ``bool`` is not an integer here), reals ``int`` or ``float``, names
+  ``str``; nested configurations are checked field by field (``model.gfm.Xe``);
+- ``ValueError`` naming the argument and its allowed range or choices otherwise.
+
+``model`` accepts a :class:`~gfm_env.devices.ModelConfig`, a preset name
+(:data:`gfm_env.devices.PRESETS`) or a dict of its fields (nested dicts for ``gfm`` and
+``sizing``); ``cost`` a :class:`~gfm_env.metrics.CostSpec` or a dict; ``sampler`` a
+:class:`~gfm_env.scenarios.DisturbanceSampler` or a dict. Lists stand for tuples. This is
+what makes an ``EnvSpec`` JSON round trip (``gym.make(EnvSpec.from_json(spec.to_json()))``)
+rebuild the same environment: JSON turns the dataclasses into dicts and tuples into lists.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+import math
+import types
+import typing
+from dataclasses import dataclass, field
+from typing import Any, Literal
+
+import numpy as np
+
+from gfm_env.devices import PRESETS, ModelConfig, preset
+from gfm_env.metrics import ROCOF_WINDOW_S, CostSpec
+from gfm_env.paper import CASES, MP_RANGE, N_EVENTS
+from gfm_env.scenarios import DisturbanceSampler, check_topology
+
+
+@dataclass(frozen=True)
+class EnvConfig:
+    """Everything that defines an environment (the arguments of :class:`~gfm_env.env.DroopTuningEnv`).
+
+    Attributes:
+        schedule: ``"fixed"`` (always ``topology``), ``"case"`` (paper case ``case``) or
+            ``"random"`` (a random topology at reset, switching with ``switch_probability``
+            before each event).
+        topology: Topology of the fixed schedule.
+        case: Paper case 1, 2 or 3 for ``schedule="case"``.
+        disturbance: ``"paper"`` (the repeatable load pulse) or ``"random"`` (one drawn
+            each step by ``sampler`` from the env's generator).
+        n_events: Events per episode, the only source of the episode length: the env
+            truncates after this many steps (registration sets no other time limit).
+        mp_range: Gain range the action [-1, 1] maps onto [pu].
+        per_gfm: One gain per GFM (35 actions) instead of one shared gain.
+        observe_topology: Append a one-hot of the current topology to the observation.
+        unstable_penalty: J charged for an unstable event (reward = -penalty).
+        terminate_on_instability: End the episode at an unstable event.
+        switch_probability: Chance per event that the random schedule switches topology.
+        normalise: ``"scenario"``: terms divided by the paper event's terms at the
+            baseline gain in the same topology; ``"event"``: by the same event's own terms
+            at the baseline gain (one extra simulation per event), falling back to the
+            scenario's where that run is unstable or leaves a term at 0
+            (:func:`gfm_env.evaluate.event_references`).
+        t_end: Window of one event [s]; longer than the 0.5-s RoCoF window.
+        model: Model configuration.
+        cost: Cost definition (weights, frequency signal).
+        sampler: Random event distribution.
+    """
+
+    schedule: Literal["fixed", "case", "random"] = "fixed"
+    topology: str = "S1"
+    case: int = 1
+    disturbance: Literal["paper", "random"] = "paper"
+    n_events: int = N_EVENTS
+    mp_range: tuple[float, float] = MP_RANGE
+    per_gfm: bool = False
+    observe_topology: bool = False
+    unstable_penalty: float = 100.0
+    terminate_on_instability: bool = False
+    switch_probability: float = 0.05
+    normalise: Literal["scenario", "event"] = "scenario"
+    t_end: float = 10.0
+    model: ModelConfig = field(default_factory=ModelConfig)
+    cost: CostSpec = field(default_factory=CostSpec)
+    sampler: DisturbanceSampler = field(default_factory=DisturbanceSampler)
+
+    def __post_init__(self) -> None:
+        check_types(self)
+        check_topology(self.topology)
+        if self.case not in CASES:
+            raise ValueError(f"case must be one of {sorted(CASES)}, got {self.case!r}")
+        if self.n_events <= 0:
+            raise ValueError(f"n_events must be a positive integer, got {self.n_events!r}")
+        lo, hi = self.mp_range
+        if not (math.isfinite(lo) and math.isfinite(hi) and 0 < lo < hi):
+            raise ValueError(f"mp_range must be finite with 0 < low < high [pu], got {self.mp_range!r}")
+        if not (math.isfinite(self.unstable_penalty) and self.unstable_penalty > 0):
+            raise ValueError(f"unstable_penalty must be finite and > 0, got {self.unstable_penalty!r}")
+        if not 0.0 <= self.switch_probability <= 1.0:
+            raise ValueError(f"switch_probability must be in [0, 1], got {self.switch_probability!r}")
+        if not (math.isfinite(self.t_end) and self.t_end > ROCOF_WINDOW_S):
+            raise ValueError(f"t_end must be finite and longer than the {ROCOF_WINDOW_S}-s RoCoF window [s], "
+                             f"got {self.t_end!r}")
+
+    @property
+    def n_actions(self) -> int:
+        return 35 if self.per_gfm else 1
+
+
+def make_config(**kwargs: Any) -> EnvConfig:
+    """An :class:`EnvConfig` from keyword arguments (see the module docstring for what each accepts).
+
+    Raises:
+        ValueError: An unknown argument, or a value out of its range.
+        TypeError: A value of the wrong type.
+    """
+    known = set(EnvConfig.__dataclass_fields__)
+    unknown = sorted(set(kwargs) - known)
+    if unknown:
+        raise ValueError(f"unknown argument(s) {unknown}; DroopTuningEnv takes {sorted(known)}")
+    if "model" in kwargs:
+        kwargs["model"] = as_model_config(kwargs["model"])
+    if "cost" in kwargs:
+        kwargs["cost"] = from_mapping(CostSpec, kwargs["cost"], "cost")
+    if "sampler" in kwargs:
+        kwargs["sampler"] = from_mapping(DisturbanceSampler, kwargs["sampler"], "sampler")
+    return EnvConfig(**{k: _tuples(v) for k, v in kwargs.items()})
+
+
+def as_model_config(value: Any, name: str = "model") -> ModelConfig:
+    """A :class:`ModelConfig` from itself, a preset name or a dict of its fields."""
+    if isinstance(value, str):
+        if value not in PRESETS:
+            raise ValueError(f"{name} must be a ModelConfig, a dict or a preset name {PRESETS}, got {value!r}")
+        return preset(value)
+    return from_mapping(ModelConfig, value, name)
+
+
+def from_mapping(cls: type, value: Any, name: str) -> Any:
+    """An instance of the dataclass ``cls`` from itself or a dict of its fields (recursively).
+
+    Raises:
+        TypeError: ``value`` is neither, or a field has the wrong type.
+        ValueError: A key is not a field of ``cls``, or a value is out of its range.
+    """
+    if isinstance(value, cls):
+        check_types(value, name)
+        return value
+    if not isinstance(value, dict):
+        raise TypeError(f"{name} must be a {cls.__name__} or a dict of its fields, got {type(value).__name__}")
+    names = {f.name for f in dataclasses.fields(cls)}
+    unknown = sorted(set(value) - names)
+    if unknown:
+        raise ValueError(f"{name} has unknown field(s) {unknown}; {cls.__name__} takes {sorted(names)}")
+    hints = _hints(cls)
+    kwargs = {}
+    for key, item in value.items():
+        hint = hints[key]
+        kwargs[key] = from_mapping(hint, item, f"{name}.{key}") if dataclasses.is_dataclass(hint) else _tuples(item)
+    _check_values(cls, kwargs, name)
+    try:
+        return cls(**kwargs)
+    except (TypeError, ValueError) as err:
+        raise type(err)(f"{name}: {err}") from None
+
+
+def check_types(obj: Any, name: str = "") -> None:
+    """Check every field of the dataclass ``obj`` against its annotation (recursively).
+
+    Raises:
+        TypeError: A field's value has the wrong type; the message names the field.
+    """
+    _check_values(type(obj), {f.name: getattr(obj, f.name) for f in dataclasses.fields(obj)}, name)
+    for f in dataclasses.fields(obj):
+        value = getattr(obj, f.name)
+        if dataclasses.is_dataclass(value):
+            check_types(value, f"{name}.{f.name}" if name else f.name)
+
+
+@functools.cache
+def _hints(cls: type) -> dict[str, Any]:
+    return typing.get_type_hints(cls)
+
+
+def _check_values(cls: type, values: dict[str, Any], prefix: str) -> None:
+    hints = _hints(cls)
+    for key, value in values.items():
+        label = f"{prefix}.{key}" if prefix else key
+        if not _fits(value, hints[key]):
+            # A name outside its choices is a bad value; anything else is a bad type.
+            error = ValueError if isinstance(value, str) and typing.get_origin(hints[key]) is Literal else TypeError
+            raise error(f"{label} must be {_describe(hints[key])}, got {value!r} ({type(value).__name__})")
+
+
+def _fits(value: Any, hint: Any) -> bool:
+    """Whether ``value`` has the type ``hint`` (the annotations this package uses)."""
+    origin, args = typing.get_origin(hint), typing.get_args(hint)
+    if hint is Any:
+        return True
+    if hint is bool:
+        return isinstance(value, (bool, np.bool_))
+    if hint is int:
+        return isinstance(value, (int, np.integer)) and not isinstance(value, (bool, np.bool_))
+    if hint is float:
+        return isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(value, (bool, np.bool_))
+    if hint is str:
+        return isinstance(value, str)
+    if hint is type(None):
+        return value is None
+    if origin is Literal:
+        return isinstance(value, str) and value in args if all(isinstance(a, str) for a in args) else value in args
+    if origin in (typing.Union, types.UnionType):
+        return any(_fits(value, a) for a in args)
+    if origin is tuple:
+        if not isinstance(value, tuple):
+            return False
+        if len(args) == 2 and args[1] is Ellipsis:
+            return all(_fits(v, args[0]) for v in value)
+        return len(value) == len(args) and all(_fits(v, a) for v, a in zip(value, args))
+    if origin is dict:
+        return isinstance(value, dict) and all(_fits(k, args[0]) and _fits(v, args[1]) for k, v in value.items())
+    if dataclasses.is_dataclass(hint):
+        return isinstance(value, hint)
+    return isinstance(value, origin or hint)
+
+
+def _describe(hint: Any) -> str:
+    origin, args = typing.get_origin(hint), typing.get_args(hint)
+    if origin is Literal:
+        return "one of " + ", ".join(repr(a) for a in args)
+    if origin in (typing.Union, types.UnionType):
+        return " or ".join(_describe(a) for a in args)
+    if origin is tuple:
+        if len(args) == 2 and args[1] is Ellipsis:
+            return f"a tuple of {_describe(args[0])}"
+        return f"a tuple of {len(args)} ({', '.join(_describe(a) for a in args)})"
+    if origin is dict:
+        return f"a dict of {_describe(args[0])} to {_describe(args[1])}"
+    names = {bool: "a bool", int: "an int", float: "a real number", str: "a str", type(None): "None"}
+    return names.get(hint, getattr(hint, "__name__", str(hint)))
+
+
+def _tuples(value: Any) -> Any:
+    """Lists (JSON's tuples) and arrays as tuples, recursively; everything else unchanged."""
+    if isinstance(value, np.ndarray):
+        value = value.tolist()
+    if isinstance(value, list):
+        return tuple(_tuples(v) for v in value)
+    if isinstance(value, dict):
+        return {k: _tuples(v) for k, v in value.items()}
+    return value
