@@ -8,14 +8,27 @@ never touches another. Tests hold the two engines to each other.
 
 State layout per row (as in :class:`gfm_env.simulator.System`): SG ``delta`` (ns),
 SG ``domega`` (ns), then the nine GFM blocks of :data:`gfm_env.devices.GFM_STATES`.
+
+Threading layer: numba's default on Linux is GNU OpenMP, which kills a process forked
+after it started its threads ("fork() called from a process already using GNU OpenMP").
+Gymnasium's ``AsyncVectorEnv`` forks by default, so the package asks numba for a
+*fork-safe* layer (TBB if a compatible one is installed, else numba's own workqueue,
+about 7 % slower here) unless ``NUMBA_THREADING_LAYER`` is set. The workqueue layer is
+not safe against two threads launching kernels at once; :func:`integrate_batch` holds
+the GIL for its whole run (no ``nogil``), so Python threads take turns.
 """
 
 from __future__ import annotations
 
 import math
+import os
 
+import numba
 import numpy as np
 from numba import njit, prange
+
+if "NUMBA_THREADING_LAYER" not in os.environ:
+    numba.config.THREADING_LAYER = "forksafe"
 
 from gfm_env.case68 import OMEGA_B
 from gfm_env.integrate import _B, _E, _P
