@@ -1,13 +1,11 @@
-"""Stable-Baselines3 glue: our batched vector env as an SB3 VecEnv, and a tqdm callback."""
+"""Stable-Baselines3 glue: our batched vector env as an SB3 VecEnv."""
 
 from __future__ import annotations
 
 from typing import Any
 
 import numpy as np
-from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.vec_env import VecEnv
-from tqdm import tqdm
 
 from gfm_env.env import DroopTuningVectorEnv
 
@@ -69,22 +67,3 @@ class BatchedVecEnv(VecEnv):
         if indices is None:
             return list(range(self.num_envs))
         return [indices] if isinstance(indices, int) else list(indices)
-
-
-class TqdmCallback(BaseCallback):
-    """A tqdm progress bar over training timesteps (events)."""
-
-    def __init__(self, total: int, desc: str = "train"):
-        super().__init__()
-        self.total, self.desc = total, desc
-        self.bar: tqdm | None = None
-
-    def _on_training_start(self) -> None:
-        self.bar = tqdm(total=self.total, initial=self.num_timesteps, desc=self.desc, unit="event")
-
-    def _on_step(self) -> bool:
-        self.bar.update(self.model.num_timesteps - self.bar.n)
-        return True
-
-    def _on_training_end(self) -> None:
-        self.bar.close()

@@ -8,4 +8,4 @@ PY=${PYTHON:-python3}
 extra=()
 [ -d /opt/wheels ] && extra+=(--find-links /opt/wheels)
 .venv/bin/python -m pip install -q "${extra[@]}" -c constraints.txt torch==2.13.0
-.venv/bin/python -m pip install -q "${extra[@]}" -c constraints.txt -e ".[dev]"
+.venv/bin/python -m pip install -q "${extra[@]}" -c constraints.txt -e ".[dev,zoo]"

@@ -7,6 +7,7 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
+CLI = [sys.executable, "-m", "gfm_env.experiments.cli"]
 FILES = ("fig3_cost_vs_droop.png", "fig4_esc_tracking.png", "fig5_frequency_response.png",
          "benchmark_droop_cost.png", "benchmark.md", "benchmark.csv", "report.md", "sweep.csv",
          "esc_tracking.csv", "fig5.csv")
@@ -15,7 +16,7 @@ FILES = ("fig3_cost_vs_droop.png", "fig4_esc_tracking.png", "fig5_frequency_resp
 @pytest.fixture(scope="module")
 def quick_run(tmp_path_factory):
     out = tmp_path_factory.mktemp("reproduce")
-    subprocess.run([sys.executable, "-m", "agents.cli", "reproduce", "--quick", "--out", str(out)], cwd=ROOT,
+    subprocess.run([*CLI, "reproduce", "--quick", "--out", str(out)], cwd=ROOT,
                    check=True, capture_output=True, timeout=600)
     return out
 
@@ -30,7 +31,7 @@ def test_quick_reproduction_writes_every_file(quick_run):
 def test_figures_and_report_read_results_only(quick_run, monkeypatch):
     import gfm_env.evaluate
     import gfm_env.simulator
-    from agents.reproduce import draw
+    from gfm_env.experiments.reproduce import draw
 
     def forbidden(*args, **kwargs):
         raise AssertionError("a figure step simulated")
@@ -44,6 +45,6 @@ def test_figures_and_report_read_results_only(quick_run, monkeypatch):
 
 def test_an_interrupted_run_keeps_finished_steps(quick_run):
     before = (quick_run / "sweep.csv").stat().st_mtime_ns
-    subprocess.run([sys.executable, "-m", "agents.cli", "reproduce", "--quick", "--out", str(quick_run)], cwd=ROOT,
+    subprocess.run([*CLI, "reproduce", "--quick", "--out", str(quick_run)], cwd=ROOT,
                    check=True, capture_output=True, timeout=600)
     assert (quick_run / "sweep.csv").stat().st_mtime_ns == before  # present results are not recomputed

@@ -7,7 +7,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from agents.training import load_hyperparams, train
+from gfm_env.experiments.training import ALGOS, load_hyperparams, train
+from gfm_env.observation import ObservationLayout
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -21,11 +22,9 @@ def test_tiny_training_run_and_resume(algo, tmp_path):
     # Asking for more events resumes from the newest checkpoint.
     train(algo, "gfm_env/DroopTuning-v0", timesteps=60, seed=0, out_dir=tmp_path, n_envs=2, eval_freq=20,
           progress=False, n_events=10)
-    from agents.training import ALGOS
-
     model = ALGOS[algo].load(final, device="cpu")
     assert model.num_timesteps >= 60
-    action, _ = model.predict(np.zeros((1, 7), dtype=np.float32), deterministic=True)
+    action, _ = model.predict(np.zeros((1, ObservationLayout().size), dtype=np.float32), deterministic=True)
     assert action.shape == (1, 1)
 
 
@@ -34,7 +33,17 @@ def test_hyperparameters_keyed_by_env_id():
     with pytest.raises(ValueError, match="algo"):
         load_hyperparams("dqn", "gfm_env/DroopTuning-v0")
     with pytest.raises(ValueError, match="no ppo hyperparameters"):
-        load_hyperparams("ppo", "gfm_env/DroopTuningMIMO-v0")
+        load_hyperparams("ppo", "gfm_env/NotAnEnv-v0")
+
+
+@pytest.mark.parametrize("algo", sorted(ALGOS))
+def test_every_registered_id_has_a_zoo_entry_with_n_timesteps(algo):
+    import gfm_env
+
+    for env_id in gfm_env.ENV_IDS:
+        hp = load_hyperparams(algo, env_id)
+        assert isinstance(hp["n_timesteps"], int) and hp["n_timesteps"] > 0
+        assert hp["policy"] == "MlpPolicy" and hp["n_envs"] > 0
 
 
 def test_benchmark_script_smoke(tmp_path):

@@ -1,9 +1,13 @@
-gfm_env/DroopTuningSwitching-v0: &a2c
+# rl-baselines3-zoo layout: one entry per registered id (python -m rl_zoo3.train -conf this file
+# --gym-packages gfm_env reads it unchanged; so does gfm-env train). One timestep = one disturbance event.
+gfm_env/DroopTuning-v0: &a2c
+  n_timesteps: 20000
+  policy: 'MlpPolicy'
   n_envs: 16
-  policy: MlpPolicy
   n_steps: 10
   gamma: 0.9
   learning_rate: 7.0e-4
   policy_kwargs: "dict(net_arch=[64, 64])"
+gfm_env/DroopTuningSwitching-v0: *a2c
 gfm_env/DroopTuningRandom-v0: *a2c
-gfm_env/DroopTuning-v0: *a2c
+gfm_env/DroopTuningMIMO-v0: *a2c

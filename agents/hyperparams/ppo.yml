@@ -1,7 +1,9 @@
-# rl-baselines3-zoo style: one entry per env id. One timestep = one disturbance event.
-gfm_env/DroopTuningSwitching-v0: &ppo
+# rl-baselines3-zoo layout: one entry per registered id (python -m rl_zoo3.train -conf this file
+# --gym-packages gfm_env reads it unchanged; so does gfm-env train). One timestep = one disturbance event.
+gfm_env/DroopTuning-v0: &ppo
+  n_timesteps: 20000
+  policy: 'MlpPolicy'
   n_envs: 16
-  policy: MlpPolicy
   n_steps: 60          # one 60-event episode per env per rollout
   batch_size: 240
   n_epochs: 10
@@ -10,5 +12,6 @@ gfm_env/DroopTuningSwitching-v0: &ppo
   learning_rate: 3.0e-4
   ent_coef: 0.0
   policy_kwargs: "dict(net_arch=[64, 64])"
+gfm_env/DroopTuningSwitching-v0: *ppo
 gfm_env/DroopTuningRandom-v0: *ppo
-gfm_env/DroopTuning-v0: *ppo
+gfm_env/DroopTuningMIMO-v0: *ppo

@@ -1,6 +1,9 @@
-gfm_env/DroopTuningSwitching-v0: &sac
+# rl-baselines3-zoo layout: one entry per registered id (python -m rl_zoo3.train -conf this file
+# --gym-packages gfm_env reads it unchanged; so does gfm-env train). One timestep = one disturbance event.
+gfm_env/DroopTuning-v0: &sac
+  n_timesteps: 10000
+  policy: 'MlpPolicy'
   n_envs: 16
-  policy: MlpPolicy
   learning_rate: 1.0e-3
   buffer_size: 50000
   learning_starts: 240
@@ -9,5 +12,6 @@ gfm_env/DroopTuningSwitching-v0: &sac
   train_freq: 1
   gradient_steps: 4    # per vector step (16 events)
   policy_kwargs: "dict(net_arch=[64, 64])"
+gfm_env/DroopTuningSwitching-v0: *sac
 gfm_env/DroopTuningRandom-v0: *sac
-gfm_env/DroopTuning-v0: *sac
+gfm_env/DroopTuningMIMO-v0: *sac

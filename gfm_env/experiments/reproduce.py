@@ -16,6 +16,8 @@ from pathlib import Path
 
 import numpy as np
 
+from gfm_env.experiments.sweep import QUICK_STEP, STEP
+from gfm_env.paper import COST_LEVELS, ESC_BANDS, MP_RANGE, OPTIMA, REFERENCE_MP
 from gfm_env.results import read_csv, write_csv
 
 logger = logging.getLogger(__name__)
@@ -40,26 +42,24 @@ class Budget:
     hyperparams: dict[str, dict] = field(default_factory=dict)
 
 
-QUICK = Budget(sweep_step=0.002, seeds=2, train_events={"ppo": 64}, scenarios=("case2", "random"),
+QUICK = Budget(sweep_step=QUICK_STEP, seeds=2, train_events={"ppo": 64}, scenarios=("case2", "random"),
                hyperparams={"ppo": {"n_envs": 4, "n_steps": 16, "batch_size": 64}})
-FULL = Budget(sweep_step=0.0005, seeds=10, train_events={"ppo": 4000, "sac": 2000, "td3": 2000},
+FULL = Budget(sweep_step=STEP, seeds=10, train_events={"ppo": 4000, "sac": 2000, "td3": 2000},
               scenarios=("case1", "case2", "case3", "random"))
 
 
 # -- simulation steps (each writes CSV) --------------------------------------------------
 def run_sweep(out: Path, step: float) -> None:
     """Fig. 3 data: J and its terms vs mp in S1-S4 (``sweep.csv``)."""
-    from gfm_env.evaluate import sweep_rows
+    from gfm_env.experiments.sweep import run_sweep as sweep
 
-    gains = np.append(np.round(np.arange(0.003, 0.022 + 1e-9, step), 6), 0.0235)
-    rows = sweep_rows(gains)
-    write_csv(out / "sweep.csv", rows)
+    sweep(out, step)
 
 
 def run_esc_tracking(out: Path) -> None:
     """Fig. 4 data: relay ESC gain and cost per iteration in paper cases 1-3 (``esc_tracking.csv``)."""
     from agents import Oracle, RelayESC
-    from agents.benchmark import policy_of, run
+    from gfm_env.experiments.benchmark import policy_of, run
 
     best = _optima(out)
     rows = []
@@ -80,10 +80,10 @@ def run_fig5(out: Path) -> None:
 
     tracking = [r for r in read_csv(out / "esc_tracking.csv") if r["case"] == "1" and r["topology"] == "S1"]
     mp_esc = float(np.round(np.mean([float(r["mp"]) for r in tracking[-10:]]), 4))
-    traj = simulate(get_system("S1"), fig5_disturbance(size=0.2), np.array([mp_esc, 0.0235]), t_end=10.0)
+    traj = simulate(get_system("S1"), fig5_disturbance(size=0.2), np.array([mp_esc, REFERENCE_MP]), t_end=10.0)
     rows = []
     for k, t in enumerate(traj.t):
-        for b, mp in enumerate((mp_esc, 0.0235)):
+        for b, mp in enumerate((mp_esc, REFERENCE_MP)):
             f = 60 * traj.dw_gfm[b, k]
             rows.append({"mp": mp, "t": float(t), "coi_hz": float(60 * traj.dw_coi[b, k]), "gfm_min_hz": float(f.min()),
                          "gfm_max_hz": float(f.max()), "gfm_mean_hz": float(f.mean()), "stable": bool(traj.stable[b])})
@@ -92,8 +92,8 @@ def run_fig5(out: Path) -> None:
 
 def run_rl_and_benchmark(out: Path, budget: Budget) -> None:
     """Train the SB3 baselines, then benchmark every agent (``benchmark.csv`` and traces)."""
-    from agents.benchmark import benchmark, hand_written_agents
-    from agents.training import ALGOS, train
+    from gfm_env.experiments.benchmark import benchmark, hand_written_agents
+    from gfm_env.experiments.training import ALGOS, train
 
     models = {}
     for algo, events in budget.train_events.items():
@@ -132,40 +132,39 @@ def draw(out: Path) -> None:
     write_report(out)
 
 
-FIG5_NOTE = "not reproduced: the inverter loop stays damped at 0.0235 (ζ 0.20); see docs/calibration.md"
+FIG5_NOTE = f"not reproduced: the inverter loop stays damped at {REFERENCE_MP} (ζ 0.20); see docs/calibration.md"
 
 
 def write_report(out: Path) -> None:
     """``report.md``: the figures and each paper number beside ours."""
     best = _optima(out)
     sweep = read_csv(out / "sweep.csv")
-    paper_opt = {"S1": 0.011, "S2": 0.012, "S3": 0.015, "S4": 0.014}
     lines = ["# gfm_env reproduction report", "",
              "Model: `ModelConfig()` defaults (docs/calibration.md); event: +10 % load pulse 0-5 s, 10-s window; "
-             "cost on the SG centre-of-inertia frequency, references at mp = 0.0235.", "",
+             f"cost on the SG centre-of-inertia frequency, references at mp = {REFERENCE_MP}.", "",
              "![Fig. 3](fig3_cost_vs_droop.png)", "", "| quantity | paper | ours | note |", "|---|---|---|---|"]
-    for t in ("S1", "S2", "S3", "S4"):
-        J = [float(r["J"]) for r in sweep if r["scenario"] == t and float(r["mp"]) <= 0.022]
-        note = "matches within 0.001" if abs(best[t] - paper_opt[t]) <= 0.001 else (
+    for t in OPTIMA:
+        J = [float(r["J"]) for r in sweep if r["scenario"] == t and float(r["mp"]) <= MP_RANGE[1]]
+        note = "matches within 0.001" if abs(best[t] - OPTIMA[t]) <= 0.001 else (
             "differs: the optimum is set mainly by the unstated SG inertia scaling, and the cost is flat near "
             "its minimum (docs/calibration.md)")
-        lines.append(f"| optimum {t} | ≈ {paper_opt[t]} | {best[t]:.4f} | {note} |")
-        lines.append(f"| J over 0.003-0.022, {t} | {'10-12' if t == 'S1' else '13-17'} | {min(J):.1f}-{max(J):.1f} | "
-                     "ours is normalised at mp = 0.0235 (J = 42 there); the paper's baseline is unstated |")
+        lines.append(f"| optimum {t} | ≈ {OPTIMA[t]} | {best[t]:.4f} | {note} |")
+        lines.append(f"| J over {MP_RANGE[0]}-{MP_RANGE[1]}, {t} | {COST_LEVELS[t]} | {min(J):.1f}-{max(J):.1f} | "
+                     f"ours is normalised at mp = {REFERENCE_MP} (J = 42 there); the paper's baseline is unstated |")
     order = best["S1"] <= best["S2"] <= best["S3"] and best["S1"] < best["S3"]
     lines.append(f"| optimum order | S1 < S2 < S3 | {'S1 <= S2 <= S3' if order else 'not ordered'} | |")
     tracking = read_csv(out / "esc_tracking.csv")
-    for case, topo, band in ((1, "S1", "0.010-0.012"), (1, "S2", "0.012-0.014"), (2, "S4", "0.0125-0.015")):
+    for (case, topo), band in ESC_BANDS.items():
         mp = [float(r["mp"]) for r in tracking if int(r["case"]) == case and r["topology"] == topo][-10:]
         lines.append(f"| ESC band, case {case}, {topo} | {band} | {min(mp):.4f}-{max(mp):.4f} | relay step K = "
-                     "0.0019 pu (10 % of the range) |")
+                     f"{0.1 * (MP_RANGE[1] - MP_RANGE[0]):.4f} pu (10 % of the range) |")
     fig5 = read_csv(out / "fig5.csv")
     for mp in sorted({r["mp"] for r in fig5}):
         late = [r for r in fig5 if r["mp"] == mp and float(r["t"]) >= 8.0]
         pp = max(float(r["gfm_max_hz"]) for r in late) - min(float(r["gfm_min_hz"]) for r in late)
         lines.append(f"| Fig. 5, mp = {mp}: GFM frequency spread over 8-10 s | "
-                     f"{'sustained oscillation' if mp == '0.0235' else 'damped'} | {pp:.4f} Hz | "
-                     f"{FIG5_NOTE if mp == '0.0235' else ''} |")
+                     f"{'sustained oscillation' if float(mp) == REFERENCE_MP else 'damped'} | {pp:.4f} Hz | "
+                     f"{FIG5_NOTE if float(mp) == REFERENCE_MP else ''} |")
     lines += ["", "![Fig. 4](fig4_esc_tracking.png)", "", "![Fig. 5](fig5_frequency_response.png)", "",
               "## Agent benchmark (median [IQR] over seeds)", "",
               f"SB3 training budgets (events): {(out / 'rl_budget.json').read_text()}", "",

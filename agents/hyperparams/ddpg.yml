@@ -1,0 +1,19 @@
+# rl-baselines3-zoo layout: one entry per registered id (python -m rl_zoo3.train -conf this file
+# --gym-packages gfm_env reads it unchanged; so does gfm-env train). One timestep = one disturbance event.
+gfm_env/DroopTuning-v0: &ddpg
+  n_timesteps: 10000
+  policy: 'MlpPolicy'
+  n_envs: 16
+  learning_rate: 1.0e-3
+  buffer_size: 50000
+  learning_starts: 240
+  batch_size: 128
+  gamma: 0.9
+  train_freq: 1
+  gradient_steps: 4
+  noise_type: 'normal'
+  noise_std: 0.2
+  policy_kwargs: "dict(net_arch=[64, 64])"
+gfm_env/DroopTuningSwitching-v0: *ddpg
+gfm_env/DroopTuningRandom-v0: *ddpg
+gfm_env/DroopTuningMIMO-v0: *ddpg

@@ -1,0 +1,16 @@
+"""The project's jobs as plain functions: sweeps, calibration, training, benchmark, reproduction.
+
+Each module has the job's functions and a ``main(argv)`` that parses its command line;
+the ``gfm-env`` command (:mod:`gfm_env.experiments.cli`) and the thin files under
+``scripts/`` call those, so an installed wheel runs every job without the repository.
+
+- :mod:`~gfm_env.experiments.sweep`: J vs mp in S1-S4 (paper Fig. 3).
+- :mod:`~gfm_env.experiments.calibrate`: which model knobs move the optimum.
+- :mod:`~gfm_env.experiments.training`: SB3 baselines (zoo-style YAML, resume).
+- :mod:`~gfm_env.experiments.benchmark`: every agent on the same seeded event lists.
+- :mod:`~gfm_env.experiments.learning_curve`: regret of each checkpoint vs relay ESC.
+- :mod:`~gfm_env.experiments.bench_sim`: simulator speed and accuracy.
+- :mod:`~gfm_env.experiments.reproduce`: all of the paper's figures and ``report.md``.
+
+Nothing here is imported by ``import gfm_env``.
+"""

@@ -1,0 +1,160 @@
+"""Calibration study: which physically meaningful knobs move the cost optimum (issue 3).
+
+For each variant (model knobs, event, window, cost signal) it sweeps the droop gain over
+S1-S4 and records the optimum per topology, the cost level, whether the optimum is
+interior, and how the paper's Fig. 5 event (line 26-28 trip + large load step) behaves at
+mp = 0.0125 and 0.0235 (peak-to-peak GFM frequency over the last 5 s of 20 s, and the
+damping of the least damped GFM mode at equilibrium). Writes
+``results/calibration.csv``. Command line (``gfm-env calibrate`` or ``python scripts/calibrate.py``)::
+
+    gfm-env calibrate [--step 0.001] [--base default|limited] [--only NAME ...]
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+from tqdm import tqdm
+
+from gfm_env.paper import FIG5_DAMPED_MP, MP_RANGE, REFERENCE_MP
+
+
+@dataclass(frozen=True)
+class Variant:
+    """One point of the study: changes to the model, the event, the window, the signal."""
+
+    name: str
+    model: dict = field(default_factory=dict)
+    size: float = 0.1
+    t_off: float | None = 5.0
+    t_end: float = 10.0
+    signal: str = "coi"
+    trip: str | None = None
+    buses: tuple[int, ...] | None = None
+    preset: str = "default"
+
+
+VARIANTS = [
+    Variant("base"),
+    Variant("bare preset (paper eqs 2a-2d)", preset="bare"),
+    Variant("bare, sustained step", preset="bare", t_off=None),
+    Variant("sustained step", t_off=None),
+    Variant("pulse off at 7 s, 20-s window", t_off=7.0, t_end=20.0),
+    Variant("20-s window", t_end=20.0),
+    Variant("H x 0.2", model={"inertia_scale": 0.2}),
+    Variant("H x 0.4", model={"inertia_scale": 0.4}),
+    Variant("H x 0.5", model={"inertia_scale": 0.5}),
+    Variant("D x 0", model={"damping_scale": 0.0}),
+    Variant("TPf 0.01", model={"TPf": 0.01}),
+    Variant("TPf 0.1", model={"TPf": 0.1}),
+    Variant("Xe 0.15", model={"Xe": 0.15}),
+    Variant("Xe 0.05", model={"Xe": 0.05}),
+    Variant("no P limiter", model={"p_limiter": False}),
+    Variant("no current limit", model={"current_limiter": False}),
+    Variant("Imax 1.5", model={"Imax": 1.5}),
+    Variant("rating 1.0 x load, dispatch 0.3", model={"rating_factor": 1.0, "dispatch": 0.3}),
+    Variant("rating 0.3 x load, dispatch 0.7", model={"rating_factor": 0.3, "dispatch": 0.7}),
+    Variant("rating 0.1 x load", model={"rating_factor": 0.1}),
+    Variant("dispatch 0.5", model={"dispatch": 0.5}),
+    Variant("load pulse 5 %", size=0.05),
+    Variant("load pulse 20 %", size=0.2),
+    Variant("GFM frequencies in the cost", signal="gfm"),
+    Variant("pulse + trip 26-28", trip="26-28"),
+    Variant("pulse at buses 25-29 (near 26-28)", buses=(25, 26, 27, 28, 29), size=0.3),
+    Variant("pulse at buses 41, 42 (near 41-42)", buses=(41, 42), size=0.2),
+]
+
+
+def build(v: Variant, base: str = "default"):
+    from gfm_env.devices import GFMSizing, preset
+    from gfm_env.scenarios import Disturbance, LineTrip, LoadChange
+
+    cfg = preset(base if v.preset == "default" else v.preset)
+    sizing = {k: v.model[k] for k in ("rating_factor", "dispatch") if k in v.model}
+    rest = {k: val for k, val in v.model.items() if k not in sizing}
+    if sizing:
+        cfg = cfg.replace(sizing=GFMSizing(**{**vars(cfg.sizing), **sizing}))
+    cfg = cfg.replace(**rest) if rest else cfg
+    trips = (LineTrip(v.trip),) if v.trip else ()
+    event = Disturbance(loads=(LoadChange(v.size, buses=v.buses, t_off=v.t_off),), trips=trips, name=v.name)
+    return cfg, event
+
+
+def study(v: Variant, gains: np.ndarray, base: str = "default") -> dict:
+    from gfm_env.evaluate import score
+    from gfm_env.linear import modes
+    from gfm_env.metrics import CostSpec
+    from gfm_env.scenarios import TOPOLOGIES, fig5_disturbance
+    from gfm_env.simulator import System, get_system, simulate
+
+    cfg, event = build(v, base)
+    spec = CostSpec(signal=v.signal)
+    row: dict = {"variant": v.name}
+    for topology in TOPOLOGIES:
+        if v.trip and v.trip in TOPOLOGIES[topology]:
+            row[f"{topology}_opt"] = row[f"{topology}_Jmin"] = row[f"{topology}_interior"] = ""
+            continue
+        sc = score(get_system(topology, cfg), event, gains, spec=spec, t_end=v.t_end)
+        inside = gains <= MP_RANGE[1]
+        J = np.where(sc.stable, sc.J, np.inf)[inside]
+        k = int(np.argmin(J))
+        row[f"{topology}_opt"] = float(gains[inside][k])
+        row[f"{topology}_Jmin"] = float(J[k])
+        row[f"{topology}_interior"] = bool(0 < k < inside.sum() - 1)
+        row[f"{topology}_unstable"] = int((~sc.stable).sum())
+        # Local minima other than the global one (non-convexity).
+        loc = [i for i in range(1, len(J) - 1) if J[i] < J[i - 1] and J[i] < J[i + 1]]
+        row[f"{topology}_n_local_min"] = len(loc)
+        row[f"{topology}_Jrange"] = f"{J.min():.1f}-{J[np.isfinite(J)].max():.1f}"
+    fig5 = simulate(get_system("S1", cfg), fig5_disturbance(size=0.2), np.array([FIG5_DAMPED_MP, REFERENCE_MP]),
+                    t_end=20.0)
+    w = 60 * fig5.dw_gfm[:, -500:]
+    pp = np.nanmax(w.max(axis=1) - w.min(axis=1), axis=1)
+    row[f"fig5_pp_hz_{FIG5_DAMPED_MP}"], row[f"fig5_pp_hz_{REFERENCE_MP}"] = float(pp[0]), float(pp[1])
+    row["fig5_stable"] = "/".join(str(bool(s)) for s in fig5.stable)
+    system = System("S1", cfg)
+    for mp in (FIG5_DAMPED_MP, REFERENCE_MP):
+        m = modes(system, mp, gfm_only=True)
+        row[f"zeta_gfm_{mp}"] = float(m["damping"][0])
+        row[f"f_gfm_{mp}"] = float(m["freq_hz"][0])
+    return row
+
+
+def main(argv: list[str] | None = None) -> None:
+    parser = argparse.ArgumentParser(prog="gfm-env calibrate", description=__doc__.splitlines()[0])
+    parser.add_argument("--step", type=float, default=0.001, help="gain step [pu]")
+    parser.add_argument("--only", nargs="*", help="run only the variants with these names")
+    parser.add_argument("--base", default="default", help="preset the variants modify: default or limited")
+    parser.add_argument("--out", type=Path, default=Path("results/calibration.csv"))
+    args = parser.parse_args(argv)
+    from gfm_env.experiments.sweep import sweep_gains
+
+    try:
+        gains = sweep_gains(args.step)
+    except ValueError as err:
+        parser.error(f"--step: {err}")
+    variants = [v for v in VARIANTS if not args.only or v.name in args.only]
+    rows = []
+    t0 = time.perf_counter()
+    for v in tqdm(variants, desc="variants"):
+        try:
+            rows.append(study(v, gains, args.base))
+        except ValueError as err:  # e.g. a GFM starting beyond Emax: the variant is infeasible
+            rows.append({"variant": v.name, "error": str(err)})
+    from gfm_env.results import write_csv
+
+    write_csv(args.out, rows)
+    print(f"{len(rows)} variants in {time.perf_counter() - t0:.0f} s -> {args.out}")
+    for r in rows:
+        if "error" in r:
+            print(f"{r['variant'][:34]:34} infeasible: {r['error']}")
+            continue
+        opts = " ".join(f"{t}:{r.get(t + '_opt', '')!s:>6}{'' if r.get(t + '_interior') else '*'}" for t in
+                        ("S1", "S2", "S3", "S4"))
+        print(f"{r['variant'][:34]:34} {opts}  Jmin S1 {r.get('S1_Jmin', float('nan')):6.2f}  "
+              f"fig5 p-p {r[f'fig5_pp_hz_{FIG5_DAMPED_MP}']:.3f}/{r[f'fig5_pp_hz_{REFERENCE_MP}']:.3f} Hz  "
+              f"zeta {r[f'zeta_gfm_{FIG5_DAMPED_MP}']:.2f}/{r[f'zeta_gfm_{REFERENCE_MP}']:.2f}")

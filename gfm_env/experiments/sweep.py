@@ -1,0 +1,79 @@
+"""Sweep the droop gain over S1-S4 (paper Fig. 3): J and its raw terms per gain.
+
+Writes ``<out>/sweep.csv`` (one row per scenario and gain) and ``<out>/sweep.png``.
+Command line (``gfm-env sweep`` or ``python scripts/sweep.py``)::
+
+    gfm-env sweep [--step 0.0005] [--quick] [--config default|bare|limited] [--out results]
+    gfm-env sweep --plot-only          # redraw the figure from the CSV
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import time
+from pathlib import Path
+
+import numpy as np
+
+from gfm_env.paper import MP_RANGE, REFERENCE_MP
+
+logger = logging.getLogger(__name__)
+
+#: Gain step of the full sweep and of ``--quick`` [pu].
+STEP, QUICK_STEP = 0.0005, 0.002
+
+
+def sweep_gains(step: float) -> np.ndarray:
+    """The paper's gain range at ``step``, plus the baseline gain [pu].
+
+    Raises:
+        ValueError: ``step`` is not in (0, range width].
+    """
+    lo, hi = MP_RANGE
+    if not (np.isfinite(step) and 0 < step <= hi - lo):
+        raise ValueError(f"step must be in (0, {hi - lo:g}] pu, got {step!r}")
+    return np.append(np.round(np.arange(lo, hi + 1e-9, step), 6), REFERENCE_MP)
+
+
+def run_sweep(out: Path, step: float = STEP, config: str = "default") -> Path:
+    """J and its terms vs mp in S1-S4 under preset ``config``; writes and returns ``sweep.csv``."""
+    from gfm_env.devices import preset
+    from gfm_env.evaluate import sweep_rows
+    from gfm_env.results import write_csv
+
+    rows = sweep_rows(sweep_gains(step), preset(config))
+    path = Path(out) / "sweep.csv"
+    write_csv(path, rows)
+    return path
+
+
+def main(argv: list[str] | None = None) -> None:
+    parser = argparse.ArgumentParser(prog="gfm-env sweep", description=__doc__.splitlines()[0])
+    parser.add_argument("--step", type=float, default=STEP, help=f"gain step over {MP_RANGE} [pu]")
+    parser.add_argument("--quick", action="store_true", help=f"coarse sweep (step {QUICK_STEP}) for a smoke run")
+    parser.add_argument("--config", default="default", help="model preset: default, bare or limited")
+    parser.add_argument("--out", type=Path, default=Path("results"))
+    parser.add_argument("--plot-only", action="store_true", help="redraw sweep.png from sweep.csv")
+    args = parser.parse_args(argv)
+    csv_path = args.out / "sweep.csv"
+
+    from gfm_env.figures import plot_sweep
+    from gfm_env.results import read_csv
+
+    if not args.plot_only:
+        step = QUICK_STEP if args.quick else args.step
+        try:
+            sweep_gains(step)
+        except ValueError as err:
+            parser.error(f"--step: {err}")
+        t0 = time.perf_counter()
+        run_sweep(args.out, step, args.config)
+        rows = read_csv(csv_path)
+        print(f"{len(rows)} events in {time.perf_counter() - t0:.1f} s -> {csv_path}")
+        for topology in dict.fromkeys(r["scenario"] for r in rows):
+            best = min((r for r in rows if r["scenario"] == topology and float(r["mp"]) <= MP_RANGE[1]),
+                       key=lambda r: float(r["J"]))
+            print(f"  {topology}: min J {float(best['J']):.2f} at mp {float(best['mp']):.4f}")
+    plot_sweep(csv_path, args.out / "sweep.png")
+    print(f"figure -> {args.out / 'sweep.png'}")
