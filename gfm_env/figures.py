@@ -7,13 +7,14 @@ from pathlib import Path
 import matplotlib
 import numpy as np
 
+from gfm_env.paper import MP_RANGE, OPTIMA
 from gfm_env.results import read_csv
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
 #: The paper's reported optimum per topology (section V).
-PAPER_OPTIMA = {"S1": 0.011, "S2": 0.012, "S3": 0.015, "S4": 0.014}
+PAPER_OPTIMA = OPTIMA
 
 
 def plot_sweep(csv_path: Path, png_path: Path) -> None:
@@ -30,7 +31,7 @@ def plot_sweep(csv_path: Path, png_path: Path) -> None:
         unstable = [(m, j) for m, j, ok in pts if not ok]
         if unstable:
             ax.plot(*zip(*unstable), "x", color="C3", label="unstable")
-        inside = [(j, m) for m, j, _ in pts if m <= 0.022]
+        inside = [(j, m) for m, j, _ in pts if m <= MP_RANGE[1]]
         j_min, m_min = min(inside)
         ax.axvline(m_min, color="C0", ls=":", lw=1)
         ax.axvline(PAPER_OPTIMA.get(sc, float("nan")), color="C1", ls="--", lw=1, label="paper optimum")

@@ -181,8 +181,8 @@ def default_disturbance() -> Disturbance:
     return load_pulse()
 
 
-def fig5_disturbance(branch: str = "26-28", size: float = 0.3) -> Disturbance:
-    """Paper Fig. 5: a line trip and a large load change at the same instant (sustained)."""
+def fig5_disturbance(branch: str = TOPOLOGIES["S2"][0], size: float = 0.3) -> Disturbance:
+    """Paper Fig. 5: a line trip (default 26-28) and a large load change at the same instant (sustained)."""
     return Disturbance(loads=(LoadChange(size=size),), trips=(LineTrip(branch),),
                        name=f"trip {branch} + load {size:+.0%}")
 

@@ -148,15 +148,6 @@ def test_vector_env_autoresets_next_step():
     assert np.all(r == 0) and not trunc.any() and np.all(obs[:, ObservationLayout().progress] == 0)
 
 
-def test_async_vector_env_spawn():
-    venv = gym.make_vec("gfm_env/DroopTuning-v0", num_envs=2, vectorization_mode="async",
-                        vector_kwargs={"context": "spawn"})
-    venv.reset(seed=0)
-    _, r, *_ = venv.step(np.zeros((2, 1), dtype=np.float32))
-    venv.close()
-    assert np.all(r < 0)
-
-
 def test_env_pickles_mid_episode():
     env = gym.make("gfm_env/DroopTuning-v0")
     env.reset(seed=0)
@@ -207,3 +198,69 @@ def test_bad_actions():
         env.step(np.array([np.nan], dtype=np.float32))
     with pytest.raises(ValueError, match="shape"):
         env.step(np.zeros(3, dtype=np.float32))
+
+
+def test_event_normalisation_falls_back_where_the_baseline_run_is_unstable():
+    """An event the baseline gain does not survive (found at step 141 of seed 0) is
+    normalised by the scenario references instead of raising."""
+    from gfm_env.evaluate import event_references, reference_terms
+    from gfm_env.metrics import CostSpec
+    from gfm_env.scenarios import Disturbance, LineTrip, LoadChange, default_disturbance
+    from gfm_env.simulator import get_system
+
+    buses = (17, 20, 21, 23, 24, 25, 26, 27, 28, 29, 33, 39, 40, 41, 42, 44, 46, 48, 49, 50, 52, 53, 56, 59, 60, 64,
+             68)
+    bad = Disturbance(loads=(LoadChange(0.1402105900073452, buses=buses, t_off=5.0),), trips=(LineTrip("17-36"),))
+    fine = Disturbance(loads=(LoadChange(0.1, buses=(20, 21), t_off=5.0),))
+    system = get_system("S4")
+    refs, fallback = event_references(system, [bad, fine], CostSpec())
+    assert fallback.tolist() == [True, False]
+    assert refs[0] == reference_terms("S4", system.config, default_disturbance(), CostSpec())
+    assert refs[1] == reference_terms("S4", system.config, fine, CostSpec())  # the event's own, as before
+
+    env = gym.make("gfm_env/DroopTuning-v0", topology="S4", disturbance="random", normalise="event")
+    env.reset(seed=0)
+    env.unwrapped._ep._event = lambda i, topology: bad  # the env draws this event next
+    action = np.array([2 * (0.005 - MP_RANGE[0]) / (MP_RANGE[1] - MP_RANGE[0]) - 1], np.float32)  # mp = 0.005
+    _, reward, _, _, info = env.step(action)
+    assert info["ref_fallback"] and info["stable"] and np.isfinite(reward) and info["mp"] == pytest.approx(0.005)
+
+
+@pytest.mark.slow
+def test_event_normalisation_on_5000_random_events():
+    """About 80 s: every one of 5,000 random events gets finite, positive references."""
+    from gfm_env.evaluate import event_references
+    from gfm_env.metrics import CostSpec
+    from gfm_env.observation import TOPOLOGY_NAMES
+    from gfm_env.scenarios import DisturbanceSampler
+    from gfm_env.simulator import get_system
+
+    rng = np.random.default_rng(2026)
+    sampler = DisturbanceSampler()
+    topologies = [TOPOLOGY_NAMES[i] for i in rng.integers(4, size=5000)]
+    n_fallback = 0
+    for topology in TOPOLOGY_NAMES:
+        events = [sampler.sample(rng, topology) for t in topologies if t == topology]
+        refs, fallback = event_references(get_system(topology), events, CostSpec())
+        values = np.array([[r[k] for k in ("E_avg", "R_mean", "R_max", "F_final")] for r in refs])
+        assert np.all(np.isfinite(values)) and np.all(values > 0)
+        n_fallback += int(fallback.sum())
+    print(f"{n_fallback} of 5000 random events fell back to the scenario references")
+    assert n_fallback < 500  # a few per cent of random events destabilise the baseline gain
+
+
+@pytest.mark.parametrize("context", ["fork", "spawn", "forkserver"])
+def test_async_vector_env_after_the_parent_simulated(context):
+    from gfm_env.simulator import get_system, simulate
+
+    simulate(get_system("S1"), None, np.array([0.01, 0.02]))  # the parent has started the kernel's threads
+    venv = gym.make_vec("gfm_env/DroopTuning-v0", num_envs=2, vectorization_mode="async",
+                        vector_kwargs={"context": context})
+    try:
+        venv.reset(seed=0)
+        _, r, *_ = venv.step(np.zeros((2, 1), dtype=np.float32))
+    finally:
+        venv.close()
+    single = gym.make("gfm_env/DroopTuning-v0")
+    single.reset(seed=0)
+    assert np.all(r == single.step(np.zeros(1, np.float32))[1])

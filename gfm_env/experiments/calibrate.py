@@ -20,7 +20,7 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
-from gfm_env.paper import FIG5_DAMPED_MP, MP_RANGE, REFERENCE_MP
+from gfm_env.paper import FIG5_DAMPED_MP, MP_RANGE, REFERENCE_MP, TOPOLOGIES
 
 
 @dataclass(frozen=True)
@@ -63,7 +63,7 @@ VARIANTS = [
     Variant("load pulse 5 %", size=0.05),
     Variant("load pulse 20 %", size=0.2),
     Variant("GFM frequencies in the cost", signal="gfm"),
-    Variant("pulse + trip 26-28", trip="26-28"),
+    Variant("pulse + trip 26-28", trip=TOPOLOGIES["S2"][0]),
     Variant("pulse at buses 25-29 (near 26-28)", buses=(25, 26, 27, 28, 29), size=0.3),
     Variant("pulse at buses 41, 42 (near 41-42)", buses=(41, 42), size=0.2),
 ]
@@ -88,7 +88,7 @@ def study(v: Variant, gains: np.ndarray, base: str = "default") -> dict:
     from gfm_env.evaluate import score
     from gfm_env.linear import modes
     from gfm_env.metrics import CostSpec
-    from gfm_env.scenarios import TOPOLOGIES, fig5_disturbance
+    from gfm_env.scenarios import fig5_disturbance
     from gfm_env.simulator import System, get_system, simulate
 
     cfg, event = build(v, base)
