@@ -1,111 +1,64 @@
 """Devices: classical synchronous generators and REGFM_A1 droop grid-forming inverters.
 
-Each device type is vectorised over all its units. States are arrays of shape
-``(B, n_states, n_units)`` (B events in the batch), named as the paper and the WECC
-REGFM_A1 specification name them. Each class has three verbs: ``init`` (from the power
-flow), ``emf`` (the internal voltage the network sees) and ``derivatives``.
+The equations of each device are written here once, as compiled (numba) functions of one
+row's state vector; the solver (:mod:`gfm_env.solver`), the network interface
+(:mod:`gfm_env.interface`), the small-signal analysis and the reference integrations in
+the tests all call these same functions. The classes hold each device type's parameters
+as arrays over its units and find the equilibrium (``init``); ``pack`` lays the
+parameters out as the flat arrays the compiled functions read.
+
+Row state layout: SG ``delta`` (ns), SG ``domega`` (ns), then one block of ng values per
+name in :data:`GFM_STATES`. Adding a GFM state is one change here: its name in
+:data:`GFM_STATES`, its index, its equation in :func:`gfm_derivatives` and its
+equilibrium value in :meth:`REGFMA1.init`.
 
 Per-unit conventions: generator quantities on the 100 MVA system base; inverter
 controls (mp, mq, limits, Xe, Imax) on the inverter's own MVA base, converted at the
-network interface.
+network interface. Parameters are in :mod:`gfm_env.parameters` (re-exported here).
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field, fields, replace
+import math
+from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 
 from gfm_env.case68 import OMEGA_B
+from gfm_env.parameters import PRESETS, GFMSizing, ModelConfig, REGFMA1Params, preset
 
+__all__ = ["ClassicalGenerator", "REGFMA1", "GFM_STATES", "SG_STATES", "REGFMA1Params", "GFMSizing", "ModelConfig",
+           "PRESETS", "preset"]
 
-def _check_positive(name: str, value: float, allow_zero: bool = False) -> None:
-    ok = np.all(np.isfinite(value)) and (np.all(value >= 0) if allow_zero else np.all(value > 0))
-    if not ok:
-        bound = ">= 0" if allow_zero else "> 0"
-        raise ValueError(f"{name} must be finite and {bound}, got {value!r}")
+#: Fast-math flags of the compiled equations: no 'nnan'/'ninf', so divergence is detected.
+FASTMATH = {"reassoc", "contract", "nsz", "arcp"}
 
+SG_STATES = ("delta", "domega")
+#: State order of one REGFM_A1 unit (one block of ng values each in the row state).
+GFM_STATES = ("delta", "Pf", "Qf", "Vf", "xv", "xpmax", "xpmin", "xqmax", "xqmin")
+DELTA, PF, QF, VF, XV, XPMAX, XPMIN, XQMAX, XQMIN = (GFM_STATES.index(name) for name in GFM_STATES)
 
-@dataclass(frozen=True)
-class REGFMA1Params:
-    """REGFM_A1 droop grid-forming inverter parameters (inverter MVA base).
+# Limiter modes of a unit, rows of the (N_MODES, ng) ``modes`` array: the integrators
+# xv, xpmax, xpmin, xqmax, xqmin held at their bound, then the Pmax, Pmin, Qmax, Qmin PI
+# branches acting (their min/max passes the value through).
+HOLD_XV, HOLD_XPMAX, HOLD_XPMIN, HOLD_XQMAX, HOLD_XQMIN, ON_PMAX, ON_PMIN, ON_QMAX, ON_QMIN = range(9)
+N_MODES = 9
 
-    Defaults: the REGFM_A1 values of the calibration study (``docs/calibration.md``);
-    typical values across PowerWorld, PSS/E and PSTess ``gfma.m`` are in brackets where
-    they differ. TPf = 0.05 s and Xe = 0.08 follow the design notes' finding that a slower
-    P measurement and a stiffer coupling bring the inverter loop's damping down at large mp.
-
-    Attributes:
-        mp: P-f droop gain [pu freq / pu power]; one value or one per GFM.
-        mq: Q-V droop gain [pu V / pu Q].
-        TPf: Active-power measurement filter [s] (typical 0.01).
-        TQf: Reactive-power measurement filter [s].
-        TVf: Terminal-voltage measurement filter [s].
-        Re: Coupling resistance [pu].
-        Xe: Coupling reactance [pu] (typical 0.15).
-        kpv: Voltage controller proportional gain [pu].
-        kiv: Voltage controller integral gain [1/s] (typical 5.86).
-        Emax: Internal voltage upper limit [pu].
-        Emin: Internal voltage lower limit [pu].
-        Pmax: Active power upper limit [pu].
-        Pmin: Active power lower limit [pu].
-        kppmax: Overload limiter proportional gain [pu freq / pu power].
-        kipmax: Overload limiter integral gain [pu freq / (pu power s)].
-        Qmax: Reactive power upper limit [pu].
-        Qmin: Reactive power lower limit [pu].
-        kpqmax: Reactive limiter proportional gain [pu V / pu Q].
-        kiqmax: Reactive limiter integral gain [pu V / (pu Q s)].
-        Imax: Current limit [pu] (typical 1.5-2.0).
-        p_limiter: Pmax/Pmin PI limiters on.
-        q_limiter: Qmax/Qmin PI limiters on.
-        current_limiter: Imax on (a limited GFM becomes a current source).
-    """
-
-    mp: float | tuple[float, ...] = 0.011
-    mq: float = 0.05
-    TPf: float = 0.05
-    TQf: float = 0.01
-    TVf: float = 0.01
-    Re: float = 0.0
-    Xe: float = 0.08
-    kpv: float = 0.0
-    kiv: float = 10.0
-    Emax: float = 1.15
-    Emin: float = 0.0
-    Pmax: float = 1.0
-    Pmin: float = 0.0
-    kppmax: float = 0.01
-    kipmax: float = 0.1
-    Qmax: float = 0.5
-    Qmin: float = -0.5
-    kpqmax: float = 0.1
-    kiqmax: float = 20.0
-    Imax: float = 1.2
-    p_limiter: bool = True
-    q_limiter: bool = True
-    current_limiter: bool = True
-
-    def __post_init__(self) -> None:
-        _check_positive("mp", np.asarray(self.mp, dtype=float))
-        for name in ("TPf", "TQf", "TVf", "Xe", "Imax"):
-            _check_positive(name, getattr(self, name))
-        for name in ("mq", "Re", "kpv", "kiv", "kppmax", "kipmax", "kpqmax", "kiqmax"):
-            _check_positive(name, getattr(self, name), allow_zero=True)
-        for lo, hi in (("Pmin", "Pmax"), ("Qmin", "Qmax"), ("Emin", "Emax")):
-            if not getattr(self, lo) < getattr(self, hi):
-                raise ValueError(f"{lo}={getattr(self, lo)} must be below {hi}={getattr(self, hi)}")
-
-    def unlimited(self, tau: float | None = None) -> REGFMA1Params:
-        """The paper's equations (2a)-(2d): limiters off, optionally TPf = TQf = TVf = tau."""
-        out = replace(self, p_limiter=False, q_limiter=False, current_limiter=False, Emin=-1e3, Emax=1e3)
-        return out if tau is None else replace(out, TPf=tau, TQf=tau, TVf=tau)
+# Scalar REGFM_A1 parameters, by index into the vector :meth:`REGFMA1.pack` returns.
+MQ, TPF, TQF, TVF, KPV, KIV, EMAX, EMIN, PMAX, PMIN = range(10)
+KPPMAX, KIPMAX, QMAX, QMIN, KPQMAX, KIQMAX, PLIM, QLIM, ILIM = range(10, 19)
+# Rows of the per-unit parameter arrays.
+SG_M, SG_D, SG_E, SG_PM = range(4)
+G_S, G_PSET, G_QSET, G_VSET, G_ZR, G_ZX, G_IMAX = range(7)
 
 
 @dataclass(frozen=True, eq=False)
 class ClassicalGenerator:
     """Classical synchronous generators: E' behind x'd, swing equation (paper eq. 1).
 
-    ``M dΔω/dt = Pm - Pe - D Δω``, ``dδ/dt = ω_b Δω`` with Δω = ω - 1 [pu]; system base.
+    ``M dΔω/dt = Pm - Pe - D Δω``, ``dδ/dt = ω_b Δω`` with Δω = ω - 1 [pu]; system base
+    (:func:`sg_derivatives`).
 
     Attributes:
         M: Inertia 2H (after scaling) [s].
@@ -119,7 +72,7 @@ class ClassicalGenerator:
     E: np.ndarray
     Pm: np.ndarray
 
-    state_names = ("delta", "domega")
+    state_names = SG_STATES
 
     @property
     def n(self) -> int:
@@ -145,19 +98,9 @@ class ClassicalGenerator:
         dev = cls(M=2.0 * H, D=np.asarray(D, float), E=np.abs(E), Pm=(E * np.conj(current)).real)
         return dev, np.stack([np.angle(E), np.zeros(len(H))])
 
-    def emf(self, x: np.ndarray) -> np.ndarray:
-        """Complex internal voltage, shape (B, n)."""
-        return _polar(self.E, x[:, 0])
-
-    def derivatives(self, x: np.ndarray, Pe: np.ndarray, out: np.ndarray) -> None:
-        """Write dx/dt into ``out`` (B, 2, n) given electrical power ``Pe`` (B, n) [pu]."""
-        dw = x[:, 1]
-        out[:, 0] = OMEGA_B * dw
-        out[:, 1] = (self.Pm - Pe - self.D * dw) / self.M
-
-
-# State order of one REGFM_A1 unit.
-GFM_STATES = ("delta", "Pf", "Qf", "Vf", "xv", "xpmax", "xpmin", "xqmax", "xqmin")
+    def pack(self) -> np.ndarray:
+        """Per-unit parameters (4, n): rows SG_M, SG_D, SG_E, SG_PM."""
+        return np.ascontiguousarray(np.stack([self.M, self.D, self.E, self.Pm]))
 
 
 @dataclass(frozen=True, eq=False)
@@ -173,9 +116,8 @@ class REGFMA1:
     - Q-V droop: ``Vref = Vset + mq (Qset - Qf) + ΔQmax + ΔQmin`` (kpqmax, kiqmax);
     - voltage PI (Vflag = 1): ``E = kpv (Vref - Vf) + xv``, ``xv' = kiv (Vref - Vf)``,
       E and xv limited to [Emin, Emax] with anti-windup;
-    - current limit |I| <= Imax, handled at the network interface
-      (:meth:`gfm_env.simulator.System`): a limited unit injects Imax at the angle of its
-      unlimited current.
+    - current limit |I| <= Imax, at the network interface (:mod:`gfm_env.interface`): a
+      limited unit injects Imax at the angle of its unlimited current.
 
     With the limiters off and TPf = TQf = TVf = τ this is exactly the paper's (2a)-(2d)
     under ``ω = 1 + mp (Pset - Pf)``, ``Ve = Vref - Vf`` (tested).
@@ -210,7 +152,7 @@ class REGFMA1:
     @classmethod
     def init(cls, p: REGFMA1Params, S: np.ndarray, V: np.ndarray, S_inj: np.ndarray
              ) -> tuple[REGFMA1, np.ndarray]:
-        """Units and equilibrium states from terminal voltage and injection.
+        """Units and equilibrium states (len(GFM_STATES), n) from terminal voltage and injection.
 
         Args:
             p: Parameters.
@@ -237,162 +179,213 @@ class REGFMA1:
                     f"its limits [{lo}, {hi}]; change the GFM dispatch or the limits"
                 )
         dev = cls(p=p, S=np.asarray(S, float), Pset=P0, Qset=Q0, Vset=np.abs(V))
-        n = len(S)
-        x0 = np.zeros((len(GFM_STATES), n))
-        x0[0], x0[1], x0[2], x0[3], x0[4] = np.angle(E), P0, Q0, np.abs(V), np.abs(E)
+        x0 = np.zeros((len(GFM_STATES), len(S)))  # the limiter integrators start at 0
+        x0[DELTA], x0[PF], x0[QF], x0[VF], x0[XV] = np.angle(E), P0, Q0, np.abs(V), np.abs(E)
         return dev, x0
 
-    def _p_droop(self, x: np.ndarray, mp: np.ndarray) -> np.ndarray:
-        """Δω [pu] of each unit."""
-        p = self.p
-        Pf = x[:, 1]
-        dw = mp * (self.Pset - Pf)
-        if p.p_limiter:
-            dw = dw + np.minimum(p.kppmax * (p.Pmax - Pf) + np.minimum(x[:, 5], 0.0), 0.0)
-            dw = dw + np.maximum(p.kppmax * (p.Pmin - Pf) + np.maximum(x[:, 6], 0.0), 0.0)
-        return dw
-
-    def _vref(self, x: np.ndarray) -> np.ndarray:
-        p = self.p
-        Qf = x[:, 2]
-        vref = self.Vset + p.mq * (self.Qset - Qf)
-        if p.q_limiter:
-            vref = vref + np.minimum(p.kpqmax * (p.Qmax - Qf) + np.minimum(x[:, 7], 0.0), 0.0)
-            vref = vref + np.maximum(p.kpqmax * (p.Qmin - Qf) + np.maximum(x[:, 8], 0.0), 0.0)
-        return vref
-
-    def omega(self, x: np.ndarray, mp: np.ndarray) -> np.ndarray:
-        """Frequency deviation Δω = ω - 1 of each unit [pu], shape (B, n)."""
-        return self._p_droop(x, mp)
-
-    def emf(self, x: np.ndarray) -> np.ndarray:
-        """Complex internal voltage E∠δ (system base voltage = inverter base), (B, n)."""
-        p = self.p
-        E = p.kpv * (self._vref(x) - x[:, 3]) + np.clip(x[:, 4], p.Emin, p.Emax)
-        return _polar(np.clip(E, p.Emin, p.Emax), x[:, 0])
-
-    def derivatives(self, x: np.ndarray, P: np.ndarray, Q: np.ndarray, Vt: np.ndarray,
-                    mp: np.ndarray, out: np.ndarray) -> None:
-        """Write dx/dt into ``out`` (B, 9, n).
-
-        Args:
-            x: States (B, 9, n).
-            P, Q: Terminal injection [pu, inverter base], (B, n).
-            Vt: Terminal voltage magnitude [pu], (B, n).
-            mp: Droop gains, broadcastable to (B, n).
-            out: Output array (B, 9, n).
-        """
-        p = self.p
-        Pf, Qf, Vf = x[:, 1], x[:, 2], x[:, 3]
-        out[:, 0] = OMEGA_B * self._p_droop(x, mp)
-        out[:, 1] = (P - Pf) / p.TPf
-        out[:, 2] = (Q - Qf) / p.TQf
-        out[:, 3] = (Vt - Vf) / p.TVf
-        dxv = p.kiv * (self._vref(x) - Vf)
-        xv = x[:, 4]
-        out[:, 4] = np.where(((xv >= p.Emax) & (dxv > 0)) | ((xv <= p.Emin) & (dxv < 0)), 0.0, dxv)
-        _pi_limiter(out, 5, 6, x, p.p_limiter, p.kipmax, p.Pmax - Pf, p.Pmin - Pf)
-        _pi_limiter(out, 7, 8, x, p.q_limiter, p.kiqmax, p.Qmax - Qf, p.Qmin - Qf)
+    def pack(self) -> tuple[np.ndarray, np.ndarray]:
+        """Per-unit parameters (7, n) (rows G_S ... G_IMAX, system base) and the scalar
+        parameter vector (indices MQ ... ILIM)."""
+        p, Z = self.p, self.Z
+        gp = np.ascontiguousarray(np.stack([self.S, self.Pset, self.Qset, self.Vset, Z.real, Z.imag, self.Imax_sys]))
+        sc = np.array([p.mq, p.TPf, p.TQf, p.TVf, p.kpv, p.kiv, p.Emax, p.Emin, p.Pmax, p.Pmin,
+                       p.kppmax, p.kipmax, p.Qmax, p.Qmin, p.kpqmax, p.kiqmax,
+                       float(p.p_limiter), float(p.q_limiter), float(p.current_limiter)])
+        return gp, sc
 
 
-def _polar(mag: np.ndarray, angle: np.ndarray) -> np.ndarray:
-    """mag∠angle as complex; cos and sin are much cheaper than a complex exp."""
-    z = np.empty(np.broadcast_shapes(np.shape(mag), angle.shape), dtype=complex)
-    z.real = mag * np.cos(angle)
-    z.imag = mag * np.sin(angle)
-    return z
+# -- the equations, per unit of one row ----------------------------------------------------
+@njit(cache=True, fastmath=FASTMATH, inline="always")
+def gfm_state(x: np.ndarray, k: int, j: int, ns: int, ng: int) -> float:
+    """State block ``k`` (an index of GFM_STATES) of GFM ``j`` in row state ``x``."""
+    return x[2 * ns + k * ng + j]
 
 
-def _pi_limiter(out: np.ndarray, i_max: int, i_min: int, x: np.ndarray, on: bool, ki: float,
-                err_max: np.ndarray, err_min: np.ndarray) -> None:
-    """Integrators of an upper (output <= 0) and lower (output >= 0) PI limiter pair.
+@njit(cache=True, fastmath=FASTMATH)
+def sg_derivatives(x: np.ndarray, i: int, ns: int, sgp: np.ndarray, Pe: float, dx: np.ndarray) -> None:
+    """Swing equation of SG ``i`` given its electrical power ``Pe`` [pu, system base]."""
+    dw = x[ns + i]
+    dx[i] = OMEGA_B * dw
+    dx[ns + i] = (sgp[SG_PM, i] - Pe - sgp[SG_D, i] * dw) / sgp[SG_M, i]
 
-    Anti-windup: the upper integrator stops at 0 while its input would push it positive
-    (and the lower one likewise below 0), as in PSTess ``gfma.m`` with the windup flag set.
+
+@njit(cache=True, fastmath=FASTMATH, inline="always")
+def limiter_arg(x: np.ndarray, mode: int, j: int, ns: int, ng: int, sc: np.ndarray) -> float:
+    """Signed argument of PI-limiter branch ``mode`` (ON_PMAX, ON_PMIN, ON_QMAX, ON_QMIN):
+    > 0 when the branch acts (its min(., 0) / max(., 0) passes the value through)."""
+    Pf = gfm_state(x, PF, j, ns, ng)
+    Qf = gfm_state(x, QF, j, ns, ng)
+    if mode == ON_PMAX:
+        return -(sc[KPPMAX] * (sc[PMAX] - Pf) + min(gfm_state(x, XPMAX, j, ns, ng), 0.0))
+    if mode == ON_PMIN:
+        return sc[KPPMAX] * (sc[PMIN] - Pf) + max(gfm_state(x, XPMIN, j, ns, ng), 0.0)
+    if mode == ON_QMAX:
+        return -(sc[KPQMAX] * (sc[QMAX] - Qf) + min(gfm_state(x, XQMAX, j, ns, ng), 0.0))
+    return sc[KPQMAX] * (sc[QMIN] - Qf) + max(gfm_state(x, XQMIN, j, ns, ng), 0.0)
+
+
+@njit(cache=True, fastmath=FASTMATH, inline="always")
+def gfm_vref(x: np.ndarray, j: int, ns: int, ng: int, gp: np.ndarray, sc: np.ndarray, modes: np.ndarray) -> float:
+    """Voltage reference of GFM ``j``: Q-V droop plus the acting Q limiter branches [pu]."""
+    v = gp[G_VSET, j] + sc[MQ] * (gp[G_QSET, j] - gfm_state(x, QF, j, ns, ng))
+    if modes[ON_QMAX, j]:
+        v -= limiter_arg(x, ON_QMAX, j, ns, ng, sc)
+    if modes[ON_QMIN, j]:
+        v += limiter_arg(x, ON_QMIN, j, ns, ng, sc)
+    return v
+
+
+@njit(cache=True, fastmath=FASTMATH, inline="always")
+def gfm_omega(x: np.ndarray, j: int, ns: int, ng: int, mp: np.ndarray, gp: np.ndarray, sc: np.ndarray,
+              modes: np.ndarray) -> float:
+    """Frequency deviation Δω of GFM ``j``: P-f droop plus the acting P limiter branches [pu]."""
+    dw = mp[j] * (gp[G_PSET, j] - gfm_state(x, PF, j, ns, ng))
+    if modes[ON_PMAX, j]:
+        dw -= limiter_arg(x, ON_PMAX, j, ns, ng, sc)
+    if modes[ON_PMIN, j]:
+        dw += limiter_arg(x, ON_PMIN, j, ns, ng, sc)
+    return dw
+
+
+@njit(cache=True, fastmath=FASTMATH, inline="always")
+def gfm_emf_magnitude(x: np.ndarray, j: int, ns: int, ng: int, sc: np.ndarray, vref: float) -> float:
+    """|E| of GFM ``j``: the voltage PI with its integrator and output in [Emin, Emax] [pu]."""
+    emag = sc[KPV] * (vref - gfm_state(x, VF, j, ns, ng))
+    emag += min(max(gfm_state(x, XV, j, ns, ng), sc[EMIN]), sc[EMAX])
+    return min(max(emag, sc[EMIN]), sc[EMAX])
+
+
+@njit(cache=True, fastmath=FASTMATH)
+def gfm_derivatives(x: np.ndarray, j: int, ns: int, ng: int, mp: np.ndarray, gp: np.ndarray, sc: np.ndarray,
+                    modes: np.ndarray, P: float, Q: float, Vt: float, vref: float, dx: np.ndarray) -> None:
+    """dx/dt of GFM ``j`` given its terminal P, Q [pu, inverter base] and |Vt| [pu]."""
+    base = 2 * ns
+    Pf = gfm_state(x, PF, j, ns, ng)
+    Qf = gfm_state(x, QF, j, ns, ng)
+    Vf = gfm_state(x, VF, j, ns, ng)
+    p_on, q_on = sc[PLIM] > 0.0, sc[QLIM] > 0.0
+    dx[base + DELTA * ng + j] = OMEGA_B * gfm_omega(x, j, ns, ng, mp, gp, sc, modes)
+    dx[base + PF * ng + j] = (P - Pf) / sc[TPF]
+    dx[base + QF * ng + j] = (Q - Qf) / sc[TQF]
+    dx[base + VF * ng + j] = (Vt - Vf) / sc[TVF]
+    dx[base + XV * ng + j] = 0.0 if modes[HOLD_XV, j] else sc[KIV] * (vref - Vf)
+    dx[base + XPMAX * ng + j] = 0.0 if modes[HOLD_XPMAX, j] or not p_on else sc[KIPMAX] * (sc[PMAX] - Pf)
+    dx[base + XPMIN * ng + j] = 0.0 if modes[HOLD_XPMIN, j] or not p_on else sc[KIPMAX] * (sc[PMIN] - Pf)
+    dx[base + XQMAX * ng + j] = 0.0 if modes[HOLD_XQMAX, j] or not q_on else sc[KIQMAX] * (sc[QMAX] - Qf)
+    dx[base + XQMIN * ng + j] = 0.0 if modes[HOLD_XQMIN, j] or not q_on else sc[KIQMAX] * (sc[QMIN] - Qf)
+
+
+# -- limiter modes: what the solver freezes over a step ---------------------------------------
+@njit(cache=True)
+def update_modes(x: np.ndarray, ns: int, gp: np.ndarray, sc: np.ndarray, modes: np.ndarray) -> bool:
+    """Set every limiter mode from state ``x`` (anti-windup and PI-branch rules); True if any changed.
+
+    The solver keeps these modes over a whole step, so the right-hand side is smooth inside
+    a step and the error estimate stays valid; a switch inside a step is located by
+    shortening the step (:func:`switch_fraction`). Integrators that crossed their bound are
+    put back on it (:func:`project`; their clamped output is the same).
     """
-    if not on:
-        out[:, i_max] = 0.0
-        out[:, i_min] = 0.0
-        return
-    d_max = ki * err_max
-    d_min = ki * err_min
-    out[:, i_max] = np.where((x[:, i_max] >= 0.0) & (d_max > 0.0), 0.0, d_max)
-    out[:, i_min] = np.where((x[:, i_min] <= 0.0) & (d_min < 0.0), 0.0, d_min)
+    ng = gp.shape[1]
+    changed = False
+    p_on, q_on = sc[PLIM] > 0.0, sc[QLIM] > 0.0
+    for j in range(ng):
+        Pf = gfm_state(x, PF, j, ns, ng)
+        Qf = gfm_state(x, QF, j, ns, ng)
+        xv = gfm_state(x, XV, j, ns, ng)
+        on_qmax = q_on and limiter_arg(x, ON_QMAX, j, ns, ng, sc) > 0.0
+        on_qmin = q_on and limiter_arg(x, ON_QMIN, j, ns, ng, sc) > 0.0
+        vref = gp[G_VSET, j] + sc[MQ] * (gp[G_QSET, j] - Qf)
+        if on_qmax:
+            vref -= limiter_arg(x, ON_QMAX, j, ns, ng, sc)
+        if on_qmin:
+            vref += limiter_arg(x, ON_QMIN, j, ns, ng, sc)
+        d_v = sc[KIV] * (vref - gfm_state(x, VF, j, ns, ng))
+        # A limiter that is off keeps its integrators at zero: never held, never released.
+        new = (
+            (xv >= sc[EMAX] and d_v > 0.0) or (xv <= sc[EMIN] and d_v < 0.0),
+            p_on and gfm_state(x, XPMAX, j, ns, ng) >= 0.0 and sc[PMAX] - Pf > 0.0,
+            p_on and gfm_state(x, XPMIN, j, ns, ng) <= 0.0 and sc[PMIN] - Pf < 0.0,
+            q_on and gfm_state(x, XQMAX, j, ns, ng) >= 0.0 and sc[QMAX] - Qf > 0.0,
+            q_on and gfm_state(x, XQMIN, j, ns, ng) <= 0.0 and sc[QMIN] - Qf < 0.0,
+            p_on and limiter_arg(x, ON_PMAX, j, ns, ng, sc) > 0.0,
+            p_on and limiter_arg(x, ON_PMIN, j, ns, ng, sc) > 0.0,
+            on_qmax,
+            on_qmin,
+        )
+        for r in range(N_MODES):
+            value = 1.0 if new[r] else 0.0
+            if value != modes[r, j]:
+                modes[r, j] = value
+                changed = True
+    return changed
 
 
-@dataclass(frozen=True)
-class GFMSizing:
-    """Where the GFMs sit and how big they are.
+@njit(cache=True, inline="always")
+def _switch_arg(x: np.ndarray, r: int, j: int, ns: int, ng: int, gp: np.ndarray, sc: np.ndarray,
+                modes: np.ndarray) -> float:
+    """Signed switching function of mode r of unit j: > 0 while the mode is on."""
+    if r == HOLD_XV:
+        d_v = sc[KIV] * (gfm_vref(x, j, ns, ng, gp, sc, modes) - gfm_state(x, VF, j, ns, ng))
+        return d_v if gfm_state(x, XV, j, ns, ng) >= sc[EMAX] else -d_v
+    if r == HOLD_XPMAX:
+        return sc[PMAX] - gfm_state(x, PF, j, ns, ng)
+    if r == HOLD_XPMIN:
+        return gfm_state(x, PF, j, ns, ng) - sc[PMIN]
+    if r == HOLD_XQMAX:
+        return sc[QMAX] - gfm_state(x, QF, j, ns, ng)
+    if r == HOLD_XQMIN:
+        return gfm_state(x, QF, j, ns, ng) - sc[QMIN]
+    return limiter_arg(x, r, j, ns, ng, sc)
 
-    Defaults (calibration study, ``docs/calibration.md``): GFMs rated at their bus's
-    load dispatching 30 % of it, the sizing under which the cost optimum moves with
-    topology in the paper's order (S1 < S2 < S3, S4 apart).
 
-    Attributes:
-        rating_factor: GFM rating as a multiple of its bus's load |S| [-].
-        dispatch: Active power set-point as a fraction of the rating [-]
-            (headroom to Pmax = ``Pmax - dispatch``).
-        rebalance_sg: Scale the SG schedules down by the GFM output so the slack bus does
-            not absorb it.
+@njit(cache=True)
+def switch_fraction(y0: np.ndarray, y1: np.ndarray, modes: np.ndarray, ns: int, gp: np.ndarray,
+                    sc: np.ndarray) -> float:
+    """Fraction of the step y0 -> y1 at which the first mode should have switched (2.0: none).
+
+    Linear interpolation of the switching function between the step ends. Held
+    integrators are checked for release only: reaching a bound needs no location, the
+    projection is exact for their output.
     """
-
-    rating_factor: float = 1.0
-    dispatch: float = 0.3
-    rebalance_sg: bool = True
-
-    def __post_init__(self) -> None:
-        _check_positive("rating_factor", self.rating_factor)
-        _check_positive("dispatch", self.dispatch, allow_zero=True)
-
-
-@dataclass(frozen=True)
-class ModelConfig:
-    """Everything that defines the dynamic model apart from topology and disturbance.
-
-    Attributes:
-        gfm: REGFM_A1 parameters.
-        sizing: GFM rating and dispatch.
-        inertia_scale: Factor on every SG's H (the paper lowers the inertia) [-].
-        damping_scale: Factor on the tabled SG damping D [-].
-    """
-
-    gfm: REGFMA1Params = field(default_factory=REGFMA1Params)
-    sizing: GFMSizing = field(default_factory=GFMSizing)
-    inertia_scale: float = 0.3
-    damping_scale: float = 1.0
-
-    def __post_init__(self) -> None:
-        _check_positive("inertia_scale", self.inertia_scale)
-        _check_positive("damping_scale", self.damping_scale, allow_zero=True)
-
-    def replace(self, **changes: object) -> ModelConfig:
-        """A copy with top-level fields or REGFM_A1 fields (by name) changed."""
-        gfm_names = {f.name for f in fields(REGFMA1Params)}
-        gfm_changes = {k: v for k, v in changes.items() if k in gfm_names}
-        top = {k: v for k, v in changes.items() if k not in gfm_names}
-        cfg = replace(self, **top)
-        return replace(cfg, gfm=replace(cfg.gfm, **gfm_changes)) if gfm_changes else cfg
+    ng = gp.shape[1]
+    theta = 2.0
+    p_on, q_on = sc[PLIM] > 0.0, sc[QLIM] > 0.0
+    for r in range(N_MODES):
+        if (r in (HOLD_XPMAX, HOLD_XPMIN, ON_PMAX, ON_PMIN) and not p_on) or \
+                (r in (HOLD_XQMAX, HOLD_XQMIN, ON_QMAX, ON_QMIN) and not q_on):
+            continue
+        for j in range(ng):
+            on = modes[r, j] > 0.0
+            if r < ON_PMAX and not on:
+                continue
+            g1 = _switch_arg(y1, r, j, ns, ng, gp, sc, modes)
+            if (g1 > 0.0) != on:
+                g0 = _switch_arg(y0, r, j, ns, ng, gp, sc, modes)
+                th = g0 / (g0 - g1) if g0 != g1 else 0.0
+                theta = min(theta, max(th, 0.0))
+    return theta
 
 
-PRESETS = ("default", "bare", "limited")
+@njit(cache=True)
+def project(y: np.ndarray, ns: int, ng: int, sc: np.ndarray) -> bool:
+    """Put integrators that overshot their bound back on it; True if any moved."""
+    base = 2 * ns
+    moved = False
+    for j in range(ng):
+        k = base + XV * ng + j
+        v = min(max(y[k], sc[EMIN]), sc[EMAX])
+        for blk, sign in ((XPMAX, 1.0), (XQMAX, 1.0), (XPMIN, -1.0), (XQMIN, -1.0)):
+            q = base + blk * ng + j
+            if sign * y[q] > 0.0:
+                y[q] = 0.0
+                moved = True
+        if v != y[k]:
+            y[k] = v
+            moved = True
+    return moved
 
 
-def preset(name: str) -> ModelConfig:
-    """Named model configurations.
-
-    - ``"default"``: the calibrated configuration (:class:`REGFMA1Params`,
-      :class:`GFMSizing` and ``inertia_scale`` defaults).
-    - ``"bare"``: a plain reading of the paper's equations (2a)-(2d): limiters off,
-      τ = 0.01 s, Xe 0.15, kiv 5.86, GFMs rated at their bus load dispatching 30 % of it,
-      H halved (DESIGN.md section 2, "what a plain reading gives").
-    - ``"limited"``: the design notes' "both together" sizing, GFMs rated 0.3 x bus load
-      dispatching 0.7 of rating, so the Pmax and current limiters engage in large events.
-    """
-    if name == "default":
-        return ModelConfig()
-    if name == "limited":
-        return ModelConfig(sizing=GFMSizing(rating_factor=0.3, dispatch=0.7))
-    if name == "bare":
-        gfm = REGFMA1Params(Xe=0.15, kiv=5.86).unlimited(tau=0.01)
-        return ModelConfig(gfm=gfm, sizing=GFMSizing(rating_factor=1.0, dispatch=0.3), inertia_scale=0.5)
-    raise ValueError(f"preset name must be one of {PRESETS}; got {name!r}")
+@njit(cache=True, fastmath=FASTMATH)
+def sg_emf(x: np.ndarray, i: int, sgp: np.ndarray) -> tuple[float, float]:
+    """Internal voltage E'∠δ of SG ``i`` as (real, imaginary) [pu]."""
+    return sgp[SG_E, i] * math.cos(x[i]), sgp[SG_E, i] * math.sin(x[i])

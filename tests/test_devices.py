@@ -35,16 +35,16 @@ def test_regfm_a1_reduces_to_paper_equations():
     assert np.allclose(dVe, (g.Vset - V - Ve + 0.04 * (g.Qset - Q)) / tau)
     # (2d): E' = kpv Ve' + kiv Ve, with E = kpv Ve + xv
     assert np.allclose(kpv * dVe + dg[:, 4], kpv * dVe + 8.0 * Ve)
-    E_mag = np.abs(system.gfm.emf(xg))
-    assert np.allclose(E_mag, kpv * Ve + xv)
+    assert np.allclose(net["E"], kpv * Ve + xv)
 
 
 def test_pmax_limiter_adds_loop_gain_above_pmax():
     system = System("S1")
-    _, xg = system.split(system.x0[None].copy())
+    x = system.x0[None].copy()
+    _, xg = system.split(x)
     xg[:, 1] = system.gfm.p.Pmax + 0.1  # measured power above Pmax, integrator at 0
     mp = 0.011
-    dw = system.gfm.omega(xg, mp)
+    dw = system.gfm_omega(x, mp)
     expected = mp * (system.gfm.Pset - xg[:, 1]) + system.gfm.p.kppmax * (-0.1)
     assert np.allclose(dw, expected)
 

@@ -3,23 +3,9 @@
 import numpy as np
 import pytest
 
-from gfm_env import kernel
-from gfm_env.devices import ModelConfig
 from gfm_env.evaluate import score
 from gfm_env.scenarios import Disturbance, LineTrip, LoadChange, default_disturbance
 from gfm_env.simulator import OMEGA_LIMIT, System, get_system, simulate
-
-
-def kernel_rhs(system, x, Y, mp):
-    sgp, gp, sc = kernel.pack_params(system, 0.05, 6.3)
-    dx = np.empty_like(x)
-    net = np.empty((4, system.n_gfm))
-    work = np.empty((5, system.n_sg + system.n_gfm))
-    frozen = np.zeros((9, system.n_gfm))
-    kernel.modes(x, system.n_sg, gp, sc, frozen)
-    kernel.rhs(x, np.ascontiguousarray(Y.real), np.ascontiguousarray(Y.imag), Y, mp, sgp, gp, sc,
-               frozen, dx, net, work)
-    return dx, net
 
 
 @pytest.mark.parametrize("topology", ["S1", "S2", "S3", "S4"])
@@ -29,31 +15,12 @@ def test_stationary_start(topology, mp):
     Y = system.network_at(None, 0.0)
     dx = system.derivatives(system.x0[None], Y, np.full((1, system.n_gfm), mp))
     assert np.max(np.abs(dx)) < 1e-9
-    dk, _ = kernel_rhs(system, system.x0.copy(), Y, np.full(system.n_gfm, mp))
-    assert np.max(np.abs(dk)) < 1e-9
 
 
 def test_no_disturbance_stays_put():
     system = get_system("S1")
     tr = simulate(system, Disturbance(), 0.011, t_end=5.0)
     assert np.max(np.abs(tr.dw_gfm)) < 1e-10 and np.max(np.abs(tr.dw_sg)) < 1e-10
-
-
-@pytest.mark.parametrize("imax", [1.2, 0.75])
-def test_kernel_matches_numpy_devices(imax):
-    """The compiled engine evaluates the same equations, current limit included."""
-    system = System("S2", ModelConfig().replace(Imax=imax, Pmax=1.0))
-    rng = np.random.default_rng(3)
-    Y = system.network_at(Disturbance(loads=(LoadChange(0.3),)), 0.0)
-    for _ in range(5):
-        x = system.x0 + 0.05 * rng.standard_normal(system.n_states)
-        mp = rng.uniform(0.003, 0.022, system.n_gfm)
-        ref = system.derivatives(x[None], Y, mp[None])[0]
-        dk, net = kernel_rhs(system, x, Y, mp)
-        assert np.allclose(dk, ref, rtol=1e-9, atol=1e-9)
-        limited = system.network(x[None], Y)["limited"][0]
-        assert np.array_equal(net[3] > 0, limited)
-    assert imax > 1.0 or limited.any()  # the low limit really exercises the limiter
 
 
 def test_engines_agree_and_batch_rows_equal_single_runs():
@@ -65,7 +32,7 @@ def test_engines_agree_and_batch_rows_equal_single_runs():
     for i in range(2):
         single = simulate(system, events[i], mps[i], t_end=4.0)
         assert np.array_equal(single.dw_gfm[0], batch.dw_gfm[i])  # rows are independent
-    # The engines differ only in step control, so they agree to integration accuracy.
+    # The engines integrate the same right-hand side and differ only in step control.
     tight = {"rtol": 1e-9, "atol": 1e-11, "t_end": 4.0}
     ref = simulate(system, events, mps, engine="numpy", **tight)
     assert np.max(np.abs(ref.dw_gfm - simulate(system, events, mps, **tight).dw_gfm)) < 1e-7

@@ -1,0 +1,261 @@
+"""The solver: each event (row) integrated on its own, compiled, rows in parallel.
+
+An adaptive Dormand-Prince 5(4) with 4th-order dense output (the interpolant of SciPy's
+``RK45``) integrates one row's right-hand side (:func:`gfm_env.interface.rhs`) over the
+piecewise-constant network segments of its event. The limiter modes
+(:func:`gfm_env.devices.update_modes`) are held over each step so the right-hand side is
+smooth inside it; a mode switch inside a step is located by shortening the step, and
+integrators that overshoot a bound are projected back. Rows run in parallel (numba
+``prange``), so a batch row equals its single run exactly and a diverging row never
+touches another. A row diverges when a state turns non-finite, an SG speed deviation
+exceeds ``omega_limit`` or a source angle leaves the SG centre-of-inertia angle by more
+than ``angle_limit``.
+
+Threading layer: numba's default on Linux is GNU OpenMP, which kills a process forked
+after it started its threads ("fork() called from a process already using GNU OpenMP").
+Gymnasium's ``AsyncVectorEnv`` forks by default, so the package asks numba for a
+*fork-safe* layer (TBB if a compatible one is installed, else numba's own workqueue,
+about 7 % slower here) unless ``NUMBA_THREADING_LAYER`` is set. The workqueue layer is
+not safe against two threads launching kernels at once; :func:`integrate_batch` holds
+the GIL for its whole run (no ``nogil``), so Python threads take turns.
+
+Compiled functions are cached on disk (``cache=True``, in ``__pycache__`` next to the
+modules), so only the first call on a machine pays the compile.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+
+import numba
+import numpy as np
+from numba import njit, prange
+
+if "NUMBA_THREADING_LAYER" not in os.environ:
+    numba.config.THREADING_LAYER = "forksafe"
+
+from gfm_env.devices import DELTA, N_MODES, SG_M, gfm_omega, project, switch_fraction, update_modes  # noqa: E402
+from gfm_env.integrate import _B, _E, _P  # noqa: E402
+from gfm_env.interface import N_NET, rhs  # noqa: E402
+
+_A = np.zeros((6, 6))
+_A[1, :1] = [1 / 5]
+_A[2, :2] = [3 / 40, 9 / 40]
+_A[3, :3] = [44 / 45, -56 / 15, 32 / 9]
+_A[4, :4] = [19372 / 6561, -25360 / 2187, 64448 / 6561, -212 / 729]
+_A[5, :5] = [9017 / 3168, -355 / 33, 46732 / 5247, 49 / 176, -5103 / 18656]
+
+#: Steps are shortened to land within this of a limiter switch [s].
+H_EVENT = 1e-4
+#: Step attempts per event before the row is stopped as hung.
+MAX_TRIES = 2_000_000
+
+
+@njit(cache=True)
+def _dense(y: np.ndarray, K: np.ndarray, h: float, theta: float, out: np.ndarray) -> None:
+    """State at t + θh from the step's 4th-order interpolant."""
+    for q in range(y.shape[0]):
+        acc = 0.0
+        for j in range(7):
+            acc += K[j, q] * theta * (_P[j, 0] + theta * (_P[j, 1] + theta * (_P[j, 2] + theta * _P[j, 3])))
+        out[q] = y[q] + h * acc
+
+
+@njit(cache=True)
+def _diverged(y: np.ndarray, ns: int, ng: int, sgp: np.ndarray, omega_limit: float, angle_limit: float) -> bool:
+    msum = 0.0
+    dcoi = 0.0
+    for i in range(ns):
+        if not (math.isfinite(y[i]) and math.isfinite(y[ns + i])):
+            return True
+        if abs(y[ns + i]) > omega_limit:
+            return True
+        dcoi += sgp[SG_M, i] * y[i]
+        msum += sgp[SG_M, i]
+    dcoi /= msum
+    for i in range(ns):
+        if abs(y[i] - dcoi) > angle_limit:
+            return True
+    for j in range(ng):
+        if abs(y[2 * ns + DELTA * ng + j] - dcoi) > angle_limit:
+            return True
+    for k in range(2 * ns, y.shape[0]):
+        if not math.isfinite(y[k]):
+            return True
+    return False
+
+
+@njit(cache=True)
+def _record(k: int, y: np.ndarray, Yr: np.ndarray, Yi: np.ndarray, Yc: np.ndarray, mp: np.ndarray,
+            sgp: np.ndarray, gp: np.ndarray, sc: np.ndarray, full: bool, o_sg: np.ndarray,
+            o_g: np.ndarray, o_net: np.ndarray, frozen: np.ndarray, scratch: np.ndarray, net: np.ndarray,
+            work: np.ndarray) -> None:
+    ns = sgp.shape[1]
+    ng = gp.shape[1]
+    for i in range(ns):
+        o_sg[k, i] = y[ns + i]
+    for j in range(ng):
+        o_g[k, j] = gfm_omega(y, j, ns, ng, mp, gp, sc, frozen)
+    if full:
+        rhs(y, Yr, Yi, Yc, mp, sgp, gp, sc, frozen, scratch, net, work)
+        for r in range(o_net.shape[0]):
+            for j in range(ng):
+                o_net[r, k, j] = net[r, j]
+
+
+@njit(cache=True)
+def integrate_row(x0: np.ndarray, Ys: np.ndarray, seg_idx: np.ndarray, seg_end: np.ndarray,
+                  n_seg: int, mp: np.ndarray, sgp: np.ndarray, gp: np.ndarray, sc: np.ndarray, t_out: np.ndarray,
+                  rtol: float, atol: float, fixed_step: float, full: bool, omega_limit: float, angle_limit: float,
+                  o_sg: np.ndarray, o_g: np.ndarray, o_net: np.ndarray, counters: np.ndarray) -> float:
+    """Integrate one event over its segments; returns the failure time (inf if stable).
+
+    Args:
+        Ys: Unique reduced matrices (n_unique, n, n); ``seg_idx[s]`` picks segment s's.
+        seg_end: End time of each segment [s].
+        n_seg: Number of segments used (the arrays may be padded).
+        fixed_step: > 0 for fixed steps, else adaptive.
+        omega_limit, angle_limit: Divergence thresholds [pu], [rad].
+        counters: (steps, rejected, fev) accumulated.
+    """
+    ns = sgp.shape[1]
+    ng = gp.shape[1]
+    n = x0.shape[0]
+    n_t = t_out.shape[0]
+    y = x0.copy()
+    K = np.empty((7, n))
+    ytmp = np.empty(n)
+    ynew = np.empty(n)
+    scratch = np.empty(n)
+    net = np.empty((N_NET, ng))
+    work = np.empty((5, ns + ng))
+    frozen = np.zeros((N_MODES, ng))
+    update_modes(y, ns, gp, sc, frozen)
+    tries = 0
+    t = 0.0
+    h = fixed_step if fixed_step > 0 else 1e-3
+    h_min = 1e-7
+    k_out = 0
+    t_fail = np.inf
+    for s in range(n_seg):
+        Yc = Ys[seg_idx[s]]
+        Yr = np.ascontiguousarray(Yc.real)
+        Yi = np.ascontiguousarray(Yc.imag)
+        t_end = seg_end[s]
+        # A sample at a breakpoint shows the network after the change (right-continuous).
+        if k_out == 0 and t_out[0] == t:
+            k_out = 1
+        if k_out > 0 and abs(t_out[k_out - 1] - t) <= 1e-12 * max(1.0, t):
+            _record(k_out - 1, y, Yr, Yi, Yc, mp, sgp, gp, sc, full, o_sg, o_g, o_net, frozen, scratch, net, work)
+        rhs(y, Yr, Yi, Yc, mp, sgp, gp, sc, frozen, K[0], net, work)
+        counters[2] += 1
+        while t < t_end - 1e-12 * max(1.0, t_end):
+            tries += 1
+            if tries > MAX_TRIES:  # a hang guard; never reached in the tested configurations
+                h = -1.0
+                break
+            h = min(h, t_end - t)
+            for st in range(1, 6):
+                for q in range(n):
+                    acc = 0.0
+                    for j in range(st):
+                        acc += _A[st, j] * K[j, q]
+                    ytmp[q] = y[q] + h * acc
+                rhs(ytmp, Yr, Yi, Yc, mp, sgp, gp, sc, frozen, K[st], net, work)
+            for q in range(n):
+                acc = 0.0
+                for j in range(6):
+                    acc += _B[j] * K[j, q]
+                ynew[q] = y[q] + h * acc
+            rhs(ynew, Yr, Yi, Yc, mp, sgp, gp, sc, frozen, K[6], net, work)
+            counters[2] += 6
+            err = 0.0
+            if fixed_step <= 0:
+                for q in range(n):
+                    e = 0.0
+                    for j in range(7):
+                        e += _E[j] * K[j, q]
+                    sc_q = atol + rtol * max(abs(y[q]), abs(ynew[q]))
+                    err += (h * e / sc_q) ** 2
+                err = math.sqrt(err / n)
+                if not math.isfinite(err):
+                    err = 1e10
+                if err > 1.0 and h > h_min:
+                    counters[1] += 1
+                    h = max(h_min, h * max(0.2, 0.9 * err ** -0.2))
+                    continue
+            if h > H_EVENT:
+                # A limiter switches inside the step: redo the step up to just past the
+                # switch (linear estimate of the switching time).
+                theta = switch_fraction(y, ynew, frozen, ns, gp, sc)
+                h_switch = max(H_EVENT, theta * h + 0.5 * H_EVENT)
+                if h_switch < h:
+                    h = h_switch
+                    continue
+            # A step forced through at h_min (a switching instant) is kept; divergence is
+            # judged by the state alone.
+            bad = _diverged(ynew, ns, ng, sgp, omega_limit, angle_limit)
+            if bad:
+                _fill_nan(k_out, o_sg, o_g, o_net, full)
+                return t + h
+            while k_out < n_t and t_out[k_out] <= t + h + 1e-12:
+                _dense(y, K, h, (t_out[k_out] - t) / h, ytmp)
+                _record(k_out, ytmp, Yr, Yi, Yc, mp, sgp, gp, sc, full, o_sg, o_g, o_net, frozen, scratch, net, work)
+                k_out += 1
+            t += h
+            for q in range(n):
+                y[q] = ynew[q]
+                K[0, q] = K[6, q]
+            counters[0] += 1
+            if project(y, ns, ng, sc) | update_modes(y, ns, gp, sc, frozen):
+                rhs(y, Yr, Yi, Yc, mp, sgp, gp, sc, frozen, K[0], net, work)
+                counters[2] += 1
+            if fixed_step > 0:
+                h = fixed_step
+            else:
+                h = h * (10.0 if err == 0.0 else min(10.0, 0.9 * err ** -0.2))
+        if h < 0.0:
+            t_fail = t
+            _fill_nan(k_out, o_sg, o_g, o_net, full)
+            return t_fail
+        t = t_end
+    return t_fail
+
+
+@njit(cache=True)
+def _fill_nan(k_out: int, o_sg: np.ndarray, o_g: np.ndarray, o_net: np.ndarray, full: bool) -> None:
+    """Samples from ``k_out`` on are undefined after a row stops."""
+    o_sg[k_out:] = np.nan
+    o_g[k_out:] = np.nan
+    if full:
+        o_net[:, k_out:] = np.nan
+
+
+@njit(cache=True, parallel=True)
+def integrate_batch(x0: np.ndarray, Ys: np.ndarray, seg_idx: np.ndarray, seg_end: np.ndarray,
+                    n_seg: np.ndarray, mp: np.ndarray, sgp: np.ndarray, gp: np.ndarray, sc: np.ndarray,
+                    t_out: np.ndarray, rtol: float, atol: float, fixed_step: float, full: bool, omega_limit: float,
+                    angle_limit: float, o_sg: np.ndarray, o_g: np.ndarray, o_net: np.ndarray, counters: np.ndarray,
+                    t_fail: np.ndarray) -> None:
+    """Integrate B rows in parallel; outputs (B, n_t, ...) and t_fail (B,).
+
+    Rows are dealt to the threads alternately (prange splits its range into contiguous
+    blocks), so a batch sorted by cost, such as a gain sweep, still loads every core.
+    """
+    B = x0.shape[0]
+    order = np.concatenate((np.arange(0, B, 2), np.arange(1, B, 2)))
+    for k in prange(B):
+        b = order[k]
+        t_fail[b] = integrate_row(x0[b], Ys, seg_idx[b], seg_end[b], n_seg[b], mp[b], sgp, gp, sc, t_out, rtol,
+                                  atol, fixed_step, full, omega_limit, angle_limit, o_sg[b], o_g[b], o_net[b],
+                                  counters[b])
+
+
+@njit(cache=True)
+def diverged_rows(X: np.ndarray, ng: int, sgp: np.ndarray, omega_limit: float, angle_limit: float) -> np.ndarray:
+    """Rows of a batch of states (B, n_states) that have lost synchronism (the solver's test)."""
+    out = np.zeros(X.shape[0], dtype=np.bool_)
+    for b in range(X.shape[0]):
+        out[b] = _diverged(X[b], sgp.shape[1], ng, sgp, omega_limit, angle_limit)
+    return out
