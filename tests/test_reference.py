@@ -1,0 +1,56 @@
+"""The engine against an independent integrator and against a stored known-good trajectory.
+
+``solve_ivp`` (DOP853, rtol 1e-10) integrates the same equations with none of the
+solver's machinery (no frozen limiter modes, no switch location, no projection), so the
+live comparison checks the integrator. The stored file checks the equations: it was made
+by ``python scripts/make_reference.py`` and changes only when the model does on purpose.
+"""
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from gfm_env.reference import reference_events, reference_simulation
+from gfm_env.simulator import get_system, simulate
+
+DATA = Path(__file__).parent / "data" / "reference_trajectory.npz"
+MP = 0.011
+#: Largest frequency error at default tolerances [pu]. Measured: 6e-8 to 9e-8 on the
+#: smooth events; 1.8e-6 on the Pmax + Imax event, whose current-limit switches the step
+#: control does not locate (the limiter modes it does locate).
+TOLERANCE = {"load_step": 2e-7, "line_trip": 2e-7, "pulse": 2e-7, "pmax_imax": 4e-6}
+
+
+@pytest.fixture(scope="module")
+def references():
+    system = get_system("S1")
+    return {key: reference_simulation(system, ev, MP) for key, ev in reference_events().items()}
+
+
+@pytest.mark.parametrize("key", list(TOLERANCE))
+def test_engine_matches_solve_ivp(references, key):
+    system, ev, ref = get_system("S1"), reference_events()[key], references[key]
+    tr = simulate(system, ev, MP)
+    err = max(np.max(np.abs(tr.dw_gfm[0] - ref["dw_gfm"])), np.max(np.abs(tr.dw_sg[0] - ref["dw_sg"])))
+    assert err < TOLERANCE[key]
+    # Tighter tolerances converge onto the independent reference.
+    tight = simulate(system, ev, MP, rtol=1e-8, atol=1e-11)
+    assert np.max(np.abs(tight.dw_gfm[0] - ref["dw_gfm"])) < 5e-8
+    assert np.max(np.abs(ref["dw_gfm"])) > 1e-4  # the event really moves the frequencies
+
+
+def test_the_pmax_imax_event_engages_both_limits():
+    tr = simulate(get_system("S1"), reference_events()["pmax_imax"], MP, record="full")
+    assert np.nanmax(tr.P_gfm) > get_system("S1").gfm.p.Pmax and np.nanmax(tr.n_limited) >= 1
+
+
+@pytest.mark.parametrize("key", list(TOLERANCE))
+def test_engine_holds_to_the_stored_trajectory(key):
+    stored = np.load(DATA)
+    assert float(stored["mp"]) == MP
+    tr = simulate(get_system("S1"), reference_events()[key], MP)
+    every = int(round((stored["t"][1] - stored["t"][0]) / (tr.t[1] - tr.t[0])))
+    assert np.allclose(tr.t[::every], stored["t"])
+    assert np.max(np.abs(tr.dw_coi[0, ::every] - stored[f"{key}_coi"])) < TOLERANCE[key]
+    assert np.max(np.abs(tr.dw_gfm[0, ::every] - stored[f"{key}_gfm"])) < TOLERANCE[key]
