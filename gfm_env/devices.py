@@ -19,8 +19,10 @@ network interface. Parameters are in :mod:`gfm_env.parameters` (re-exported here
 
 from __future__ import annotations
 
+import hashlib
 import math
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 from numba import njit
@@ -33,6 +35,37 @@ __all__ = ["ClassicalGenerator", "REGFMA1", "GFM_STATES", "SG_STATES", "REGFMA1P
 
 #: Fast-math flags of the compiled equations: no 'nnan'/'ninf', so divergence is detected.
 FASTMATH = {"reassoc", "contract", "nsz", "arcp"}
+#: Modules whose compiled functions call each other. numba keys each cached function on
+#: its own file only, so an edit here would leave callers in the other files running
+#: the old callee from the cache.
+COMPILED_MODULES = ("devices.py", "interface.py", "solver.py")
+
+
+def drop_stale_compile_cache(folder: Path = Path(__file__).parent) -> bool:
+    """Delete numba's on-disk cache of the compiled modules when any of their sources changed.
+
+    Called once at import, before anything is compiled. The sources' hash is kept next
+    to the cache (``__pycache__/numba_sources.sha256``). A read-only install (numba then
+    caches elsewhere) is left alone. Returns True if a stale cache was dropped.
+    """
+    cache = folder / "__pycache__"
+    digest = hashlib.sha256(b"".join((folder / name).read_bytes() for name in COMPILED_MODULES)).hexdigest()
+    stamp = cache / "numba_sources.sha256"
+    try:
+        if stamp.exists() and stamp.read_text() == digest:
+            return False
+        stale = [f for f in cache.glob("*") if f.suffix in (".nbi", ".nbc") and f.name.split(".")[0] in
+                 {name[:-3] for name in COMPILED_MODULES}] if cache.exists() else []
+        for f in stale:
+            f.unlink()
+        cache.mkdir(exist_ok=True)
+        stamp.write_text(digest)
+        return bool(stale)
+    except OSError:
+        return False
+
+
+drop_stale_compile_cache()
 
 SG_STATES = ("delta", "domega")
 #: State order of one REGFM_A1 unit (one block of ng values each in the row state).
@@ -201,12 +234,24 @@ def gfm_state(x: np.ndarray, k: int, j: int, ns: int, ng: int) -> float:
     return x[2 * ns + k * ng + j]
 
 
-@njit(cache=True, fastmath=FASTMATH)
-def sg_derivatives(x: np.ndarray, i: int, ns: int, sgp: np.ndarray, Pe: float, dx: np.ndarray) -> None:
-    """Swing equation of SG ``i`` given its electrical power ``Pe`` [pu, system base]."""
-    dw = x[ns + i]
-    dx[i] = OMEGA_B * dw
-    dx[ns + i] = (sgp[SG_PM, i] - Pe - sgp[SG_D, i] * dw) / sgp[SG_M, i]
+@njit(cache=True, fastmath=FASTMATH, inline="always")
+def sg_emfs(x: np.ndarray, sgp: np.ndarray, Er: np.ndarray, Ei: np.ndarray) -> None:
+    """Internal voltages E'∠δ of every SG into ``Er[:ns]``, ``Ei[:ns]`` [pu]."""
+    for i in range(sgp.shape[1]):
+        Er[i] = sgp[SG_E, i] * math.cos(x[i])
+        Ei[i] = sgp[SG_E, i] * math.sin(x[i])
+
+
+@njit(cache=True, fastmath=FASTMATH, inline="always")
+def sg_derivatives(x: np.ndarray, sgp: np.ndarray, Er: np.ndarray, Ei: np.ndarray, Ir: np.ndarray, Ii: np.ndarray,
+                   dx: np.ndarray) -> None:
+    """Swing equations of every SG given the source voltages and currents [pu, system base]."""
+    ns = sgp.shape[1]
+    for i in range(ns):
+        Pe = Er[i] * Ir[i] + Ei[i] * Ii[i]
+        dw = x[ns + i]
+        dx[i] = OMEGA_B * dw
+        dx[ns + i] = (sgp[SG_PM, i] - Pe - sgp[SG_D, i] * dw) / sgp[SG_M, i]
 
 
 @njit(cache=True, fastmath=FASTMATH, inline="always")
@@ -255,24 +300,40 @@ def gfm_emf_magnitude(x: np.ndarray, j: int, ns: int, ng: int, sc: np.ndarray, v
     return min(max(emag, sc[EMIN]), sc[EMAX])
 
 
-@njit(cache=True, fastmath=FASTMATH)
-def gfm_derivatives(x: np.ndarray, j: int, ns: int, ng: int, mp: np.ndarray, gp: np.ndarray, sc: np.ndarray,
-                    modes: np.ndarray, P: float, Q: float, Vt: float, vref: float, dx: np.ndarray) -> None:
-    """dx/dt of GFM ``j`` given its terminal P, Q [pu, inverter base] and |Vt| [pu]."""
+@njit(cache=True, fastmath=FASTMATH, inline="always")
+def gfm_emfs(x: np.ndarray, ns: int, gp: np.ndarray, sc: np.ndarray, modes: np.ndarray, vref: np.ndarray,
+             Er: np.ndarray, Ei: np.ndarray, emag: np.ndarray) -> None:
+    """Voltage references and internal voltages E∠δ of every GFM: ``vref``, ``emag`` (ng,) and
+    ``Er[ns:]``, ``Ei[ns:]`` [pu]."""
+    ng = gp.shape[1]
+    for j in range(ng):
+        vref[j] = gfm_vref(x, j, ns, ng, gp, sc, modes)
+        emag[j] = gfm_emf_magnitude(x, j, ns, ng, sc, vref[j])
+        angle = gfm_state(x, DELTA, j, ns, ng)
+        Er[ns + j] = emag[j] * math.cos(angle)
+        Ei[ns + j] = emag[j] * math.sin(angle)
+
+
+@njit(cache=True, fastmath=FASTMATH, inline="always")
+def gfm_derivatives(x: np.ndarray, ns: int, mp: np.ndarray, gp: np.ndarray, sc: np.ndarray, modes: np.ndarray,
+                    P: np.ndarray, Q: np.ndarray, Vt: np.ndarray, vref: np.ndarray, dx: np.ndarray) -> None:
+    """dx/dt of every GFM given terminal P, Q [pu, inverter base], |Vt| [pu] and ``vref`` (ng,)."""
+    ng = gp.shape[1]
     base = 2 * ns
-    Pf = gfm_state(x, PF, j, ns, ng)
-    Qf = gfm_state(x, QF, j, ns, ng)
-    Vf = gfm_state(x, VF, j, ns, ng)
     p_on, q_on = sc[PLIM] > 0.0, sc[QLIM] > 0.0
-    dx[base + DELTA * ng + j] = OMEGA_B * gfm_omega(x, j, ns, ng, mp, gp, sc, modes)
-    dx[base + PF * ng + j] = (P - Pf) / sc[TPF]
-    dx[base + QF * ng + j] = (Q - Qf) / sc[TQF]
-    dx[base + VF * ng + j] = (Vt - Vf) / sc[TVF]
-    dx[base + XV * ng + j] = 0.0 if modes[HOLD_XV, j] else sc[KIV] * (vref - Vf)
-    dx[base + XPMAX * ng + j] = 0.0 if modes[HOLD_XPMAX, j] or not p_on else sc[KIPMAX] * (sc[PMAX] - Pf)
-    dx[base + XPMIN * ng + j] = 0.0 if modes[HOLD_XPMIN, j] or not p_on else sc[KIPMAX] * (sc[PMIN] - Pf)
-    dx[base + XQMAX * ng + j] = 0.0 if modes[HOLD_XQMAX, j] or not q_on else sc[KIQMAX] * (sc[QMAX] - Qf)
-    dx[base + XQMIN * ng + j] = 0.0 if modes[HOLD_XQMIN, j] or not q_on else sc[KIQMAX] * (sc[QMIN] - Qf)
+    for j in range(ng):
+        Pf = gfm_state(x, PF, j, ns, ng)
+        Qf = gfm_state(x, QF, j, ns, ng)
+        Vf = gfm_state(x, VF, j, ns, ng)
+        dx[base + DELTA * ng + j] = OMEGA_B * gfm_omega(x, j, ns, ng, mp, gp, sc, modes)
+        dx[base + PF * ng + j] = (P[j] - Pf) / sc[TPF]
+        dx[base + QF * ng + j] = (Q[j] - Qf) / sc[TQF]
+        dx[base + VF * ng + j] = (Vt[j] - Vf) / sc[TVF]
+        dx[base + XV * ng + j] = 0.0 if modes[HOLD_XV, j] else sc[KIV] * (vref[j] - Vf)
+        dx[base + XPMAX * ng + j] = 0.0 if modes[HOLD_XPMAX, j] or not p_on else sc[KIPMAX] * (sc[PMAX] - Pf)
+        dx[base + XPMIN * ng + j] = 0.0 if modes[HOLD_XPMIN, j] or not p_on else sc[KIPMAX] * (sc[PMIN] - Pf)
+        dx[base + XQMAX * ng + j] = 0.0 if modes[HOLD_XQMAX, j] or not q_on else sc[KIQMAX] * (sc[QMAX] - Qf)
+        dx[base + XQMIN * ng + j] = 0.0 if modes[HOLD_XQMIN, j] or not q_on else sc[KIQMAX] * (sc[QMIN] - Qf)
 
 
 # -- limiter modes: what the solver freezes over a step ---------------------------------------
@@ -320,49 +381,56 @@ def update_modes(x: np.ndarray, ns: int, gp: np.ndarray, sc: np.ndarray, modes: 
     return changed
 
 
-@njit(cache=True, inline="always")
-def _switch_arg(x: np.ndarray, r: int, j: int, ns: int, ng: int, gp: np.ndarray, sc: np.ndarray,
-                modes: np.ndarray) -> float:
-    """Signed switching function of mode r of unit j: > 0 while the mode is on."""
-    if r == HOLD_XV:
-        d_v = sc[KIV] * (gfm_vref(x, j, ns, ng, gp, sc, modes) - gfm_state(x, VF, j, ns, ng))
-        return d_v if gfm_state(x, XV, j, ns, ng) >= sc[EMAX] else -d_v
-    if r == HOLD_XPMAX:
-        return sc[PMAX] - gfm_state(x, PF, j, ns, ng)
-    if r == HOLD_XPMIN:
-        return gfm_state(x, PF, j, ns, ng) - sc[PMIN]
-    if r == HOLD_XQMAX:
-        return sc[QMAX] - gfm_state(x, QF, j, ns, ng)
-    if r == HOLD_XQMIN:
-        return gfm_state(x, QF, j, ns, ng) - sc[QMIN]
-    return limiter_arg(x, r, j, ns, ng, sc)
+@njit(cache=True, fastmath=FASTMATH, inline="always")
+def _hold_xv_arg(x: np.ndarray, j: int, ns: int, ng: int, gp: np.ndarray, sc: np.ndarray, modes: np.ndarray) -> float:
+    """> 0 while the voltage integrator of GFM ``j`` keeps pushing against its bound."""
+    d_v = sc[KIV] * (gfm_vref(x, j, ns, ng, gp, sc, modes) - gfm_state(x, VF, j, ns, ng))
+    return d_v if gfm_state(x, XV, j, ns, ng) >= sc[EMAX] else -d_v
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=FASTMATH, inline="always")
+def _crossing(theta: float, on: bool, g0: float, g1: float) -> float:
+    """``theta`` lowered to where the switching function g (> 0 while on) changes side."""
+    if (g1 > 0.0) != on:
+        th = g0 / (g0 - g1) if g0 != g1 else 0.0
+        return min(theta, max(th, 0.0))
+    return theta
+
+
+@njit(cache=True, fastmath=FASTMATH)
 def switch_fraction(y0: np.ndarray, y1: np.ndarray, modes: np.ndarray, ns: int, gp: np.ndarray,
                     sc: np.ndarray) -> float:
     """Fraction of the step y0 -> y1 at which the first mode should have switched (2.0: none).
 
-    Linear interpolation of the switching function between the step ends. Held
+    Linear interpolation of each switching function between the step ends. Held
     integrators are checked for release only: reaching a bound needs no location, the
     projection is exact for their output.
     """
     ng = gp.shape[1]
     theta = 2.0
     p_on, q_on = sc[PLIM] > 0.0, sc[QLIM] > 0.0
-    for r in range(N_MODES):
-        if (r in (HOLD_XPMAX, HOLD_XPMIN, ON_PMAX, ON_PMIN) and not p_on) or \
-                (r in (HOLD_XQMAX, HOLD_XQMIN, ON_QMAX, ON_QMIN) and not q_on):
-            continue
-        for j in range(ng):
-            on = modes[r, j] > 0.0
-            if r < ON_PMAX and not on:
-                continue
-            g1 = _switch_arg(y1, r, j, ns, ng, gp, sc, modes)
-            if (g1 > 0.0) != on:
-                g0 = _switch_arg(y0, r, j, ns, ng, gp, sc, modes)
-                th = g0 / (g0 - g1) if g0 != g1 else 0.0
-                theta = min(theta, max(th, 0.0))
+    for j in range(ng):
+        if modes[HOLD_XV, j] > 0.0:
+            theta = _crossing(theta, True, _hold_xv_arg(y0, j, ns, ng, gp, sc, modes),
+                              _hold_xv_arg(y1, j, ns, ng, gp, sc, modes))
+        if p_on:
+            Pf0, Pf1 = gfm_state(y0, PF, j, ns, ng), gfm_state(y1, PF, j, ns, ng)
+            if modes[HOLD_XPMAX, j] > 0.0:
+                theta = _crossing(theta, True, sc[PMAX] - Pf0, sc[PMAX] - Pf1)
+            if modes[HOLD_XPMIN, j] > 0.0:
+                theta = _crossing(theta, True, Pf0 - sc[PMIN], Pf1 - sc[PMIN])
+            for r in (ON_PMAX, ON_PMIN):
+                theta = _crossing(theta, modes[r, j] > 0.0, limiter_arg(y0, r, j, ns, ng, sc),
+                                  limiter_arg(y1, r, j, ns, ng, sc))
+        if q_on:
+            Qf0, Qf1 = gfm_state(y0, QF, j, ns, ng), gfm_state(y1, QF, j, ns, ng)
+            if modes[HOLD_XQMAX, j] > 0.0:
+                theta = _crossing(theta, True, sc[QMAX] - Qf0, sc[QMAX] - Qf1)
+            if modes[HOLD_XQMIN, j] > 0.0:
+                theta = _crossing(theta, True, Qf0 - sc[QMIN], Qf1 - sc[QMIN])
+            for r in (ON_QMAX, ON_QMIN):
+                theta = _crossing(theta, modes[r, j] > 0.0, limiter_arg(y0, r, j, ns, ng, sc),
+                                  limiter_arg(y1, r, j, ns, ng, sc))
     return theta
 
 
@@ -383,9 +451,3 @@ def project(y: np.ndarray, ns: int, ng: int, sc: np.ndarray) -> bool:
             y[k] = v
             moved = True
     return moved
-
-
-@njit(cache=True, fastmath=FASTMATH)
-def sg_emf(x: np.ndarray, i: int, sgp: np.ndarray) -> tuple[float, float]:
-    """Internal voltage E'∠δ of SG ``i`` as (real, imaginary) [pu]."""
-    return sgp[SG_E, i] * math.cos(x[i]), sgp[SG_E, i] * math.sin(x[i])

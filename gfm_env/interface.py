@@ -17,7 +17,6 @@ import numpy as np
 from numba import njit
 
 from gfm_env.devices import (
-    DELTA,
     FASTMATH,
     G_IMAX,
     G_S,
@@ -26,12 +25,10 @@ from gfm_env.devices import (
     ILIM,
     N_MODES,
     gfm_derivatives,
-    gfm_emf_magnitude,
+    gfm_emfs,
     gfm_omega,
-    gfm_state,
-    gfm_vref,
     sg_derivatives,
-    sg_emf,
+    sg_emfs,
     update_modes,
 )
 
@@ -125,15 +122,8 @@ def rhs(x: np.ndarray, Yr: np.ndarray, Yi: np.ndarray, Yc: np.ndarray, mp: np.nd
     ng = gp.shape[1]
     n = ns + ng
     Er, Ei, Ir, Ii, vref = work[0], work[1], work[2], work[3], work[4]
-    for i in range(ns):
-        Er[i], Ei[i] = sg_emf(x, i, sgp)
-    for j in range(ng):
-        vref[j] = gfm_vref(x, j, ns, ng, gp, sc, modes)
-        emag = gfm_emf_magnitude(x, j, ns, ng, sc, vref[j])
-        net[NET_E, j] = emag
-        angle = gfm_state(x, DELTA, j, ns, ng)
-        Er[ns + j] = emag * math.cos(angle)
-        Ei[ns + j] = emag * math.sin(angle)
+    sg_emfs(x, sgp, Er, Ei)
+    gfm_emfs(x, ns, gp, sc, modes, vref, Er, Ei, net[NET_E])
     matvec(Yr, Yi, Er, Ei, Ir, Ii)
     over = False
     if sc[ILIM] > 0.0:
@@ -148,19 +138,17 @@ def rhs(x: np.ndarray, Yr: np.ndarray, Yi: np.ndarray, Yc: np.ndarray, mp: np.nd
         current_limit(Yc, E, I, ns, ng, gp, limited)
         for a in range(n):
             Er[a], Ei[a], Ir[a], Ii[a] = E[a].real, E[a].imag, I[a].real, I[a].imag
-    for i in range(ns):
-        sg_derivatives(x, i, ns, sgp, Er[i] * Ir[i] + Ei[i] * Ii[i], dx)
+    sg_derivatives(x, sgp, Er, Ei, Ir, Ii, dx)
     for j in range(ng):
         k = ns + j
         zr, zx = gp[G_ZR, j], gp[G_ZX, j]
         vr = Er[k] - (zr * Ir[k] - zx * Ii[k])
         vi = Ei[k] - (zr * Ii[k] + zx * Ir[k])
-        P = (vr * Ir[k] + vi * Ii[k]) / gp[G_S, j]
-        Q = (vi * Ir[k] - vr * Ii[k]) / gp[G_S, j]
-        Vt = math.sqrt(vr * vr + vi * vi)
-        net[NET_P, j], net[NET_Q, j], net[NET_V, j] = P, Q, Vt
+        net[NET_P, j] = (vr * Ir[k] + vi * Ii[k]) / gp[G_S, j]
+        net[NET_Q, j] = (vi * Ir[k] - vr * Ii[k]) / gp[G_S, j]
+        net[NET_V, j] = math.sqrt(vr * vr + vi * vi)
         net[NET_LIMITED, j] = 1.0 if over and limited[j] else 0.0
-        gfm_derivatives(x, j, ns, ng, mp, gp, sc, modes, P, Q, Vt, vref[j], dx)
+    gfm_derivatives(x, ns, mp, gp, sc, modes, net[NET_P], net[NET_Q], net[NET_V], vref, dx)
 
 
 @njit(cache=True)

@@ -72,11 +72,12 @@ def reference_events() -> dict[str, Disturbance]:
     """The four events the engine is held to (S1, mp = 0.011): a sustained load step, a
     line trip, the paper's load pulse, and a large local pulse that drives GFMs into Pmax
     and Imax (units at buses 20 and 21 pass P = 1.0 and two reach the current limit)."""
+    from gfm_env.paper import TOPOLOGIES
     from gfm_env.scenarios import LineTrip, LoadChange, default_disturbance
 
     return {
         "load_step": Disturbance(loads=(LoadChange(0.05),), name="load step +5 %"),
-        "line_trip": Disturbance(trips=(LineTrip("26-28", t=0.5),), name="trip 26-28 at 0.5 s"),
+        "line_trip": Disturbance(trips=(LineTrip(TOPOLOGIES["S2"][0], t=0.5),), name="trip 26-28 at 0.5 s"),
         "pulse": default_disturbance(),
         "pmax_imax": Disturbance(loads=(LoadChange(3.0, buses=(20, 21), t_off=5.0),),
                                  name="load pulse +300 % at buses 20, 21"),
