@@ -3,7 +3,7 @@
 With sources behind impedances and constant-admittance loads the network is linear and
 reduced to the internal source nodes (:mod:`gfm_env.network`), so the injected currents
 are ``I = Y_red E``. A GFM whose current exceeds Imax becomes a current source that
-injects Imax at the angle of its unlimited current (:func:`current_limit`). :func:`rhs`
+injects Imax at the angle of its unlimited current (:func:`limit_current`). :func:`rhs`
 assembles one row's dx/dt from the device equations of :mod:`gfm_env.devices` and this
 interface; it is the only right-hand side there is: the solver, the small-signal analysis
 and the reference integrations in the tests all evaluate it.
@@ -53,60 +53,84 @@ def matvec(Yr: np.ndarray, Yi: np.ndarray, Er: np.ndarray, Ei: np.ndarray, Ir: n
 
 
 @njit(cache=True)
-def current_limit(Yc: np.ndarray, E: np.ndarray, I: np.ndarray, ns: int, ng: int, gp: np.ndarray,
-                  limited: np.ndarray) -> None:
-    """Re-solve with every GFM over Imax as a current source; E and I are updated in place.
+def _solve_with_sources(Yc: np.ndarray, E: np.ndarray, I: np.ndarray, ns: int, ng: int, limited: np.ndarray,
+                        I_lim: np.ndarray) -> None:
+    """Network solution with the GFMs in ``limited`` as current sources ``I_lim``.
 
-    A limited unit injects Imax at the angle its current had when it crossed the limit.
-    It is represented by the virtual EMF that drives exactly that current, so the other
-    units' currents and all voltages follow from the same reduced matrix. Units pushed
-    over the limit by the re-solve join the set (a few passes at most).
+    Each limited unit is represented by the virtual EMF that drives exactly its current,
+    so the other units' currents and all voltages follow from the same reduced matrix;
+    ``E`` and ``I`` are updated in place.
     """
     n = ns + ng
+    M = np.zeros((ng, ng), dtype=np.complex128)
+    b = np.zeros(ng, dtype=np.complex128)
+    for j in range(ng):
+        if limited[j]:
+            acc = I_lim[j]
+            for s in range(ns):
+                acc -= Yc[ns + j, s] * E[s]
+            b[j] = acc
+            for k in range(ng):
+                M[j, k] = Yc[ns + j, ns + k]
+        else:
+            M[j, j] = 1.0
+            b[j] = E[ns + j]
+    Eg = np.linalg.solve(M, b)
+    for j in range(ng):
+        E[ns + j] = Eg[j]
+    for a in range(n):
+        acc = 0j
+        for k in range(n):
+            acc += Yc[a, k] * E[k]
+        I[a] = acc
+
+
+@njit(cache=True)
+def limit_current(Yc: np.ndarray, E: np.ndarray, I: np.ndarray, ns: int, ng: int, gp: np.ndarray,
+                  limited: np.ndarray) -> None:
+    """The GFMs in ``limited`` inject Imax at the angle of their unlimited current; ``E``
+    and ``I`` (the plain ``Y E`` solution on entry) are updated in place.
+
+    The angle is the one the unit's own voltage-source solution commands, as a REGFM_A1
+    current limit scales the unit's current command. For a held set this is smooth in
+    the state, so the solver can integrate across a step with the set fixed.
+    """
     I_lim = np.zeros(ng, dtype=np.complex128)
     for j in range(ng):
-        a = abs(I[ns + j])
-        if a > gp[G_IMAX, j]:
-            limited[j] = True
-            I_lim[j] = I[ns + j] / a * gp[G_IMAX, j]
+        if limited[j]:
+            a = abs(I[ns + j])
+            I_lim[j] = I[ns + j] / a * gp[G_IMAX, j] if a > 0.0 else gp[G_IMAX, j]
+    _solve_with_sources(Yc, E, I, ns, ng, limited, I_lim)
+
+
+@njit(cache=True)
+def limit_set(Yc: np.ndarray, E: np.ndarray, I: np.ndarray, ns: int, ng: int, gp: np.ndarray,
+              limited: np.ndarray) -> None:
+    """The current-limit set at this state: every GFM whose unlimited current exceeds
+    Imax, then every unit the re-solve pushes over (a few passes at most). ``E`` and ``I``
+    (the unlimited solution) are left unchanged."""
+    for j in range(ng):
+        limited[j] = abs(I[ns + j]) > gp[G_IMAX, j]
+    if not limited.any():
+        return
     for _ in range(ng):
-        M = np.zeros((ng, ng), dtype=np.complex128)
-        rhs_ = np.zeros(ng, dtype=np.complex128)
-        for j in range(ng):
-            if limited[j]:
-                acc = I_lim[j]
-                for s in range(ns):
-                    acc -= Yc[ns + j, s] * E[s]
-                rhs_[j] = acc
-                for k in range(ng):
-                    M[j, k] = Yc[ns + j, ns + k]
-            else:
-                M[j, j] = 1.0
-                rhs_[j] = E[ns + j]
-        Eg = np.linalg.solve(M, rhs_)
-        for j in range(ng):
-            E[ns + j] = Eg[j]
-        for a in range(n):
-            acc = 0j
-            for b in range(n):
-                acc += Yc[a, b] * E[b]
-            I[a] = acc
+        Et, It = E.copy(), I.copy()
+        limit_current(Yc, Et, It, ns, ng, gp, limited)
         new = False
         for j in range(ng):
-            if not limited[j]:
-                a = abs(I[ns + j])
-                if a > gp[G_IMAX, j] * (1 + 1e-9):
-                    limited[j] = True
-                    I_lim[j] = I[ns + j] / a * gp[G_IMAX, j]
-                    new = True
+            if not limited[j] and abs(It[ns + j]) > gp[G_IMAX, j] * (1 + 1e-9):
+                limited[j] = True
+                new = True
         if not new:
-            break
+            return
 
 
 @njit(cache=True, fastmath=FASTMATH)
 def rhs(x: np.ndarray, Yr: np.ndarray, Yi: np.ndarray, Yc: np.ndarray, mp: np.ndarray, sgp: np.ndarray,
-        gp: np.ndarray, sc: np.ndarray, modes: np.ndarray, dx: np.ndarray, net: np.ndarray, work: np.ndarray) -> None:
-    """dx/dt of one row for the limiter ``modes`` given (see :func:`gfm_env.devices.update_modes`).
+        gp: np.ndarray, sc: np.ndarray, modes: np.ndarray, limited: np.ndarray, dx: np.ndarray, net: np.ndarray,
+        work: np.ndarray) -> None:
+    """dx/dt of one row for the limiter ``modes`` and current-limit set ``limited`` given
+    (the solver holds both over a step: :func:`gfm_env.devices.update_modes`, :func:`update_limit_set`).
 
     Args:
         x: Row state (n_states,).
@@ -114,6 +138,7 @@ def rhs(x: np.ndarray, Yr: np.ndarray, Yi: np.ndarray, Yc: np.ndarray, mp: np.nd
         mp: Droop gain of each GFM (ng,).
         sgp, gp, sc: Packed device parameters (``ClassicalGenerator.pack``, ``REGFMA1.pack``).
         modes: Limiter modes (N_MODES, ng), held fixed by the caller.
+        limited: Current-limit set (ng,) (True: the unit injects Imax), held fixed by the caller.
         dx: Output (n_states,).
         net: Output (N_NET, ng): rows NET_P, NET_Q, NET_V, NET_LIMITED, NET_E.
         work: Scratch (5, ns + ng).
@@ -125,17 +150,11 @@ def rhs(x: np.ndarray, Yr: np.ndarray, Yi: np.ndarray, Yc: np.ndarray, mp: np.nd
     sg_emfs(x, sgp, Er, Ei)
     gfm_emfs(x, ns, gp, sc, modes, vref, Er, Ei, net[NET_E])
     matvec(Yr, Yi, Er, Ei, Ir, Ii)
-    over = False
-    if sc[ILIM] > 0.0:
-        for j in range(ng):
-            if Ir[ns + j] ** 2 + Ii[ns + j] ** 2 > gp[G_IMAX, j] ** 2:
-                over = True
-    # Allocated only when a unit is over its limit (rare): the hot path stays allocation-free.
-    limited = np.zeros(ng if over else 0, dtype=np.bool_)
-    if over:
+    over = sc[ILIM] > 0.0 and limited.any()
+    if over:  # complex copies only when a unit is limited (rare): the hot path stays allocation-free
         E = Er + 1j * Ei
         I = Ir + 1j * Ii
-        current_limit(Yc, E, I, ns, ng, gp, limited)
+        limit_current(Yc, E, I, ns, ng, gp, limited)
         for a in range(n):
             Er[a], Ei[a], Ir[a], Ii[a] = E[a].real, E[a].imag, I[a].real, I[a].imag
     sg_derivatives(x, sgp, Er, Ei, Ir, Ii, dx)
@@ -152,22 +171,53 @@ def rhs(x: np.ndarray, Yr: np.ndarray, Yi: np.ndarray, Yc: np.ndarray, mp: np.nd
 
 
 @njit(cache=True)
+def update_limit_set(x: np.ndarray, Yr: np.ndarray, Yi: np.ndarray, Yc: np.ndarray, sgp: np.ndarray, gp: np.ndarray,
+                     sc: np.ndarray, modes: np.ndarray, limited: np.ndarray, work: np.ndarray) -> bool:
+    """Set ``limited`` to the current-limit set at state ``x`` (:func:`limit_set`); True if it changed."""
+    ns = sgp.shape[1]
+    ng = gp.shape[1]
+    if sc[ILIM] <= 0.0:
+        return False
+    Er, Ei, Ir, Ii, vref = work[0], work[1], work[2], work[3], work[4]
+    emag = np.empty(ng)
+    sg_emfs(x, sgp, Er, Ei)
+    gfm_emfs(x, ns, gp, sc, modes, vref, Er, Ei, emag)
+    matvec(Yr, Yi, Er, Ei, Ir, Ii)
+    new = np.zeros(ng, dtype=np.bool_)
+    over = False
+    for j in range(ng):
+        if Ir[ns + j] ** 2 + Ii[ns + j] ** 2 > gp[G_IMAX, j] ** 2:
+            over = True
+    if over:
+        limit_set(Yc, Er + 1j * Ei, Ir + 1j * Ii, ns, ng, gp, new)
+    changed = False
+    for j in range(ng):
+        if new[j] != limited[j]:
+            limited[j] = new[j]
+            changed = True
+    return changed
+
+
+@njit(cache=True)
 def rhs_rows(X: np.ndarray, Y: np.ndarray, mp: np.ndarray, sgp: np.ndarray, gp: np.ndarray, sc: np.ndarray,
              dX: np.ndarray, net: np.ndarray) -> None:
-    """dx/dt of a batch of states (B, n_states), each with the limiter modes its own state
-    implies (the non-smooth vector field itself, as a reference integrator needs it).
+    """dx/dt of a batch of states (B, n_states), each with the limiter modes and current-limit
+    set its own state implies (the non-smooth vector field itself, as a reference integrator
+    needs it).
 
     Y is (B, n_src, n_src); mp (B, ng); outputs dX (B, n_states) and net (B, N_NET, ng).
     """
     ns = sgp.shape[1]
     ng = gp.shape[1]
     modes = np.zeros((N_MODES, ng))
+    limited = np.zeros(ng, dtype=np.bool_)
     work = np.empty((5, ns + ng))
     for b in range(X.shape[0]):
         update_modes(X[b], ns, gp, sc, modes)
         Yc = Y[b]
-        rhs(X[b], np.ascontiguousarray(Yc.real), np.ascontiguousarray(Yc.imag), Yc, mp[b], sgp, gp, sc, modes,
-            dX[b], net[b], work)
+        Yr, Yi = np.ascontiguousarray(Yc.real), np.ascontiguousarray(Yc.imag)
+        update_limit_set(X[b], Yr, Yi, Yc, sgp, gp, sc, modes, limited, work)
+        rhs(X[b], Yr, Yi, Yc, mp[b], sgp, gp, sc, modes, limited, dX[b], net[b], work)
 
 
 @njit(cache=True)

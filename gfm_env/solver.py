@@ -5,7 +5,9 @@ An adaptive Dormand-Prince 5(4) with 4th-order dense output (the interpolant of 
 piecewise-constant network segments of its event. The limiter modes
 (:func:`gfm_env.devices.update_modes`) are held over each step so the right-hand side is
 smooth inside it; a mode switch inside a step is located by shortening the step, and
-integrators that overshoot a bound are projected back. Rows run in parallel (numba
+integrators that overshoot a bound are projected back. The GFM current-limit set
+(:func:`gfm_env.interface.update_limit_set`) is held the same way: a step at whose end
+the set would differ is halved until the change lies within ``H_EVENT``. Rows run in parallel (numba
 ``prange``), so a batch row equals its single run exactly and a diverging row never
 touches another. A row diverges when a state turns non-finite, an SG speed deviation
 exceeds ``omega_limit`` or a source angle leaves the SG centre-of-inertia angle by more
@@ -37,7 +39,7 @@ if "NUMBA_THREADING_LAYER" not in os.environ:
 
 from gfm_env.devices import DELTA, N_MODES, SG_M, gfm_omega, project, switch_fraction, update_modes  # noqa: E402
 from gfm_env.integrate import _B, _E, _P  # noqa: E402
-from gfm_env.interface import N_NET, rhs  # noqa: E402
+from gfm_env.interface import N_NET, rhs, update_limit_set  # noqa: E402
 
 _A = np.zeros((6, 6))
 _A[1, :1] = [1 / 5]
@@ -89,8 +91,8 @@ def _diverged(y: np.ndarray, ns: int, ng: int, sgp: np.ndarray, omega_limit: flo
 @njit(cache=True)
 def _record(k: int, y: np.ndarray, Yr: np.ndarray, Yi: np.ndarray, Yc: np.ndarray, mp: np.ndarray,
             sgp: np.ndarray, gp: np.ndarray, sc: np.ndarray, full: bool, o_sg: np.ndarray,
-            o_g: np.ndarray, o_net: np.ndarray, frozen: np.ndarray, scratch: np.ndarray, net: np.ndarray,
-            work: np.ndarray) -> None:
+            o_g: np.ndarray, o_net: np.ndarray, frozen: np.ndarray, limited: np.ndarray, scratch: np.ndarray,
+            net: np.ndarray, work: np.ndarray) -> None:
     ns = sgp.shape[1]
     ng = gp.shape[1]
     for i in range(ns):
@@ -98,7 +100,7 @@ def _record(k: int, y: np.ndarray, Yr: np.ndarray, Yi: np.ndarray, Yc: np.ndarra
     for j in range(ng):
         o_g[k, j] = gfm_omega(y, j, ns, ng, mp, gp, sc, frozen)
     if full:
-        rhs(y, Yr, Yi, Yc, mp, sgp, gp, sc, frozen, scratch, net, work)
+        rhs(y, Yr, Yi, Yc, mp, sgp, gp, sc, frozen, limited, scratch, net, work)
         for r in range(o_net.shape[0]):
             for j in range(ng):
                 o_net[r, k, j] = net[r, j]
@@ -132,6 +134,8 @@ def integrate_row(x0: np.ndarray, Ys: np.ndarray, seg_idx: np.ndarray, seg_end: 
     work = np.empty((5, ns + ng))
     frozen = np.zeros((N_MODES, ng))
     update_modes(y, ns, gp, sc, frozen)
+    limited = np.zeros(ng, dtype=np.bool_)
+    trial = np.zeros(ng, dtype=np.bool_)
     tries = 0
     t = 0.0
     h = fixed_step if fixed_step > 0 else 1e-3
@@ -147,8 +151,10 @@ def integrate_row(x0: np.ndarray, Ys: np.ndarray, seg_idx: np.ndarray, seg_end: 
         if k_out == 0 and t_out[0] == t:
             k_out = 1
         if k_out > 0 and abs(t_out[k_out - 1] - t) <= 1e-12 * max(1.0, t):
-            _record(k_out - 1, y, Yr, Yi, Yc, mp, sgp, gp, sc, full, o_sg, o_g, o_net, frozen, scratch, net, work)
-        rhs(y, Yr, Yi, Yc, mp, sgp, gp, sc, frozen, K[0], net, work)
+            _record(k_out - 1, y, Yr, Yi, Yc, mp, sgp, gp, sc, full, o_sg, o_g, o_net, frozen, limited, scratch,
+                    net, work)
+        update_limit_set(y, Yr, Yi, Yc, sgp, gp, sc, frozen, limited, work)  # the network just changed
+        rhs(y, Yr, Yi, Yc, mp, sgp, gp, sc, frozen, limited, K[0], net, work)
         counters[2] += 1
         while t < t_end - 1e-12 * max(1.0, t_end):
             tries += 1
@@ -162,13 +168,13 @@ def integrate_row(x0: np.ndarray, Ys: np.ndarray, seg_idx: np.ndarray, seg_end: 
                     for j in range(st):
                         acc += _A[st, j] * K[j, q]
                     ytmp[q] = y[q] + h * acc
-                rhs(ytmp, Yr, Yi, Yc, mp, sgp, gp, sc, frozen, K[st], net, work)
+                rhs(ytmp, Yr, Yi, Yc, mp, sgp, gp, sc, frozen, limited, K[st], net, work)
             for q in range(n):
                 acc = 0.0
                 for j in range(6):
                     acc += _B[j] * K[j, q]
                 ynew[q] = y[q] + h * acc
-            rhs(ynew, Yr, Yi, Yc, mp, sgp, gp, sc, frozen, K[6], net, work)
+            rhs(ynew, Yr, Yi, Yc, mp, sgp, gp, sc, frozen, limited, K[6], net, work)
             counters[2] += 6
             err = 0.0
             if fixed_step <= 0:
@@ -190,6 +196,9 @@ def integrate_row(x0: np.ndarray, Ys: np.ndarray, seg_idx: np.ndarray, seg_end: 
                 # switch (linear estimate of the switching time).
                 theta = switch_fraction(y, ynew, frozen, ns, gp, sc)
                 h_switch = max(H_EVENT, theta * h + 0.5 * H_EVENT)
+                trial[:] = limited
+                if update_limit_set(ynew, Yr, Yi, Yc, sgp, gp, sc, frozen, trial, work):
+                    h_switch = min(h_switch, max(H_EVENT, 0.5 * h))  # halve until the change is located
                 if h_switch < h:
                     h = h_switch
                     continue
@@ -201,15 +210,17 @@ def integrate_row(x0: np.ndarray, Ys: np.ndarray, seg_idx: np.ndarray, seg_end: 
                 return t + h
             while k_out < n_t and t_out[k_out] <= t + h + 1e-12:
                 _dense(y, K, h, (t_out[k_out] - t) / h, ytmp)
-                _record(k_out, ytmp, Yr, Yi, Yc, mp, sgp, gp, sc, full, o_sg, o_g, o_net, frozen, scratch, net, work)
+                _record(k_out, ytmp, Yr, Yi, Yc, mp, sgp, gp, sc, full, o_sg, o_g, o_net, frozen, limited, scratch,
+                        net, work)
                 k_out += 1
             t += h
             for q in range(n):
                 y[q] = ynew[q]
                 K[0, q] = K[6, q]
             counters[0] += 1
-            if project(y, ns, ng, sc) | update_modes(y, ns, gp, sc, frozen):
-                rhs(y, Yr, Yi, Yc, mp, sgp, gp, sc, frozen, K[0], net, work)
+            moved = project(y, ns, ng, sc) | update_modes(y, ns, gp, sc, frozen)
+            if update_limit_set(y, Yr, Yi, Yc, sgp, gp, sc, frozen, limited, work) | moved:
+                rhs(y, Yr, Yi, Yc, mp, sgp, gp, sc, frozen, limited, K[0], net, work)
                 counters[2] += 1
             if fixed_step > 0:
                 h = fixed_step

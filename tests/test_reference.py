@@ -16,10 +16,13 @@ from gfm_env.simulator import get_system, simulate
 
 DATA = Path(__file__).parent / "data" / "reference_trajectory.npz"
 MP = 0.011
-#: Largest frequency error at default tolerances [pu]. Measured: 6e-8 to 9e-8 on the
-#: smooth events; 1.8e-6 on the Pmax + Imax event, whose current-limit switches the step
-#: control does not locate (the limiter modes it does locate).
-TOLERANCE = {"load_step": 2e-7, "line_trip": 2e-7, "pulse": 2e-7, "pmax_imax": 4e-6}
+#: Largest frequency error at default tolerances [pu]. Measured: 2e-8 to 9e-8 on the
+#: smooth events, 1.8e-7 on the Pmax + Imax event (1.8e-6 before current-limit switches
+#: were located).
+TOLERANCE = {"load_step": 2e-7, "line_trip": 2e-7, "pulse": 2e-7, "pmax_imax": 4e-7}
+#: Error at rtol 1e-8: convergence onto the reference, down to where the switches are
+#: located (within H_EVENT = 0.1 ms): 1e-9 on the smooth events, 2e-7 with switches.
+TIGHT = {"load_step": 1e-8, "line_trip": 1e-8, "pulse": 1e-8, "pmax_imax": 4e-7}
 
 
 @pytest.fixture(scope="module")
@@ -36,7 +39,7 @@ def test_engine_matches_solve_ivp(references, key):
     assert err < TOLERANCE[key]
     # Tighter tolerances converge onto the independent reference.
     tight = simulate(system, ev, MP, rtol=1e-8, atol=1e-11)
-    assert np.max(np.abs(tight.dw_gfm[0] - ref["dw_gfm"])) < 5e-8
+    assert np.max(np.abs(tight.dw_gfm[0] - ref["dw_gfm"])) < TIGHT[key]
     assert np.max(np.abs(ref["dw_gfm"])) > 1e-4  # the event really moves the frequencies
 
 

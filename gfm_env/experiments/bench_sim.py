@@ -1,9 +1,23 @@
-"""Benchmark the simulator: single-event latency, batched throughput, accuracy.
+"""Benchmark the simulator: latency, batched throughput, accuracy, memory, compile cost.
 
-Writes ``results/bench_sim.json`` and prints a table. Command line (``gfm-env bench`` or
-``python scripts/bench_sim.py``; both keep BLAS on one thread, the kernel has its own)::
+Writes ``results/bench_sim.json`` (with the numbers, the conditions and the package
+version) and prints a table. Command line (``gfm-env bench`` or ``python scripts/bench_sim.py``;
+both keep BLAS on one thread, the solver has its own threads)::
 
-    gfm-env bench [--repeats 10] [--out results/bench_sim.json]
+    gfm-env bench [--repeats 10] [--memory-steps 10000] [--out results/bench_sim.json]
+
+Measured:
+
+- one 10-s S1 paper pulse at mp 0.011, its derivative calls and the time per call;
+- batched throughput on the S1 pulse, gains over the paper's range (B = 1, 16, 64, 256), and
+  on B random-mode events (mixed topologies, buses, trips; one call per topology);
+- frequency error at default tolerances against SciPy's DOP853 at rtol 1e-10
+  (:mod:`gfm_env.reference`) on the four reference events, Pmax/Imax event included;
+- env overheads (64-env vector step over its batched simulation, one env step over one
+  ``simulate``);
+- RSS growth over ``--memory-steps`` random-mode env steps after a 500-step warm-up;
+- the first call's compile in a fresh process with an empty numba cache, and the same
+  call in a second process that loads the cache.
 """
 
 from __future__ import annotations
@@ -13,6 +27,9 @@ import json
 import os
 import platform
 import statistics
+import subprocess
+import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -30,21 +47,105 @@ def _timed(fn, repeats: int) -> tuple[float, object]:
     return statistics.median(times), out
 
 
+def rss_bytes() -> int:
+    """Resident set size of this process [bytes] (Linux /proc)."""
+    with open("/proc/self/statm") as fh:
+        return int(fh.read().split()[1]) * os.sysconf("SC_PAGE_SIZE")
+
+
+def memory_growth(steps: int, warmup: int = 500, num_envs: int = 16) -> dict[str, float]:
+    """RSS before and after ``steps`` random-mode env steps (events), after ``warmup`` steps.
+
+    Steps a ``DroopTuningRandom-v0`` vector env of ``num_envs`` with constant actions.
+    """
+    import gymnasium as gym
+
+    import gfm_env  # noqa: F401
+
+    venv = gym.make_vec("gfm_env/DroopTuningRandom-v0", num_envs=num_envs, vectorization_mode="vector_entry_point")
+    venv.reset(seed=0)
+    actions = np.zeros((num_envs, 1), dtype=np.float32)
+    for _ in range(max(1, warmup // num_envs)):
+        venv.step(actions)
+    before = rss_bytes()
+    t0 = time.perf_counter()
+    for _ in range(max(1, steps // num_envs)):
+        venv.step(actions)
+    after = rss_bytes()
+    return {"steps": steps, "warmup": warmup, "rss_before_mb": before / 2**20, "rss_after_mb": after / 2**20,
+            "growth": after / before - 1.0, "seconds": time.perf_counter() - t0}
+
+
+def compile_cost() -> dict[str, float]:
+    """Seconds of the first ``simulate`` in a fresh process: with an empty numba cache
+    (compiling), then again in a second process (loading the cache)."""
+    code = ("import time; t0 = time.perf_counter()\n"
+            "from gfm_env.simulator import get_system, simulate\n"
+            "simulate(get_system('S1'), None, 0.011); print(time.perf_counter() - t0)\n")
+    with tempfile.TemporaryDirectory() as cache:
+        env = {**os.environ, "NUMBA_CACHE_DIR": cache}
+        runs = [float(subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True,
+                                     check=True).stdout.split()[-1]) for _ in range(2)]
+    return {"cold_s": runs[0], "cached_s": runs[1]}
+
+
+def accuracy() -> dict[str, float]:
+    """Max SG/GFM frequency error [pu] at default tolerances vs DOP853 at rtol 1e-10, per reference event."""
+    from gfm_env.reference import reference_events, reference_simulation
+    from gfm_env.simulator import get_system, simulate
+
+    system, out = get_system("S1"), {}
+    for key, event in reference_events().items():
+        ref = reference_simulation(system, event, 0.011)
+        tr = simulate(system, event, 0.011)
+        out[key] = float(max(np.max(np.abs(tr.dw_sg[0] - ref["dw_sg"])), np.max(np.abs(tr.dw_gfm[0] - ref["dw_gfm"]))))
+    return out
+
+
+def random_batch_rate(B: int, seed: int = 0) -> tuple[float, int]:
+    """Events/s on B random-mode events (mixed topologies), one ``simulate`` per topology;
+    and how many of them are unstable."""
+    from gfm_env.observation import TOPOLOGY_NAMES
+    from gfm_env.scenarios import DisturbanceSampler
+    from gfm_env.simulator import get_system, simulate
+
+    rng = np.random.default_rng(seed)
+    sampler = DisturbanceSampler()
+    topologies = [TOPOLOGY_NAMES[i] for i in rng.integers(len(TOPOLOGY_NAMES), size=B)]
+    events = [sampler.sample(rng, t) for t in topologies]
+    gains = rng.uniform(*MP_RANGE, size=B)
+    for t in TOPOLOGY_NAMES:  # build the systems and reduced matrices outside the timing
+        get_system(t)
+    t0 = time.perf_counter()
+    unstable = 0
+    for topology in TOPOLOGY_NAMES:
+        rows = [i for i, t in enumerate(topologies) if t == topology]
+        if rows:
+            tr = simulate(get_system(topology), [events[i] for i in rows], gains[rows])
+            unstable += int((~tr.stable).sum())
+    return B / (time.perf_counter() - t0), unstable
+
+
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(prog="gfm-env bench", description=__doc__.splitlines()[0])
     parser.add_argument("--repeats", type=int, default=10, help="timing repeats (median is reported)")
+    parser.add_argument("--memory-steps", type=int, default=10_000, help="random-mode env steps for the RSS "
+                        "figure (0 skips it)")
     parser.add_argument("--out", type=Path, default=Path("results/bench_sim.json"))
     args = parser.parse_args(argv)
+    if args.repeats < 1 or args.memory_steps < 0:
+        parser.error(f"--repeats must be >= 1 and --memory-steps >= 0, got {args.repeats}, {args.memory_steps}")
 
     import numba
 
+    import gfm_env
     from gfm_env.scenarios import default_disturbance
     from gfm_env.simulator import get_system, simulate
 
     system = get_system("S1")
     event = default_disturbance()
     t0 = time.perf_counter()
-    simulate(system, event, 0.011)  # compile (or load the kernel cache)
+    simulate(system, event, 0.011)  # compile, or load the cache
     warmup_s = time.perf_counter() - t0
 
     single_s, traj = _timed(lambda: simulate(system, event, 0.011), args.repeats)
@@ -56,10 +157,9 @@ def main(argv: list[str] | None = None) -> None:
         mps = np.linspace(*MP_RANGE, B)
         dt, tr = _timed(lambda mps=mps: simulate(system, event, mps), 3 if B < 256 else 2)
         batched[str(B)] = B / dt
+    random_rate, random_unstable = random_batch_rate(256)
 
     import gymnasium as gym
-
-    import gfm_env  # noqa: F401  (registers the environments)
 
     # Env overheads: a vector_entry_point step of 64 envs vs the batched simulation it runs,
     # and one env step vs one simulate call (same gains, same event).
@@ -76,35 +176,46 @@ def main(argv: list[str] | None = None) -> None:
     env_s, _ = _timed(lambda: env.step(mid), args.repeats)
     sim1_s, _ = _timed(lambda: simulate(system, event, 0.0125), args.repeats)
 
-    ref = simulate(system, event, 0.011, rtol=1e-10, atol=1e-12)
-    err = max(np.max(np.abs(traj.dw_sg - ref.dw_sg)), np.max(np.abs(traj.dw_gfm - ref.dw_gfm)))
+    errors = accuracy()
+    memory = memory_growth(args.memory_steps) if args.memory_steps else None
+    compile_s = compile_cost()
 
     result = {
         "single_event_s": single_s,
-        "batched_events_per_s": batched,
-        "max_freq_error_pu": float(err),
         "derivative_calls_per_event": fev,
         "us_per_derivative_call": single_s / fev * 1e6,
+        "batched_events_per_s": batched,
+        "random_batch_256_events_per_s": random_rate,
+        "random_batch_256_unstable": random_unstable,
+        "max_freq_error_pu": errors,
         "numpy_engine_single_event_s": numpy_s,
         "vector_env_step_64_over_batched_sim": vec_s / sim64_s,
         "single_env_step_overhead": env_s / sim1_s - 1.0,
-        "kernel_warmup_s": warmup_s,
-        "event": event.name,
-        "window_s": 10.0,
-        "threads": numba.get_num_threads(),
-        "machine": f"{platform.processor() or platform.machine()}, {os.cpu_count()} cores",
+        "memory": memory,
+        "first_call_s": {"this_process": warmup_s, **compile_s},
+        "conditions": {"event": event.name, "window_s": 10.0, "threads": numba.get_num_threads(),
+                       "threading_layer": numba.threading_layer(),
+                       "OPENBLAS_NUM_THREADS": os.environ.get("OPENBLAS_NUM_THREADS"),
+                       "machine": f"{platform.processor() or platform.machine()}, {os.cpu_count()} cores",
+                       "gfm_env": gfm_env.__version__},
     }
     args.out.parent.mkdir(parents=True, exist_ok=True)
     tmp = args.out.with_suffix(".tmp")
     tmp.write_text(json.dumps(result, indent=2))
     tmp.replace(args.out)
 
-    print(f"one 10-s S1 event (mp 0.011):  {single_s * 1e3:8.1f} ms   target <= 50 ms")
+    print(f"one 10-s S1 event (mp 0.011):  {single_s * 1e3:8.1f} ms   target <= 6 ms")
     print(f"  derivative calls / event:    {fev:8d}      {result['us_per_derivative_call']:.2f} us each")
-    print(f"  numpy reference engine:      {numpy_s * 1e3:8.1f} ms")
+    print(f"  numpy engine:                {numpy_s * 1e3:8.1f} ms")
     for B, rate in batched.items():
         print(f"batched B={B:>3}:                {rate:8.1f} events/s" + ("   target >= 500" if B == "256" else ""))
+    print(f"random-mode batch of 256:      {random_rate:8.1f} events/s   target >= 400 ({random_unstable} unstable)")
+    for key, err in errors.items():
+        print(f"max frequency error, {key:9}: {err:8.1e} pu   target <= 1e-6 (vs DOP853 at rtol 1e-10)")
     print(f"vector env step (64) / batched simulate: {vec_s / sim64_s:6.3f}   target <= 1.2")
     print(f"single env step overhead over simulate:  {100 * (env_s / sim1_s - 1):+6.1f} %  target <= 5 %")
-    print(f"max frequency error:           {err:8.1e} pu   target <= 1e-6 (vs rtol 1e-10)")
+    if memory:
+        print(f"RSS over {memory['steps']} random env steps after {memory['warmup']}: {memory['rss_before_mb']:.0f} -> "
+              f"{memory['rss_after_mb']:.0f} MB ({100 * memory['growth']:+.1f} %)   target < 5 %")
+    print(f"first call: {compile_s['cold_s']:.1f} s with an empty numba cache, {compile_s['cached_s']:.1f} s cached")
     print(f"wrote {args.out}")
