@@ -21,16 +21,12 @@ import numpy as np
 from gfm_env.case68 import F_NOM_HZ
 from gfm_env.integrate import SolverState, SolverStats, dopri5_segment
 from gfm_env.scenarios import Disturbance, default_disturbance
+from gfm_env.solver import ANGLE_LIMIT, OMEGA_LIMIT, integrate_batch
 from gfm_env.system import System, get_system
 
 __all__ = ["simulate", "Trajectory", "System", "get_system", "OMEGA_LIMIT", "ANGLE_LIMIT"]
 
 logger = logging.getLogger(__name__)
-
-#: A row is declared unstable when any SG speed deviation exceeds this [pu] ...
-OMEGA_LIMIT = 0.05
-#: ... or any source angle leaves the SG centre-of-inertia angle by more than this [rad].
-ANGLE_LIMIT = 2.0 * np.pi
 
 
 @dataclass(frozen=True, eq=False)
@@ -220,8 +216,6 @@ def _run_numba(system: System, events: tuple[Disturbance, ...], mp: np.ndarray, 
                rtol: float, atol: float, fixed_step: float | None, full: bool
                ) -> tuple[dict[str, np.ndarray], np.ndarray, np.ndarray, SolverStats]:
     """Per-row compiled integration (rows in parallel, each on its own breakpoints)."""
-    from gfm_env import solver
-
     B, n_t = len(mp), len(t_out)
     seg = _Segments(system, events, float(t_out[-1]))
     o_sg = np.empty((B, n_t, system.n_sg))
@@ -230,9 +224,9 @@ def _run_numba(system: System, events: tuple[Disturbance, ...], mp: np.ndarray, 
     counters = np.zeros((B, 3), dtype=np.int64)
     t_fail = np.full(B, np.inf)
     x0 = np.ascontiguousarray(np.repeat(system.x0[None, :], B, axis=0))
-    solver.integrate_batch(x0, np.ascontiguousarray(np.stack(seg.mats)), seg.idx, seg.end, seg.count,
-                           mp, *system.params, t_out, rtol, atol, -1.0 if fixed_step is None else fixed_step, full,
-                           OMEGA_LIMIT, ANGLE_LIMIT, o_sg, o_g, o_net, counters, t_fail)
+    integrate_batch(x0, np.ascontiguousarray(np.stack(seg.mats)), seg.idx, seg.end, seg.count,
+                    mp, *system.params, t_out, rtol, atol, -1.0 if fixed_step is None else fixed_step, full,
+                    OMEGA_LIMIT, ANGLE_LIMIT, o_sg, o_g, o_net, counters, t_fail)
     rec = {"dw_sg": o_sg, "dw_gfm": o_g}
     if full:
         rec.update(P_gfm=o_net[:, 0], Q_gfm=o_net[:, 1], V_gfm=o_net[:, 2], n_limited=o_net[:, 3].sum(axis=-1))
@@ -246,8 +240,6 @@ def _run_numpy(system: System, events: tuple[Disturbance, ...], mp: np.ndarray, 
                ) -> tuple[dict[str, np.ndarray], np.ndarray, np.ndarray, SolverStats]:
     """Second engine: numpy Dormand-Prince with one step shared by the batch, on the same
     compiled right-hand side (each row's limiter modes from its own state)."""
-    from gfm_env.solver import diverged_rows
-
     B = len(mp)
     seg = _Segments(system, events, float(t_out[-1]), shared_breaks=True)
     mats, seg_idx, seg_end = seg.mats, seg.idx, seg.end[0]
@@ -260,7 +252,7 @@ def _run_numpy(system: System, events: tuple[Disturbance, ...], mp: np.ndarray, 
         Y = mats[ids[0]] if np.all(ids == ids[0]) else np.stack([mats[i] for i in ids])
 
         def is_bad(y: np.ndarray) -> np.ndarray:
-            return diverged_rows(np.ascontiguousarray(y), system.n_gfm, system.params[0], OMEGA_LIMIT, ANGLE_LIMIT)
+            return system.is_bad(y)
 
         def rhs(t: float, y: np.ndarray, Y: np.ndarray = Y) -> np.ndarray:
             return system.derivatives(y, Y, mp)

@@ -48,6 +48,10 @@ _A[3, :3] = [44 / 45, -56 / 15, 32 / 9]
 _A[4, :4] = [19372 / 6561, -25360 / 2187, 64448 / 6561, -212 / 729]
 _A[5, :5] = [9017 / 3168, -355 / 33, 46732 / 5247, 49 / 176, -5103 / 18656]
 
+#: A row is declared unstable when any SG speed deviation exceeds this [pu] ...
+OMEGA_LIMIT = 0.05
+#: ... or any source angle leaves the SG centre-of-inertia angle by more than this [rad].
+ANGLE_LIMIT = 2.0 * np.pi
 #: Steps are shortened to land within this of a limiter switch [s].
 H_EVENT = 1e-4
 #: Step attempts per event before the row is stopped as hung.

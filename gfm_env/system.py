@@ -255,6 +255,14 @@ class System:
         mpb = np.ascontiguousarray(np.broadcast_to(mp, (len(x), self.n_gfm)), dtype=float)
         return omega_rows(x, mpb, *self.params)
 
+    def is_bad(self, x: np.ndarray) -> np.ndarray:
+        """Rows of a batch of states (B, n_states) that have lost synchronism: the solver's
+        test (:func:`gfm_env.solver.diverged_rows`, thresholds OMEGA_LIMIT and ANGLE_LIMIT)."""
+        from gfm_env.solver import ANGLE_LIMIT, OMEGA_LIMIT, diverged_rows
+
+        return diverged_rows(np.ascontiguousarray(x, dtype=float), self.n_gfm, self.params[0], OMEGA_LIMIT,
+                             ANGLE_LIMIT)
+
     def _evaluate(self, x: np.ndarray, Y: np.ndarray, mp: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         x = np.ascontiguousarray(x, dtype=float)
         B = len(x)
