@@ -397,23 +397,6 @@ def _crossing(theta: float, on: bool, g0: float, g1: float) -> float:
     return theta
 
 
-@njit(cache=True, fastmath=FASTMATH, inline="always")
-def _pi_pair_crossing(theta: float, y0: np.ndarray, y1: np.ndarray, j: int, ns: int, ng: int, sc: np.ndarray,
-                      modes: np.ndarray, filt: int, hi: int, lo: int, hold_hi: int, hold_lo: int, on_hi: int,
-                      on_lo: int) -> float:
-    """:func:`_crossing` over the four modes of one PI-limiter pair (the P pair or the Q pair)
-    of GFM ``j``: state block ``filt`` against the limits at ``sc[hi]``, ``sc[lo]``."""
-    v0, v1 = gfm_state(y0, filt, j, ns, ng), gfm_state(y1, filt, j, ns, ng)
-    if modes[hold_hi, j] > 0.0:
-        theta = _crossing(theta, True, sc[hi] - v0, sc[hi] - v1)
-    if modes[hold_lo, j] > 0.0:
-        theta = _crossing(theta, True, v0 - sc[lo], v1 - sc[lo])
-    for r in (on_hi, on_lo):
-        theta = _crossing(theta, modes[r, j] > 0.0, limiter_arg(y0, r, j, ns, ng, sc),
-                          limiter_arg(y1, r, j, ns, ng, sc))
-    return theta
-
-
 @njit(cache=True, fastmath=FASTMATH)
 def switch_fraction(y0: np.ndarray, y1: np.ndarray, modes: np.ndarray, ns: int, gp: np.ndarray,
                     sc: np.ndarray) -> float:
@@ -430,12 +413,29 @@ def switch_fraction(y0: np.ndarray, y1: np.ndarray, modes: np.ndarray, ns: int, 
         if modes[HOLD_XV, j] > 0.0:
             theta = _crossing(theta, True, _hold_xv_arg(y0, j, ns, ng, gp, sc, modes),
                               _hold_xv_arg(y1, j, ns, ng, gp, sc, modes))
+        # The P and the Q limiter pairs are written out: with the mode indices as literals
+        # numba folds limiter_arg's branches (a shared helper taking them as arguments was
+        # 10x slower, 3.5 us a call).
         if p_on:
-            theta = _pi_pair_crossing(theta, y0, y1, j, ns, ng, sc, modes, PF, PMAX, PMIN,
-                                      HOLD_XPMAX, HOLD_XPMIN, ON_PMAX, ON_PMIN)
+            Pf0, Pf1 = gfm_state(y0, PF, j, ns, ng), gfm_state(y1, PF, j, ns, ng)
+            if modes[HOLD_XPMAX, j] > 0.0:
+                theta = _crossing(theta, True, sc[PMAX] - Pf0, sc[PMAX] - Pf1)
+            if modes[HOLD_XPMIN, j] > 0.0:
+                theta = _crossing(theta, True, Pf0 - sc[PMIN], Pf1 - sc[PMIN])
+            theta = _crossing(theta, modes[ON_PMAX, j] > 0.0, limiter_arg(y0, ON_PMAX, j, ns, ng, sc),
+                              limiter_arg(y1, ON_PMAX, j, ns, ng, sc))
+            theta = _crossing(theta, modes[ON_PMIN, j] > 0.0, limiter_arg(y0, ON_PMIN, j, ns, ng, sc),
+                              limiter_arg(y1, ON_PMIN, j, ns, ng, sc))
         if q_on:
-            theta = _pi_pair_crossing(theta, y0, y1, j, ns, ng, sc, modes, QF, QMAX, QMIN,
-                                      HOLD_XQMAX, HOLD_XQMIN, ON_QMAX, ON_QMIN)
+            Qf0, Qf1 = gfm_state(y0, QF, j, ns, ng), gfm_state(y1, QF, j, ns, ng)
+            if modes[HOLD_XQMAX, j] > 0.0:
+                theta = _crossing(theta, True, sc[QMAX] - Qf0, sc[QMAX] - Qf1)
+            if modes[HOLD_XQMIN, j] > 0.0:
+                theta = _crossing(theta, True, Qf0 - sc[QMIN], Qf1 - sc[QMIN])
+            theta = _crossing(theta, modes[ON_QMAX, j] > 0.0, limiter_arg(y0, ON_QMAX, j, ns, ng, sc),
+                              limiter_arg(y1, ON_QMAX, j, ns, ng, sc))
+            theta = _crossing(theta, modes[ON_QMIN, j] > 0.0, limiter_arg(y0, ON_QMIN, j, ns, ng, sc),
+                              limiter_arg(y1, ON_QMIN, j, ns, ng, sc))
     return theta
 
 
