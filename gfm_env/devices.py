@@ -10,7 +10,8 @@ parameters out as the flat arrays the compiled functions read.
 Row state layout: SG ``delta`` (ns), SG ``domega`` (ns), then one block of ng values per
 name in :data:`GFM_STATES`. Adding a GFM state is one change here: its name in
 :data:`GFM_STATES`, its index, its equation in :func:`gfm_derivatives` and its
-equilibrium value in :meth:`REGFMA1.init`.
+equilibrium value in :meth:`REGFMA1.init`. The limiters' switching logic (which modes
+hold, where they switch) is in :mod:`gfm_env.modes`.
 
 Per-unit conventions: generator quantities on the 100 MVA system base; inverter
 controls (mp, mq, limits, Xe, Imax) on the inverter's own MVA base, converted at the
@@ -38,7 +39,7 @@ FASTMATH = {"reassoc", "contract", "nsz", "arcp"}
 #: Modules whose compiled functions call each other. numba keys each cached function on
 #: its own file only, so an edit here would leave callers in the other files running
 #: the old callee from the cache.
-COMPILED_MODULES = ("devices.py", "interface.py", "solver.py")
+COMPILED_MODULES = ("devices.py", "modes.py", "interface.py", "solver.py")
 
 
 def drop_stale_compile_cache(folder: Path = Path(__file__).parent) -> bool:
@@ -334,125 +335,3 @@ def gfm_derivatives(x: np.ndarray, ns: int, mp: np.ndarray, gp: np.ndarray, sc: 
         dx[base + XPMIN * ng + j] = 0.0 if modes[HOLD_XPMIN, j] or not p_on else sc[KIPMAX] * (sc[PMIN] - Pf)
         dx[base + XQMAX * ng + j] = 0.0 if modes[HOLD_XQMAX, j] or not q_on else sc[KIQMAX] * (sc[QMAX] - Qf)
         dx[base + XQMIN * ng + j] = 0.0 if modes[HOLD_XQMIN, j] or not q_on else sc[KIQMAX] * (sc[QMIN] - Qf)
-
-
-# -- limiter modes: what the solver freezes over a step ---------------------------------------
-@njit(cache=True)
-def update_modes(x: np.ndarray, ns: int, gp: np.ndarray, sc: np.ndarray, modes: np.ndarray) -> bool:
-    """Set every limiter mode from state ``x`` (anti-windup and PI-branch rules); True if any changed.
-
-    The solver keeps these modes over a whole step, so the right-hand side is smooth inside
-    a step and the error estimate stays valid; a switch inside a step is located by
-    shortening the step (:func:`switch_fraction`). Integrators that crossed their bound are
-    put back on it (:func:`project`; their clamped output is the same).
-    """
-    ng = gp.shape[1]
-    changed = False
-    p_on, q_on = sc[PLIM] > 0.0, sc[QLIM] > 0.0
-    for j in range(ng):
-        Pf = gfm_state(x, PF, j, ns, ng)
-        Qf = gfm_state(x, QF, j, ns, ng)
-        xv = gfm_state(x, XV, j, ns, ng)
-        on_qmax = q_on and limiter_arg(x, ON_QMAX, j, ns, ng, sc) > 0.0
-        on_qmin = q_on and limiter_arg(x, ON_QMIN, j, ns, ng, sc) > 0.0
-        vref = gp[G_VSET, j] + sc[MQ] * (gp[G_QSET, j] - Qf)
-        if on_qmax:
-            vref -= limiter_arg(x, ON_QMAX, j, ns, ng, sc)
-        if on_qmin:
-            vref += limiter_arg(x, ON_QMIN, j, ns, ng, sc)
-        d_v = sc[KIV] * (vref - gfm_state(x, VF, j, ns, ng))
-        # A limiter that is off keeps its integrators at zero: never held, never released.
-        new = (
-            (xv >= sc[EMAX] and d_v > 0.0) or (xv <= sc[EMIN] and d_v < 0.0),
-            p_on and gfm_state(x, XPMAX, j, ns, ng) >= 0.0 and sc[PMAX] - Pf > 0.0,
-            p_on and gfm_state(x, XPMIN, j, ns, ng) <= 0.0 and sc[PMIN] - Pf < 0.0,
-            q_on and gfm_state(x, XQMAX, j, ns, ng) >= 0.0 and sc[QMAX] - Qf > 0.0,
-            q_on and gfm_state(x, XQMIN, j, ns, ng) <= 0.0 and sc[QMIN] - Qf < 0.0,
-            p_on and limiter_arg(x, ON_PMAX, j, ns, ng, sc) > 0.0,
-            p_on and limiter_arg(x, ON_PMIN, j, ns, ng, sc) > 0.0,
-            on_qmax,
-            on_qmin,
-        )
-        for r in range(N_MODES):
-            value = 1.0 if new[r] else 0.0
-            if value != modes[r, j]:
-                modes[r, j] = value
-                changed = True
-    return changed
-
-
-@njit(cache=True, fastmath=FASTMATH, inline="always")
-def _hold_xv_arg(x: np.ndarray, j: int, ns: int, ng: int, gp: np.ndarray, sc: np.ndarray, modes: np.ndarray) -> float:
-    """> 0 while the voltage integrator of GFM ``j`` keeps pushing against its bound."""
-    d_v = sc[KIV] * (gfm_vref(x, j, ns, ng, gp, sc, modes) - gfm_state(x, VF, j, ns, ng))
-    return d_v if gfm_state(x, XV, j, ns, ng) >= sc[EMAX] else -d_v
-
-
-@njit(cache=True, fastmath=FASTMATH, inline="always")
-def _crossing(theta: float, on: bool, g0: float, g1: float) -> float:
-    """``theta`` lowered to where the switching function g (> 0 while on) changes side."""
-    if (g1 > 0.0) != on:
-        th = g0 / (g0 - g1) if g0 != g1 else 0.0
-        return min(theta, max(th, 0.0))
-    return theta
-
-
-@njit(cache=True, fastmath=FASTMATH)
-def switch_fraction(y0: np.ndarray, y1: np.ndarray, modes: np.ndarray, ns: int, gp: np.ndarray,
-                    sc: np.ndarray) -> float:
-    """Fraction of the step y0 -> y1 at which the first mode should have switched (2.0: none).
-
-    Linear interpolation of each switching function between the step ends. Held
-    integrators are checked for release only: reaching a bound needs no location, the
-    projection is exact for their output.
-    """
-    ng = gp.shape[1]
-    theta = 2.0
-    p_on, q_on = sc[PLIM] > 0.0, sc[QLIM] > 0.0
-    for j in range(ng):
-        if modes[HOLD_XV, j] > 0.0:
-            theta = _crossing(theta, True, _hold_xv_arg(y0, j, ns, ng, gp, sc, modes),
-                              _hold_xv_arg(y1, j, ns, ng, gp, sc, modes))
-        # The P and the Q limiter pairs are written out: with the mode indices as literals
-        # numba folds limiter_arg's branches (a shared helper taking them as arguments was
-        # 10x slower, 3.5 us a call).
-        if p_on:
-            Pf0, Pf1 = gfm_state(y0, PF, j, ns, ng), gfm_state(y1, PF, j, ns, ng)
-            if modes[HOLD_XPMAX, j] > 0.0:
-                theta = _crossing(theta, True, sc[PMAX] - Pf0, sc[PMAX] - Pf1)
-            if modes[HOLD_XPMIN, j] > 0.0:
-                theta = _crossing(theta, True, Pf0 - sc[PMIN], Pf1 - sc[PMIN])
-            theta = _crossing(theta, modes[ON_PMAX, j] > 0.0, limiter_arg(y0, ON_PMAX, j, ns, ng, sc),
-                              limiter_arg(y1, ON_PMAX, j, ns, ng, sc))
-            theta = _crossing(theta, modes[ON_PMIN, j] > 0.0, limiter_arg(y0, ON_PMIN, j, ns, ng, sc),
-                              limiter_arg(y1, ON_PMIN, j, ns, ng, sc))
-        if q_on:
-            Qf0, Qf1 = gfm_state(y0, QF, j, ns, ng), gfm_state(y1, QF, j, ns, ng)
-            if modes[HOLD_XQMAX, j] > 0.0:
-                theta = _crossing(theta, True, sc[QMAX] - Qf0, sc[QMAX] - Qf1)
-            if modes[HOLD_XQMIN, j] > 0.0:
-                theta = _crossing(theta, True, Qf0 - sc[QMIN], Qf1 - sc[QMIN])
-            theta = _crossing(theta, modes[ON_QMAX, j] > 0.0, limiter_arg(y0, ON_QMAX, j, ns, ng, sc),
-                              limiter_arg(y1, ON_QMAX, j, ns, ng, sc))
-            theta = _crossing(theta, modes[ON_QMIN, j] > 0.0, limiter_arg(y0, ON_QMIN, j, ns, ng, sc),
-                              limiter_arg(y1, ON_QMIN, j, ns, ng, sc))
-    return theta
-
-
-@njit(cache=True)
-def project(y: np.ndarray, ns: int, ng: int, sc: np.ndarray) -> bool:
-    """Put integrators that overshot their bound back on it; True if any moved."""
-    base = 2 * ns
-    moved = False
-    for j in range(ng):
-        k = base + XV * ng + j
-        v = min(max(y[k], sc[EMIN]), sc[EMAX])
-        for blk, sign in ((XPMAX, 1.0), (XQMAX, 1.0), (XPMIN, -1.0), (XQMIN, -1.0)):
-            q = base + blk * ng + j
-            if sign * y[q] > 0.0:
-                y[q] = 0.0
-                moved = True
-        if v != y[k]:
-            y[k] = v
-            moved = True
-    return moved

@@ -29,8 +29,8 @@ from gfm_env.devices import (
     gfm_omega,
     sg_derivatives,
     sg_emfs,
-    update_modes,
 )
+from gfm_env.modes import update_modes
 
 #: Rows of the ``net`` output of :func:`rhs`: P, Q [inverter base], |Vt| [pu], in current
 #: limit (1/0), and the voltage controller's |E| [pu] (before any current limiting).
@@ -130,7 +130,7 @@ def rhs(x: np.ndarray, Yr: np.ndarray, Yi: np.ndarray, Yc: np.ndarray, mp: np.nd
         gp: np.ndarray, sc: np.ndarray, modes: np.ndarray, limited: np.ndarray, dx: np.ndarray, net: np.ndarray,
         work: np.ndarray) -> None:
     """dx/dt of one row for the limiter ``modes`` and current-limit set ``limited`` given
-    (the solver holds both over a step: :func:`gfm_env.devices.update_modes`, :func:`update_limit_set`).
+    (the solver holds both over a step: :func:`gfm_env.modes.update_modes`, :func:`update_limit_set`).
 
     Args:
         x: Row state (n_states,).

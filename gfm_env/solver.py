@@ -3,7 +3,7 @@
 An adaptive Dormand-Prince 5(4) with 4th-order dense output (the interpolant of SciPy's
 ``RK45``) integrates one row's right-hand side (:func:`gfm_env.interface.rhs`) over the
 piecewise-constant network segments of its event. The limiter modes
-(:func:`gfm_env.devices.update_modes`) are held over each step so the right-hand side is
+(:func:`gfm_env.modes.update_modes`) are held over each step so the right-hand side is
 smooth inside it; a mode switch inside a step is located by shortening the step, and
 integrators that overshoot a bound are projected back. The GFM current-limit set
 (:func:`gfm_env.interface.update_limit_set`) is held the same way: a step at whose end
@@ -37,9 +37,10 @@ from numba import njit, prange
 if "NUMBA_THREADING_LAYER" not in os.environ:
     numba.config.THREADING_LAYER = "forksafe"
 
-from gfm_env.devices import DELTA, N_MODES, SG_M, gfm_omega, project, switch_fraction, update_modes  # noqa: E402
+from gfm_env.devices import DELTA, N_MODES, SG_M, gfm_omega  # noqa: E402
 from gfm_env.integrate import _B, _E, _P  # noqa: E402
 from gfm_env.interface import N_NET, rhs, update_limit_set  # noqa: E402
+from gfm_env.modes import project, switch_fraction, update_modes  # noqa: E402
 
 _A = np.zeros((6, 6))
 _A[1, :1] = [1 / 5]
