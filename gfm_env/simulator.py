@@ -133,12 +133,14 @@ def simulate(
         t_end: Window length [s].
         dt_out: Sampling interval of the output (and of the metrics) [s].
         rtol, atol: Integrator tolerances (adaptive Dormand-Prince 5(4)); the defaults
-            keep frequencies within ~5e-7 pu of a 1e-10 reference (``scripts/bench_sim.py``).
+            keep frequencies within 2e-7 pu of SciPy's DOP853 at rtol 1e-10 on the reference
+            events, limiter and current-limit switches included (``gfm-env bench``).
         fixed_step: Fixed integration step [s] instead of adaptive stepping.
         record: ``"frequency"`` (frequencies only) or ``"full"`` (also GFM P, Q, V).
-        engine: ``"numba"``: compiled, each row with its own adaptive step (fast; a
-            batch row equals its single run exactly); ``"numpy"``: the vectorised
-            reference devices with one step size shared by the batch.
+        engine: ``"numba"``: the compiled solver, each row with its own adaptive step
+            (fast; a batch row equals its single run exactly); ``"numpy"``: a numpy
+            Dormand-Prince with one step shared by the batch, on the same compiled
+            right-hand side (limiter modes from each state, no switch location).
 
     Returns:
         The trajectory. Divergence never raises: the row gets ``stable=False``.
