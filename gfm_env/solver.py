@@ -196,13 +196,15 @@ def integrate_row(x0: np.ndarray, Ys: np.ndarray, seg_idx: np.ndarray, seg_end: 
                     counters[1] += 1
                     h = max(h_min, h * max(0.2, 0.9 * err ** -0.2))
                     continue
+            # The current-limit set at the step's end (kept for the next step if it is accepted).
+            trial[:] = limited
+            limit_switch = update_limit_set(ynew, Yr, Yi, Yc, sgp, gp, sc, frozen, trial, work)
             if h > H_EVENT:
                 # A limiter switches inside the step: redo the step up to just past the
                 # switch (linear estimate of the switching time).
                 theta = switch_fraction(y, ynew, frozen, ns, gp, sc)
                 h_switch = max(H_EVENT, theta * h + 0.5 * H_EVENT)
-                trial[:] = limited
-                if update_limit_set(ynew, Yr, Yi, Yc, sgp, gp, sc, frozen, trial, work):
+                if limit_switch:
                     h_switch = min(h_switch, max(H_EVENT, 0.5 * h))  # halve until the change is located
                 if h_switch < h:
                     h = h_switch
@@ -224,7 +226,11 @@ def integrate_row(x0: np.ndarray, Ys: np.ndarray, seg_idx: np.ndarray, seg_end: 
                 K[0, q] = K[6, q]
             counters[0] += 1
             moved = project(y, ns, ng, sc) | update_modes(y, ns, gp, sc, frozen)
-            if update_limit_set(y, Yr, Yi, Yc, sgp, gp, sc, frozen, limited, work) | moved:
+            if moved:  # the sources' EMFs may have changed: the set is found again
+                update_limit_set(y, Yr, Yi, Yc, sgp, gp, sc, frozen, limited, work)
+            else:  # same state and modes as the end-of-step check
+                limited[:] = trial
+            if moved or limit_switch:
                 rhs(y, Yr, Yi, Yc, mp, sgp, gp, sc, frozen, limited, K[0], net, work)
                 counters[2] += 1
             if fixed_step > 0:
