@@ -7,6 +7,10 @@ Importing the package registers the environments (idempotently):
 - ``gfm_env/DroopTuningRandom-v0``: random topologies and random events.
 - ``gfm_env/DroopTuningMIMO-v0``: one droop gain per GFM (35 actions), S1, paper event.
 
+Each task also has a ``-v1`` id, the current version: the same dynamics, with an unstable
+event always charged more than any stable one (``penalty="capped"``); the v0 ids keep
+the original constant penalty, so results made with them stay reproducible.
+
 Each has a ``vector_entry_point`` that steps all copies in one batched simulation:
 ``gym.make_vec(id, num_envs=64, vectorization_mode="vector_entry_point")``. The episode
 length has one source, the env argument ``n_events`` (default 60): no
@@ -19,12 +23,17 @@ import gymnasium as gym
 
 __version__ = "0.1.0"
 
-ENV_IDS = {
-    "gfm_env/DroopTuning-v0": {},
-    "gfm_env/DroopTuningSwitching-v0": {"schedule": "case", "case": 1},
-    "gfm_env/DroopTuningRandom-v0": {"schedule": "random", "disturbance": "random"},
-    "gfm_env/DroopTuningMIMO-v0": {"per_gfm": True},
+_TASKS = {
+    "DroopTuning": {},
+    "DroopTuningSwitching": {"schedule": "case", "case": 1},
+    "DroopTuningRandom": {"schedule": "random", "disturbance": "random"},
+    "DroopTuningMIMO": {"per_gfm": True},
 }
+#: What each version changes (see the Version History of :class:`gfm_env.env.DroopTuningEnv`).
+VERSIONS = {0: {}, 1: {"penalty": "capped"}}
+#: Every registered id and its keyword arguments.
+ENV_IDS = {f"gfm_env/{task}-v{v}": {**kwargs, **changes}
+           for v, changes in VERSIONS.items() for task, kwargs in _TASKS.items()}
 
 
 def register_envs() -> None:

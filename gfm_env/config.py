@@ -51,7 +51,15 @@ class EnvConfig:
         mp_range: Gain range the action [-1, 1] maps onto [pu].
         per_gfm: One gain per GFM (35 actions) instead of one shared gain.
         observe_topology: Append a one-hot of the current topology to the observation.
-        unstable_penalty: J charged for an unstable event (reward = -penalty).
+        unstable_penalty: J charged for an unstable event under ``penalty="constant"``
+            (reward = -penalty).
+        penalty: How an unstable event is charged. ``"constant"`` (the v0 ids): J =
+            ``unstable_penalty``, which a large stable event can exceed. ``"capped"``
+            (the v1 ids): every normalised term of a stable event is capped at
+            :data:`gfm_env.evaluate.TERM_CAP` (25, the observation's clip) before
+            weighting, and an unstable event costs ``(TERM_CAP + 1) x Σw`` (1092.04 with
+            the paper's weights), so it always costs more than any stable event
+            (:func:`gfm_env.evaluate.charged_cost`).
         terminate_on_instability: End the episode at an unstable event.
         switch_probability: Chance per event that the random schedule switches topology.
         normalise: ``"scenario"``: terms divided by the paper event's terms at the
@@ -74,6 +82,7 @@ class EnvConfig:
     per_gfm: bool = False
     observe_topology: bool = False
     unstable_penalty: float = 100.0
+    penalty: Literal["constant", "capped"] = "constant"
     terminate_on_instability: bool = False
     switch_probability: float = 0.05
     normalise: Literal["scenario", "event"] = "scenario"

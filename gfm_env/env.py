@@ -9,6 +9,7 @@ event counter, topology, last gain and cost) for a batch of environments.
 from __future__ import annotations
 
 from collections.abc import Sequence
+from dataclasses import dataclass
 from typing import Any
 
 import gymnasium as gym
@@ -17,15 +18,15 @@ from gymnasium import spaces
 from gymnasium.vector import AutoresetMode, VectorEnv
 
 from gfm_env.config import EnvConfig, make_config
-from gfm_env.evaluate import event_references, reference_terms, score
+from gfm_env.evaluate import charged_cost, event_references, reference_terms, score
 from gfm_env.metrics import TERMS
 from gfm_env.observation import OBS_CAP, TOPOLOGY_NAMES, ObservationLayout
 from gfm_env.paper import CASES
 from gfm_env.scenarios import Disturbance, default_disturbance, topology_schedule
 from gfm_env.simulator import get_system
 
-__all__ = ["DroopTuningEnv", "DroopTuningVectorEnv", "EnvConfig", "make_config", "observation_space", "OBS_CAP",
-           "TOPOLOGY_NAMES"]
+__all__ = ["DroopTuningEnv", "DroopTuningVectorEnv", "EnvConfig", "PlannedEvent", "make_config", "observation_space",
+           "OBS_CAP", "TOPOLOGY_NAMES", "event_plan"]
 
 
 def observation_space(cfg: EnvConfig) -> spaces.Box:
@@ -36,6 +37,39 @@ def observation_space(cfg: EnvConfig) -> spaces.Box:
 def layout_of(cfg: EnvConfig) -> ObservationLayout:
     """The observation layout of an env with configuration ``cfg``."""
     return ObservationLayout(cfg.n_actions, cfg.observe_topology)
+
+
+@dataclass(frozen=True)
+class PlannedEvent:
+    """One step's event of a seeded episode: where it happens and how it is normalised."""
+
+    topology: str
+    disturbance: Disturbance
+    refs: dict[str, float]
+    ref_fallback: bool
+
+
+def event_plan(cfg: EnvConfig, seed: int, n_events: int | None = None) -> list[PlannedEvent]:
+    """The events an env with ``cfg`` reset with ``seed`` steps through, without simulating them.
+
+    Events and topology switches depend on the seed alone, never on the actions, so every
+    agent run on that seed meets exactly these events (what the per-event oracle of
+    :mod:`gfm_env.oracle` is computed for). The references take one batched simulation per
+    topology under ``normalise="event"``.
+    """
+    ep = _Episodes(cfg, 1)
+    ep.reset(0, gym.utils.seeding.np_random(int(seed))[0])
+    drawn = []
+    for _ in range(cfg.n_events if n_events is None else n_events):
+        drawn.append(ep.draw(0))
+        ep.advance(0)
+    plan: list[PlannedEvent | None] = [None] * len(drawn)
+    for topology in dict.fromkeys(t for t, _ in drawn):
+        idx = [k for k, (t, _) in enumerate(drawn) if t == topology]
+        refs, fallback = ep.references(topology, [drawn[k][1] for k in idx])
+        for k, ref, fb in zip(idx, refs, fallback):
+            plan[k] = PlannedEvent(topology, drawn[k][1], ref, bool(fb))
+    return plan  # type: ignore[return-value]
 
 
 class _Episodes:
@@ -73,7 +107,16 @@ class _Episodes:
             return default_disturbance()
         return self.cfg.sampler.sample(self.rngs[i], topology)
 
-    def _refs(self, topology: str, events: list[Disturbance]) -> tuple[list[dict[str, float]], np.ndarray]:
+    def draw(self, i: int) -> tuple[str, Disturbance]:
+        """The topology and event of env ``i``'s next step (consumes its generator)."""
+        return self.topology[i], self._event(i, self.topology[i])
+
+    def advance(self, i: int) -> None:
+        """Count env ``i``'s event and decide the topology of its next one."""
+        self.k[i] += 1
+        self.topology[i] = self._topology_for_event(i)
+
+    def references(self, topology: str, events: list[Disturbance]) -> tuple[list[dict[str, float]], np.ndarray]:
         """Reference terms of each event, and where event normalisation fell back."""
         cfg = self.cfg
         if cfg.normalise == "event":
@@ -103,23 +146,23 @@ class _Episodes:
         clipped = np.any((actions < -1.0) | (actions > 1.0), axis=1)
         a = np.clip(actions, -1.0, 1.0)
         mp = lo + 0.5 * (a + 1.0) * (hi - lo)
-        plan = [(r, i, self.topology[i], self._event(i, self.topology[i])) for r, i in enumerate(rows)]
+        plan = [(r, i, *self.draw(i)) for r, i in enumerate(rows)]
         infos: list[dict[str, Any]] = [{} for _ in rows]
         for topology in dict.fromkeys(p[2] for p in plan):
             group = [p for p in plan if p[2] == topology]
             gains = np.array([mp[r] for r, *_ in group])
             gains = gains if cfg.per_gfm else gains[:, 0]
             events = [p[3] for p in group]
-            refs, fallback = self._refs(topology, events)
+            refs, fallback = self.references(topology, events)
             sc = score(get_system(topology, cfg.model), events, gains, spec=cfg.cost, t_end=cfg.t_end, refs=refs)
+            charged = charged_cost(sc, cfg.cost.weights, cfg.penalty, cfg.unstable_penalty)
             self.last_score = sc
             for g, (r, i, _, ev) in enumerate(group):
                 stable = bool(sc.stable[g])
-                J = float(sc.J[g]) if stable else cfg.unstable_penalty
+                J = float(charged[g])
                 self.J[i] = J
                 self.norm[i] = [float(sc.normalised[k][g]) if stable else OBS_CAP for k in TERMS]
                 self.action[i] = a[r]
-                self.k[i] += 1
                 self.history[i].append(float(np.mean(mp[r])))
                 infos[r] = {
                     "J": J, "mp": float(np.mean(mp[r])), "topology": topology, "disturbance": ev.name,
@@ -132,7 +175,7 @@ class _Episodes:
                 if cfg.per_gfm:
                     infos[r]["mp_per_gfm"] = mp[r].copy()
         for i in rows:
-            self.topology[i] = self._topology_for_event(i)  # the next event's, shown in the observation
+            self.advance(i)  # the next event's topology, shown in the observation
         return infos
 
     def observation(self, i: int) -> np.ndarray:
@@ -192,8 +235,17 @@ class DroopTuningEnv(gym.Env):
     on the SG centre-of-inertia frequency; references are the paper event's terms at mp =
     0.0235 in the same topology. With ``normalise="event"`` they are the same event's own
     terms at 0.0235, except where that baseline run is unstable or leaves a term at 0:
-    such an event is normalised by the scenario references (``info["ref_fallback"]``). An
-    unstable event gives ``-unstable_penalty`` (default -100). ``info`` holds J, the raw
+    such an event is normalised by the scenario references (``info["ref_fallback"]``).
+
+    Unstable events (``penalty``): in the v1 ids (``penalty="capped"``) each normalised
+    term of a stable event counts at most :data:`gfm_env.evaluate.TERM_CAP` = 25 (the
+    observation's clip), so a stable event costs at most 25 Σw = 1050.04, and an
+    unstable event costs (25 + 1) Σw = 1092.04: always more than any stable event, of any
+    size, in any topology. The cap leaves every event of the paper's kind untouched (their
+    terms stay within 3x the references); it binds only for large random events whose
+    terms exceed 25 times the paper event's. In the v0 ids (``penalty="constant"``) an
+    unstable event gives ``-unstable_penalty`` (default -100), which large stable random
+    events undercut (they cost up to several hundred). ``info`` holds J, the raw
     and normalised terms, the applied gain, the topology, the disturbance, ``stable``,
     ``ref_fallback``, nadir, windowed RoCoF and settling time.
 
@@ -223,6 +275,9 @@ class DroopTuningEnv(gym.Env):
 
     ## Version History
 
+    - v1: ``penalty="capped"`` (above): an unstable event always costs more than a
+      stable one. Dynamics unchanged; the reward differs from v0 only for unstable events
+      and for stable events with a term above 25 times its reference.
     - v0: initial release. Since then, without a change of dynamics or reward for any
       configuration that ran before: strict argument checking at construction, the
       episode length set by ``n_events`` alone, and the ``normalise="event"`` fallback for

@@ -16,6 +16,7 @@ import numpy as np
 
 from gfm_env.devices import ModelConfig
 from gfm_env.metrics import TERMS, CostSpec, total_cost, trajectory_terms
+from gfm_env.observation import OBS_CAP
 from gfm_env.paper import REFERENCE_MP, TOPOLOGIES
 from gfm_env.scenarios import Disturbance, default_disturbance
 from gfm_env.simulator import System, Trajectory, get_system, simulate
@@ -113,6 +114,35 @@ def score(system: System, disturbance: Disturbance | Sequence[Disturbance] | Non
     ref_rows = {k: np.array([r[k] for r in refs]) for k in TERMS}
     J, normalised = total_cost(raw, ref_rows, spec.weights)
     return EventScore(J=J, raw=raw, normalised=normalised, stable=traj.stable, trajectory=traj)
+
+
+#: Cap on each normalised term under ``penalty="capped"``: the observation's clip.
+TERM_CAP = OBS_CAP
+
+
+def unstable_cost(weights: dict[str, float]) -> float:
+    """J of an unstable event under ``penalty="capped"``: one reference unit per term above
+    the worst a stable event can cost, ``(TERM_CAP + 1) x Σw``."""
+    return (TERM_CAP + 1.0) * float(sum(weights.values()))
+
+
+def charged_cost(sc: EventScore, weights: dict[str, float], penalty: str = "capped",
+                 unstable_penalty: float = 100.0) -> np.ndarray:
+    """The J an env charges for each event of ``sc`` (B,), finite for every row.
+
+    - ``penalty="capped"``: a stable event costs Σ w_k min(term_k/ref_k, TERM_CAP), at
+      most ``TERM_CAP x Σw``; an unstable one :func:`unstable_cost`, strictly more. So
+      instability never pays, whatever the event's size (the uncapped J of a large random
+      event normalised by the paper event's references reaches several hundred).
+    - ``penalty="constant"``: the plain J of a stable event, ``unstable_penalty`` otherwise
+      (the v0 ids' rule).
+    """
+    if penalty == "constant":
+        return np.where(sc.stable, sc.J, unstable_penalty)
+    if penalty != "capped":
+        raise ValueError(f"penalty must be 'constant' or 'capped', got {penalty!r}")
+    J = sum(weights[k] * np.minimum(np.nan_to_num(sc.normalised[k], nan=TERM_CAP), TERM_CAP) for k in TERMS)
+    return np.where(sc.stable, J, unstable_cost(weights))
 
 
 def sweep_rows(gains: np.ndarray, config: ModelConfig | None = None, spec: CostSpec | None = None,

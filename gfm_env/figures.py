@@ -165,3 +165,33 @@ def plot_fig5(csv_path: Path, png_path: Path) -> None:
     fig.tight_layout()
     fig.savefig(png_path, dpi=120)
     plt.close(fig)
+
+
+def plot_learning_curves(csv_path: Path, png_path: Path) -> None:
+    """Dynamic regret (IQM, 95 % CI band over training seeds) against training events, per
+    scenario, with relay ESC's level (it does not train) as a dashed line."""
+    rows = read_csv(csv_path)
+    scenarios = list(dict.fromkeys(r["scenario"] for r in rows))
+    agents = [a for a in dict.fromkeys(r["agent"] for r in rows) if int(next(
+        r for r in rows if r["agent"] == a)["train_events"]) > 0]
+    fig, axes = plt.subplots(1, len(scenarios), figsize=(4 * len(scenarios), 3.4), squeeze=False)
+    for c, sc in enumerate(scenarios):
+        ax = axes[0, c]
+        for a, agent in enumerate(agents):
+            sel = sorted((r for r in rows if r["agent"] == agent and r["scenario"] == sc),
+                         key=lambda r: int(r["train_events"]))
+            x = [int(r["train_events"]) for r in sel]
+            ax.plot(x, [float(r["iqm"]) for r in sel], "-o", ms=3, color=f"C{a}", label=agent)
+            ax.fill_between(x, [float(r["ci_low"]) for r in sel], [float(r["ci_high"]) for r in sel],
+                            color=f"C{a}", alpha=0.2)
+        for r in rows:
+            if r["scenario"] == sc and int(r["train_events"]) == 0:
+                ax.axhline(float(r["iqm"]), color="k", ls="--", lw=1, label=r["agent"])
+        ax.set_title(sc)
+        ax.set_xlabel("training events")
+        ax.set_yscale("log")
+    axes[0, 0].set_ylabel("dynamic regret (IQM, 95 % CI)")
+    axes[0, 0].legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(png_path, dpi=110)
+    plt.close(fig)

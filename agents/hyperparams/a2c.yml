@@ -11,3 +11,7 @@ gfm_env/DroopTuning-v0: &a2c
 gfm_env/DroopTuningSwitching-v0: *a2c
 gfm_env/DroopTuningRandom-v0: *a2c
 gfm_env/DroopTuningMIMO-v0: *a2c
+gfm_env/DroopTuning-v1: *a2c
+gfm_env/DroopTuningSwitching-v1: *a2c
+gfm_env/DroopTuningRandom-v1: *a2c
+gfm_env/DroopTuningMIMO-v1: *a2c

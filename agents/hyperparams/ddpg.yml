@@ -17,3 +17,7 @@ gfm_env/DroopTuning-v0: &ddpg
 gfm_env/DroopTuningSwitching-v0: *ddpg
 gfm_env/DroopTuningRandom-v0: *ddpg
 gfm_env/DroopTuningMIMO-v0: *ddpg
+gfm_env/DroopTuning-v1: *ddpg
+gfm_env/DroopTuningSwitching-v1: *ddpg
+gfm_env/DroopTuningRandom-v1: *ddpg
+gfm_env/DroopTuningMIMO-v1: *ddpg

@@ -15,3 +15,7 @@ gfm_env/DroopTuning-v0: &ppo
 gfm_env/DroopTuningSwitching-v0: *ppo
 gfm_env/DroopTuningRandom-v0: *ppo
 gfm_env/DroopTuningMIMO-v0: *ppo
+gfm_env/DroopTuning-v1: *ppo
+gfm_env/DroopTuningSwitching-v1: *ppo
+gfm_env/DroopTuningRandom-v1: *ppo
+gfm_env/DroopTuningMIMO-v1: *ppo

@@ -15,3 +15,7 @@ gfm_env/DroopTuning-v0: &sac
 gfm_env/DroopTuningSwitching-v0: *sac
 gfm_env/DroopTuningRandom-v0: *sac
 gfm_env/DroopTuningMIMO-v0: *sac
+gfm_env/DroopTuning-v1: *sac
+gfm_env/DroopTuningSwitching-v1: *sac
+gfm_env/DroopTuningRandom-v1: *sac
+gfm_env/DroopTuningMIMO-v1: *sac

@@ -17,3 +17,7 @@ gfm_env/DroopTuning-v0: &td3
 gfm_env/DroopTuningSwitching-v0: *td3
 gfm_env/DroopTuningRandom-v0: *td3
 gfm_env/DroopTuningMIMO-v0: *td3
+gfm_env/DroopTuning-v1: *td3
+gfm_env/DroopTuningSwitching-v1: *td3
+gfm_env/DroopTuningRandom-v1: *td3
+gfm_env/DroopTuningMIMO-v1: *td3

@@ -1,44 +1,129 @@
-"""Score agents on the same seeded event lists (paper cases 1-3 and the random mode).
+"""Benchmark: relay ESC and its variants against SB3 policies, on the same seeded event lists.
 
-Every agent runs on a :class:`gfm_env.env.DroopTuningVectorEnv` with one sub-env per
-seed; the events and topology switches depend only on the seed, never on the actions, so
-all agents see the same events. Regret is measured against :class:`agents.Oracle` (the
-best gain of each topology for the paper event) on the same events.
+Pipeline (``gfm-env benchmark``; every step sealed with a provenance stamp and skipped
+on a rerun only when its stamp matches, :mod:`gfm_env.provenance`):
 
-Command line (``gfm-env benchmark`` or ``python scripts/benchmark.py``) writes
-``<out>/benchmark.csv`` (agent x scenario x seed), ``benchmark_traces.csv`` (per event),
-``benchmark.md`` (medians and IQRs) and ``benchmark_droop_cost.png``::
+1. **Event lists.** Per scenario (paper cases 1-3 and the random mode, all on the v1
+   env rules), ``eval_lists`` episode lists seeded 1000, 1001, ... (training uses seeds
+   from 0 and the SB3 evaluation seeds from 10,000, so the lists are unseen). Events do
+   not depend on the actions (:func:`gfm_env.env.event_plan`).
+2. **Per-event oracle** (:mod:`gfm_env.oracle`): each event's own best gain over the
+   paper's range (21-point grid + golden section, batched, cached on disk), and per list
+   the best fixed gain in hindsight (the static oracle).
+3. **Training**: each algorithm of ``algos`` with ``train_seeds`` seeds, an equal budget
+   of ``train_events`` events each, on ``env_id``, checkpoints every
+   ``checkpoint_every`` events; ``jobs`` runs in parallel processes.
+4. **Evaluation**: every hand-written tuner, every final policy and every checkpoint on
+   every list, all policies of a scenario stepped in one batched vector env.
+5. **Report**: ``benchmark.csv`` (one row per agent, training seed, scenario and list),
+   ``benchmark_summary.csv`` (IQM and median with 95 % stratified-bootstrap CIs over
+   runs, :mod:`gfm_env.experiments.statistics`), ``benchmark_improvement.csv`` (P(agent
+   beats relay ESC)), ``learning_curve.csv``/``.png`` (regret vs training events with
+   CI bands), ``benchmark.md`` and ``benchmark_droop_cost.png``.
 
-    gfm-env benchmark [--seeds 10] [--models ppo=results/rl/.../final.zip ...]
-    gfm-env benchmark --plot-only
+Regret. J*_t is the lowest cost known for event t: the oracle's search, or any gain an
+agent played on that event if that was lower (the number of such events is reported;
+the search is global at the grid's 0.00095-pu spacing, so they are within round-off or
+from the fixed 0.0235, outside the range). Dynamic regret Σ_t (J_t - J*_t) is therefore
+>= 0 by construction. Static regret Σ_t J_t - min_mp Σ_t J_t(mp) compares with the best
+fixed gain of the episode; an adaptive tuner can have it negative.
+
+Command line::
+
+    gfm-env benchmark --quick                    # smoke run, under 3 minutes
+    gfm-env benchmark --full                     # the headline run (wall time in the README)
+    gfm-env benchmark --full --train-events 50000 --jobs 32   # the same on a bigger machine
+    gfm-env benchmark --report [--readme README.md]           # tables and README from results
 """
 
 from __future__ import annotations
 
 import argparse
-import json
+import dataclasses
+import logging
+import multiprocessing
+import os
+import time
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from agents.base import Agent
-from gfm_env.env import DroopTuningVectorEnv
+from gfm_env.config import EnvConfig, make_config
+from gfm_env.env import DroopTuningVectorEnv, PlannedEvent, event_plan
 from gfm_env.evaluate import score
+from gfm_env.oracle import CostTable, event_hash
 from gfm_env.paper import MP_RANGE, N_EVENTS, REFERENCE_MP, TOPOLOGIES
+from gfm_env.provenance import content_hash, make_stamp, read_sidecar, up_to_date, verified, write_text
+from gfm_env.results import read_csv
 from gfm_env.simulator import get_system
 
-#: Benchmark scenarios: name -> env kwargs.
+logger = logging.getLogger(__name__)
+
+#: Benchmark scenarios: name -> env kwargs (on top of the v1 rules, :data:`RULES`).
 SCENARIOS: dict[str, dict[str, Any]] = {
     "case1": {"schedule": "case", "case": 1},
     "case2": {"schedule": "case", "case": 2},
     "case3": {"schedule": "case", "case": 3},
     "random": {"schedule": "random", "disturbance": "random"},
 }
-METRICS = ("cumulative_regret", "mean_cost", "events_to_2pct", "tracking_lag", "droop_oscillation",
-           "unstable_events")
+#: The env rules every scenario is scored under (the v1 ids').
+RULES: dict[str, Any] = {"penalty": "capped"}
+METRICS = ("dynamic_regret", "static_regret", "mean_cost", "unstable_events", "events_to_2pct", "tracking_lag",
+           "droop_oscillation")
+#: Metrics the summary reports (the rest are in benchmark.csv).
+SUMMARY_METRICS = ("dynamic_regret", "static_regret", "mean_cost", "unstable_events")
+BASELINE = "relay_esc"
+EVAL_SEED0 = 1000
+README_BEGIN = "<!-- benchmark:begin (generated by gfm-env benchmark --report --readme README.md) -->"
+README_END = "<!-- benchmark:end -->"
+
+
+@dataclass(frozen=True)
+class BenchmarkBudget:
+    """Sizes of one benchmark run (all of it goes into the stamps).
+
+    Attributes:
+        train_events: Training events per run, equal for every algorithm.
+        train_seeds: Training seeds per algorithm.
+        eval_lists: Evaluation episode lists per scenario.
+        n_events: Events per evaluation episode.
+        checkpoint_every: Events between checkpoints (the learning curve's points).
+        algos: SB3 algorithms.
+        scenarios: Evaluation scenarios.
+        env_id: Training env.
+        hyperparams: Per-algorithm overrides of the YAML (the quick run's short rollouts).
+    """
+
+    train_events: int
+    train_seeds: int
+    eval_lists: int
+    n_events: int = N_EVENTS
+    checkpoint_every: int = 2_500
+    algos: tuple[str, ...] = ("ppo", "sac", "td3", "a2c")
+    scenarios: tuple[str, ...] = tuple(SCENARIOS)
+    env_id: str = "gfm_env/DroopTuningRandom-v1"
+    hyperparams: dict[str, dict[str, Any]] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        for name in ("train_events", "train_seeds", "eval_lists", "n_events", "checkpoint_every"):
+            value = getattr(self, name)
+            if not (isinstance(value, int) and value > 0):
+                raise ValueError(f"{name} must be a positive integer, got {value!r}")
+        unknown = sorted(set(self.scenarios) - set(SCENARIOS))
+        if unknown:
+            raise ValueError(f"scenarios must be among {sorted(SCENARIOS)}, got {unknown}")
+
+
+_SHORT = {"ppo": {"n_steps": 8, "batch_size": 32}, "a2c": {"n_steps": 4},
+          "sac": {"learning_starts": 32}, "td3": {"learning_starts": 32}}
+QUICK = BenchmarkBudget(train_events=96, train_seeds=2, eval_lists=2, n_events=12, checkpoint_every=48,
+                        hyperparams={a: {"n_envs": 4, **hp} for a, hp in _SHORT.items()})
+FULL = BenchmarkBudget(train_events=15_000, train_seeds=5, eval_lists=10, checkpoint_every=5_000)
 
 
 def hand_written_agents() -> dict[str, Agent]:
@@ -78,117 +163,492 @@ def policy_of(agent: Any) -> Policy:
     return act
 
 
-def run(policy: Policy, scenario: str, seeds: int, seed0: int = 1000, n_events: int = N_EVENTS,
+def run(policy: Policy, scenario: str, seeds: int, seed0: int = EVAL_SEED0, n_events: int = N_EVENTS,
         **env_overrides: Any) -> Trace:
     """One episode per seed (``seed0 + i``) of ``scenario``, all seeds in one batched env."""
-    venv = DroopTuningVectorEnv(num_envs=seeds, n_events=n_events, **{**SCENARIOS[scenario], **env_overrides})
-    obs, _ = venv.reset(seed=seed0)
-    starts = np.ones(seeds, bool)
-    rec = {k: np.zeros((seeds, n_events)) for k in ("mp", "J", "stable")}
-    topo = np.empty((seeds, n_events), dtype=object)
+    return run_many({"agent": policy}, scenario, list(range(seed0, seed0 + seeds)), n_events, **env_overrides)["agent"]
+
+
+def scenario_config(scenario: str, n_events: int, **overrides: Any) -> EnvConfig:
+    return make_config(**{**SCENARIOS[scenario], **RULES, "n_events": n_events, **overrides})
+
+
+def run_many(policies: dict[str, Policy], scenario: str, seeds: Sequence[int], n_events: int,
+             **env_overrides: Any) -> dict[str, Trace]:
+    """Every policy on the episode of every seed, all in one batched vector env.
+
+    Sub-env ``p * len(seeds) + i`` runs policy p on seed ``seeds[i]``; the events depend
+    on the seed only, so each policy meets exactly the events of :func:`event_plan`.
+    """
+    names = list(policies)
+    n = len(seeds)
+    venv = DroopTuningVectorEnv(num_envs=n * len(names), **{**SCENARIOS[scenario], **RULES, "n_events": n_events,
+                                                            **env_overrides})
+    obs, _ = venv.reset(seed=[int(s) for _ in names for s in seeds])
+    starts = np.ones(n, bool)
+    rec = {k: np.zeros((len(names) * n, n_events)) for k in ("mp", "J", "stable")}
+    topo = np.empty((len(names) * n, n_events), dtype=object)
     for t in range(n_events):
-        obs, _, _, _, info = venv.step(policy(obs, starts))
+        actions = np.concatenate([np.asarray(policies[name](obs[p * n:(p + 1) * n], starts), dtype=float)
+                                  .reshape(n, -1) for p, name in enumerate(names)])
+        obs, _, _, _, info = venv.step(actions)
         starts[:] = False
         for k in rec:
             rec[k][:, t] = info[k]
         topo[:, t] = info["topology"]
-    return Trace(mp=rec["mp"], J=rec["J"], stable=rec["stable"].astype(bool), topology=topo)
+    return {name: Trace(mp=rec["mp"][p * n:(p + 1) * n], J=rec["J"][p * n:(p + 1) * n],
+                        stable=rec["stable"][p * n:(p + 1) * n].astype(bool), topology=topo[p * n:(p + 1) * n])
+            for p, name in enumerate(names)}
 
 
-def metrics(trace: Trace, oracle: Trace, band: float = 0.02, tail: int = 10) -> list[dict[str, float]]:
-    """The benchmark metrics per seed.
+def episode_metrics(mp: np.ndarray, J: np.ndarray, stable: np.ndarray, topology: Sequence[str], J_star: np.ndarray,
+                    J_static: float, band: float = 0.02, tail: int = 10) -> dict[str, float]:
+    """The benchmark metrics of one episode.
 
-    - ``cumulative_regret``: Σ_t (J_t - J*_t) against the oracle on the same events.
+    - ``dynamic_regret``: Σ_t (J_t - J*_t) against each event's own optimum (>= 0).
+    - ``static_regret``: Σ_t J_t minus the best fixed gain's total on the same events.
     - ``mean_cost``: mean J over the episode.
+    - ``unstable_events``: count.
     - ``events_to_2pct``: first event with J_t <= (1 + band) J*_t (n_events if never).
     - ``tracking_lag``: mean, over topology switches, of events until J is back within the
       band (NaN without a switch).
     - ``droop_oscillation``: mean over topology segments of the peak-to-peak gain over the
       segment's last ``tail`` events [pu].
-    - ``unstable_events``: count.
     """
-    out = []
-    n = trace.J.shape[1]
-    for s in range(trace.J.shape[0]):
-        J, Js = trace.J[s], oracle.J[s]
-        within = J <= (1 + band) * Js
-        first = int(np.argmax(within)) if within.any() else n
-        topo = trace.topology[s]
-        switches = [t for t in range(1, n) if topo[t] != topo[t - 1]]
-        lags = []
-        for t0 in switches:
-            ok = np.flatnonzero(within[t0:])
-            lags.append(float(ok[0]) if len(ok) else float(n - t0))
-        bounds = [0, *switches, n]
-        osc = [np.ptp(trace.mp[s, max(a, b - tail):b]) for a, b in zip(bounds[:-1], bounds[1:])]
-        out.append({
-            "cumulative_regret": float(np.sum(J - Js)), "mean_cost": float(np.mean(J)),
+    n = len(J)
+    within = J <= (1 + band) * J_star
+    first = int(np.argmax(within)) if within.any() else n
+    switches = [t for t in range(1, n) if topology[t] != topology[t - 1]]
+    lags = []
+    for t0 in switches:
+        ok = np.flatnonzero(within[t0:])
+        lags.append(float(ok[0]) if len(ok) else float(n - t0))
+    bounds = [0, *switches, n]
+    osc = [np.ptp(mp[max(a, b - tail):b]) for a, b in zip(bounds[:-1], bounds[1:])]
+    return {"dynamic_regret": float(np.sum(J - J_star)), "static_regret": float(np.sum(J) - J_static),
+            "mean_cost": float(np.mean(J)), "unstable_events": float(np.sum(~stable)),
             "events_to_2pct": float(first), "tracking_lag": float(np.mean(lags)) if lags else float("nan"),
-            "droop_oscillation": float(np.mean(osc)), "unstable_events": float(np.sum(~trace.stable[s])),
-        })
-    return out
+            "droop_oscillation": float(np.mean(osc))}
 
 
-def benchmark(agents: dict[str, Any], scenarios: Sequence[str], seeds: int, n_events: int = N_EVENTS,
-              best: dict[str, float] | None = None) -> tuple[list[dict[str, Any]], list[dict[str, Any]]]:
-    """Every agent on every scenario; returns (metric rows per seed, per-event trace rows).
+# -- the pipeline ------------------------------------------------------------------------
+@dataclass
+class Lists:
+    """The evaluation episodes: per scenario, per list seed, the planned events."""
 
-    An agent whose ``mp_range`` reaches above the paper's range runs on an env whose range
-    reaches as far.
-    """
-    from agents.fixed import Oracle
+    plans: dict[str, dict[int, list[PlannedEvent]]]
 
-    best = best if best is not None else best_gains()
-    rows: list[dict[str, Any]] = []
-    traces: list[dict[str, Any]] = []
+    def hash(self, scenario: str | None = None) -> str:
+        scenarios = [scenario] if scenario else sorted(self.plans)
+        return content_hash([[s, seed, [event_hash(e) for e in plan]] for s in scenarios
+                             for seed, plan in sorted(self.plans[s].items())])
+
+
+def make_lists(budget: BenchmarkBudget) -> Lists:
+    seeds = range(EVAL_SEED0, EVAL_SEED0 + budget.eval_lists)
+    return Lists({s: {seed: event_plan(scenario_config(s, budget.n_events), seed) for seed in seeds}
+                  for s in budget.scenarios})
+
+
+class Benchmark:
+    """One benchmark run in ``out`` with ``budget`` (see the module docstring)."""
+
+    def __init__(self, out: Path, budget: BenchmarkBudget, jobs: int = 1, force: bool = False,
+                 progress: bool = True):
+        if not (isinstance(jobs, int) and jobs > 0):
+            raise ValueError(f"jobs must be a positive integer, got {jobs!r}")
+        self.out, self.budget, self.jobs, self.force, self.progress = Path(out), budget, jobs, force, progress
+        self.budget_stamp = dataclasses.asdict(budget)
+        self._lists: Lists | None = None
+
+    # -- stamps ------------------------------------------------------------------------------
+    @property
+    def lists(self) -> Lists:
+        if self._lists is None:
+            self._lists = make_lists(self.budget)
+        return self._lists
+
+    def stamp(self, kind: str, **extra: Any) -> dict[str, Any]:
+        cfg = scenario_config("random", self.budget.n_events)
+        return make_stamp(kind, budget=self.budget_stamp, event_lists=self.lists.hash(),
+                          scoring=content_hash(cfg.model, cfg.cost, cfg.t_end, RULES), **extra)
+
+    def _fresh(self, path: Path, stamp: dict[str, Any], what: str) -> bool:
+        return not self.force and up_to_date(path, stamp, what)
+
+    # -- steps ---------------------------------------------------------------------------
+    def oracle(self) -> None:
+        """Per-event optimum of every listed event and the static optimum of every list."""
+        path, stamp = self.out / "oracle.csv", self.stamp("oracle")
+        static_path = self.out / "static_oracle.csv"
+        if self._fresh(path, stamp, "the oracle") and self._fresh(static_path, stamp, "the static oracle"):
+            return
+        t0 = time.perf_counter()
+        table = CostTable(scenario_config("random", self.budget.n_events), self.out / "oracle_cache")
+        rows, static_rows = [], []
+        for scenario, plans in self.lists.plans.items():
+            seeds = sorted(plans)
+            flat = [e for s in seeds for e in plans[s]]
+            optima = table.optimum(flat)
+            static = table.best_fixed_gains([plans[s] for s in seeds])
+            k = 0
+            for s, st in zip(seeds, static):
+                static_rows.append({"scenario": scenario, "list_seed": s, "mp_fixed": st.mp, "J_total": st.J})
+                for t, e in enumerate(plans[s]):
+                    rows.append({"scenario": scenario, "list_seed": s, "event": t, "topology": e.topology,
+                                 "disturbance": e.disturbance.name, "event_hash": event_hash(e),
+                                 "mp_star": optima[k].mp, "J_star": optima[k].J})
+                    k += 1
+        write_csv_stamped(path, rows, stamp)
+        write_csv_stamped(static_path, static_rows, stamp)
+        logger.info("oracle: %d events, %d simulations, %.1f s", len(rows), table.n_simulated,
+                    time.perf_counter() - t0)
+
+    def run_dirs(self) -> list[tuple[str, int, Path]]:
+        return [(algo, seed, self.out / "rl" / f"{algo}_s{seed}")
+                for algo in self.budget.algos for seed in range(self.budget.train_seeds)]
+
+    def train(self) -> None:
+        """Every (algorithm, seed) run; finished runs are kept, interrupted ones resume."""
+        tasks = [(algo, seed, str(path), self.budget.train_events, self.budget.env_id, self.budget.checkpoint_every,
+                  self.budget.hyperparams.get(algo, {}), self.force) for algo, seed, path in self.run_dirs()]
+        if self.jobs == 1:
+            for task in tasks:
+                _train_task(task)
+            return
+        ctx = multiprocessing.get_context("spawn")
+        with ProcessPoolExecutor(max_workers=self.jobs, mp_context=ctx, initializer=_worker_init) as pool:
+            for done in pool.map(_train_task, tasks):
+                logger.info("trained %s", done)
+
+    def policies(self) -> list[tuple[str, int, int, Any]]:
+        """(agent, train_seed, train_events, policy) of every tuner, final model and checkpoint
+        (``train_events`` -1 for a tuner or a final model, ``train_seed`` -1 for a tuner)."""
+        from gfm_env.experiments.training import ALGOS, checkpoints
+
+        out: list[tuple[str, int, int, Any]] = [(name, -1, -1, agent) for name, agent in hand_written_agents().items()]
+        for algo, seed, path in self.run_dirs():
+            final = verified(path / "final.zip")
+            for events, ckpt in checkpoints(path / "checkpoints"):
+                out.append((algo, seed, events, ckpt))
+            out.append((algo, seed, -1, final))  # -1: the final model
+        loaded = []
+        for name, seed, events, obj in out:
+            if isinstance(obj, Path):
+                obj = ALGOS[name].load(obj, device="cpu")
+            loaded.append((name, seed, events, obj))
+        return loaded
+
+    def evaluate(self) -> None:
+        """Every policy on every list (``traces.csv``)."""
+        path = self.out / "traces.csv"
+        runs = [(a, s, verified(p / "final.zip")) for a, s, p in self.run_dirs()]
+        stamp = self.stamp("evaluate", models=[[a, s, read_sidecar(p)["sha256"]] for a, s, p in runs])
+        if self._fresh(path, stamp, "the evaluation"):
+            return
+        t0 = time.perf_counter()
+        policies = self.policies()
+        rows = []
+        for scenario, plans in self.lists.plans.items():
+            # Lists with identical events (the paper cases' repeatable event) run once.
+            distinct: dict[str, int] = {}
+            for seed, plan in sorted(plans.items()):
+                distinct.setdefault(content_hash([event_hash(e) for e in plan]), seed)
+            run_seeds = sorted(distinct.values())
+            groups: dict[tuple[float, float], dict[str, Policy]] = {}
+            for k, (name, seed, events, agent) in enumerate(policies):
+                rng = getattr(agent, "mp_range", MP_RANGE)
+                groups.setdefault(tuple(rng), {})[str(k)] = policy_of(agent)
+            traces: dict[str, Trace] = {}
+            for rng, group in groups.items():
+                extra = {} if rng == tuple(MP_RANGE) else {"mp_range": rng}
+                traces.update(run_many(group, scenario, run_seeds, self.budget.n_events, **extra))
+            for seed, plan in sorted(plans.items()):
+                i = run_seeds.index(distinct[content_hash([event_hash(e) for e in plan])])
+                for k, (name, train_seed, events, _) in enumerate(policies):
+                    tr = traces[str(k)]
+                    for t, e in enumerate(plan):
+                        rows.append({"agent": name, "train_seed": train_seed, "train_events": events,
+                                     "scenario": scenario, "list_seed": seed, "event": t,
+                                     "topology": tr.topology[i, t], "event_hash": event_hash(e),
+                                     "mp": tr.mp[i, t], "J": tr.J[i, t], "stable": bool(tr.stable[i, t])})
+        write_csv_stamped(path, rows, stamp)
+        logger.info("evaluation: %d policies, %.1f s", len(policies), time.perf_counter() - t0)
+
+    def report(self) -> None:
+        """benchmark.csv, the summaries, the learning curve, benchmark.md and the figures."""
+        write_report(self.out)
+
+    def run(self) -> None:
+        t0 = time.perf_counter()
+        self.out.mkdir(parents=True, exist_ok=True)
+        steps = [("oracle", self.oracle), ("training", self.train), ("evaluation", self.evaluate),
+                 ("report", self.report)]
+        for name, step in steps:
+            t = time.perf_counter()
+            step()
+            logger.info("%s: %.1f s", name, time.perf_counter() - t)
+        wall = time.perf_counter() - t0
+        write_text(self.out / "run.json", _json({"wall_time_s": wall, "jobs": self.jobs, "cpus": os.cpu_count()}),
+                   self.stamp("run"))
+        logger.info("benchmark: %.1f s", wall)
+
+
+def _json(obj: Any) -> str:
+    import json
+
+    return json.dumps(obj, indent=2)
+
+
+def write_csv_stamped(path: Path, rows: Sequence[dict[str, Any]], stamp: dict[str, Any]) -> None:
+    import csv
+    import io
+
+    buf = io.StringIO()
+    names = list(dict.fromkeys(k for r in rows for k in r))
+    writer = csv.DictWriter(buf, fieldnames=names)
+    writer.writeheader()
+    writer.writerows(rows)
+    write_text(path, buf.getvalue(), stamp)
+
+
+def _worker_init() -> None:
+    """One thread per worker process: the processes are the parallelism."""
+    import numba
+    import torch
+
+    numba.set_num_threads(1)
+    torch.set_num_threads(1)
+
+
+def _train_task(task: tuple) -> str:
+    from gfm_env.experiments.training import train
+
+    algo, seed, path, events, env_id, every, hp, force = task
+    hp = dict(hp)
+    n_envs = hp.pop("n_envs", None)
+    path = Path(path)
+    if force and (path / "final.zip").exists():
+        (path / "final.zip").unlink()
+    train(algo, env_id, events, seed=seed, out_dir=path, n_envs=n_envs, eval_freq=0, progress=False,
+          hyperparams=hp, checkpoint_every=every)
+    return str(path)
+
+
+# -- the report (from the result files alone) ----------------------------------------------
+def _float(x: str) -> float:
+    return float(x) if x not in ("", "nan") else float("nan")
+
+
+def episode_rows(out: Path) -> list[dict[str, Any]]:
+    """benchmark.csv's rows: the metrics of every (agent, training seed, checkpoint, scenario, list)."""
+    traces = read_csv(verified(out / "traces.csv"))
+    oracle = read_csv(verified(out / "oracle.csv"))
+    static = {(r["scenario"], int(r["list_seed"])): float(r["J_total"]) for r in read_csv(verified(out / "static_oracle.csv"))}
+    best = {}
+    for r in oracle:
+        best[r["event_hash"]] = min(best.get(r["event_hash"], np.inf), float(r["J_star"]))
+    searched = dict(best)
+    for r in traces:
+        best[r["event_hash"]] = min(best[r["event_hash"]], float(r["J"]))
+    improved = {h for h in best if best[h] < searched[h]}
+    episodes: dict[tuple, list[dict[str, str]]] = {}
+    for r in traces:
+        episodes.setdefault((r["agent"], int(r["train_seed"]), int(r["train_events"]), r["scenario"],
+                             int(r["list_seed"])), []).append(r)
+    rows = []
+    for (agent, seed, events, scenario, list_seed), ev in episodes.items():
+        ev.sort(key=lambda r: int(r["event"]))
+        J = np.array([float(r["J"]) for r in ev])
+        m = episode_metrics(np.array([float(r["mp"]) for r in ev]), J, np.array([r["stable"] == "True" for r in ev]),
+                            [r["topology"] for r in ev], np.array([best[r["event_hash"]] for r in ev]),
+                            static[(scenario, list_seed)])
+        rows.append({"agent": agent, "train_seed": seed, "train_events": events, "scenario": scenario,
+                     "list_seed": list_seed, **m,
+                     "oracle_improved_events": sum(r["event_hash"] in improved for r in ev)})
+    return rows
+
+
+def score_matrix(rows: Sequence[dict[str, Any]], agent: str, scenario: str, metric: str,
+                 train_events: int = -1) -> np.ndarray:
+    """(runs, lists) scores of one agent on one scenario (runs: training seeds)."""
+    sel = [r for r in rows if r["agent"] == agent and r["scenario"] == scenario and r["train_events"] == train_events]
+    seeds = sorted({r["train_seed"] for r in sel})
+    lists = sorted({r["list_seed"] for r in sel})
+    table = {(r["train_seed"], r["list_seed"]): r[metric] for r in sel}
+    return np.array([[table[(s, ls)] for ls in lists] for s in seeds], dtype=float)
+
+
+def write_report(out: Path) -> None:
+    from gfm_env.experiments.statistics import interval_estimates, probability_of_improvement
+    from gfm_env.figures import plot_benchmark, plot_learning_curves
+
+    out = Path(out)
+    rows = episode_rows(out)
+    final = [r for r in rows if r["train_events"] <= 0]
+    write_csv_stamped(out / "benchmark.csv", [{k: v for k, v in r.items() if k != "train_events"} for r in final],
+                      _report_stamp(out))
+    agents = list(dict.fromkeys(r["agent"] for r in final))
+    scenarios = list(dict.fromkeys(r["scenario"] for r in final))
+    summary, improvement = [], []
     for scenario in scenarios:
-        oracle = run(policy_of(Oracle(best)), scenario, seeds, n_events=n_events, observe_topology=True)
-        for name, agent in agents.items():
-            hi = getattr(agent, "mp_range", MP_RANGE)[1]
-            extra = {"mp_range": (MP_RANGE[0], hi)} if hi != MP_RANGE[1] else {}
-            trace = run(policy_of(agent), scenario, seeds, n_events=n_events, **extra)
-            rows += [{"agent": name, "scenario": scenario, "seed": 1000 + s, **m}
-                     for s, m in enumerate(metrics(trace, oracle))]
-            traces += [{"agent": name, "scenario": scenario, "seed": 1000 + s, "event": t, "mp": trace.mp[s, t],
-                        "J": trace.J[s, t], "J_oracle": oracle.J[s, t], "mp_oracle": oracle.mp[s, t],
-                        "topology": trace.topology[s, t]}
-                       for s in range(seeds) for t in range(n_events)]
-    return rows, traces
+        for metric in SUMMARY_METRICS:
+            est = interval_estimates({a: score_matrix(final, a, scenario, metric) for a in agents})
+            summary += [{"agent": a, "scenario": scenario, "metric": metric, **est[a]} for a in agents]
+        base = score_matrix(final, BASELINE, scenario, "dynamic_regret")
+        for a in agents:
+            if a != BASELINE:
+                p = probability_of_improvement(score_matrix(final, a, scenario, "dynamic_regret"), base)
+                improvement.append({"agent": a, "scenario": scenario, "metric": "dynamic_regret", **p})
+    write_csv_stamped(out / "benchmark_summary.csv", summary, _report_stamp(out))
+    write_csv_stamped(out / "benchmark_improvement.csv", improvement, _report_stamp(out))
+    curve = []
+    for algo in dict.fromkeys(r["agent"] for r in rows if r["train_events"] > 0):
+        for events in sorted({r["train_events"] for r in rows if r["agent"] == algo and r["train_events"] > 0}):
+            for scenario in scenarios:
+                m = score_matrix(rows, algo, scenario, "dynamic_regret", events)
+                curve.append({"agent": algo, "train_events": events, "scenario": scenario,
+                              **interval_estimates({algo: m})[algo]})
+    for scenario in scenarios:
+        curve.append({"agent": BASELINE, "train_events": 0, "scenario": scenario,
+                      **interval_estimates({BASELINE: score_matrix(final, BASELINE, scenario, "dynamic_regret")})[BASELINE]})
+    write_csv_stamped(out / "learning_curve.csv", curve, _report_stamp(out))
+    plot_learning_curves(out / "learning_curve.csv", out / "learning_curve.png")
+    md = benchmark_markdown(out)
+    (out / "benchmark.md").write_text(md)
+    _plot_traces(out)
+    plot_benchmark(out / "benchmark_traces.csv", out)
+
+
+def _report_stamp(out: Path) -> dict[str, Any]:
+    src = read_sidecar(out / "traces.csv") or {}
+    return make_stamp("report", traces_sha256=src.get("sha256"), traces_stamp=src.get("stamp"))
+
+
+def _plot_traces(out: Path) -> None:
+    """benchmark_traces.csv: the final policies' first list per scenario, for the droop/cost figure."""
+    from gfm_env.results import write_csv
+
+    traces = read_csv(out / "traces.csv")
+    oracle = {(r["scenario"], r["list_seed"], r["event"]): r for r in read_csv(out / "oracle.csv")}
+    first = {}
+    for r in traces:
+        first.setdefault(r["scenario"], r["list_seed"])
+    rows = []
+    for r in traces:
+        if int(r["train_events"]) > 0 or r["list_seed"] != first[r["scenario"]] or int(r["train_seed"]) > 0:
+            continue
+        o = oracle[(r["scenario"], r["list_seed"], r["event"])]
+        rows.append({"agent": r["agent"], "scenario": r["scenario"], "seed": r["list_seed"], "event": r["event"],
+                     "mp": r["mp"], "J": r["J"], "J_oracle": o["J_star"], "mp_oracle": o["mp_star"],
+                     "topology": r["topology"]})
+    write_csv(out / "benchmark_traces.csv", rows)
+
+
+def benchmark_markdown(out: Path) -> str:
+    """The ESC-vs-RL table and the sentences that read it, from the result files alone."""
+    import json
+
+    summary = read_csv(verified(out / "benchmark_summary.csv"))
+    improvement = read_csv(verified(out / "benchmark_improvement.csv"))
+    stamp = (read_sidecar(out / "traces.csv") or {}).get("stamp", {})
+    budget = stamp.get("budget", {})
+    run = json.loads((out / "run.json").read_text()) if (out / "run.json").exists() else {}
+    scenarios = list(dict.fromkeys(r["scenario"] for r in summary))
+    agents = list(dict.fromkeys(r["agent"] for r in summary))
+    cell = {(r["agent"], r["scenario"], r["metric"]): r for r in summary}
+    label = {a: a for a in agents}
+    for a in agents:
+        if a in budget.get("algos", ()):
+            label[a] = f"{a.upper()} ({budget.get('train_seeds')} seeds x {budget.get('train_events'):,} events)"
+
+    def fmt(r: dict[str, str]) -> str:
+        return f"{float(r['iqm']):.1f} [{float(r['ci_low']):.1f}, {float(r['ci_high']):.1f}]"
+
+    lines = ["Dynamic regret Σ(J - J*) per 60-event episode against each event's own optimum, IQM over "
+             "training seeds x evaluation lists [95 % stratified-bootstrap CI over seeds]; "
+             f"{budget.get('eval_lists')} unseen lists per scenario ({budget.get('n_events')} events each), "
+             f"trained on `{budget.get('env_id')}`. Lower is better.", "",
+             "| agent | " + " | ".join(scenarios) + " |", "|---|" + "---|" * len(scenarios)]
+    best = {s: min(agents, key=lambda a: float(cell[(a, s, "dynamic_regret")]["iqm"])) for s in scenarios}
+    for a in agents:
+        cells = []
+        for s in scenarios:
+            text = fmt(cell[(a, s, "dynamic_regret")])
+            cells.append(f"**{text}**" if best[s] == a else text)
+        lines.append(f"| {label[a]} | " + " | ".join(cells) + " |")
+    lines += ["", f"Probability of a lower regret than relay ESC on the same list (P, [95 % CI]):", "",
+              "| agent | " + " | ".join(scenarios) + " |", "|---|" + "---|" * len(scenarios)]
+    imp = {(r["agent"], r["scenario"]): r for r in improvement}
+    for a in agents:
+        if a == BASELINE:
+            continue
+        lines.append(f"| {label[a]} | " + " | ".join(
+            f"{float(imp[(a, s)]['p_improve']):.2f} [{float(imp[(a, s)]['ci_low']):.2f}, "
+            f"{float(imp[(a, s)]['ci_high']):.2f}]" for s in scenarios) + " |")
+    unstable = {a: sum(float(cell[(a, s, "unstable_events")]["iqm"]) for s in scenarios) for a in agents}
+    lines += ["", "Reading it: " + "; ".join(
+        f"in {s} the lowest regret is {label[best[s]]}'s ({float(cell[(best[s], s, 'dynamic_regret')]['iqm']):.1f}"
+        f" vs relay ESC {float(cell[(BASELINE, s, 'dynamic_regret')]['iqm']):.1f})" for s in scenarios) + "."]
+    beats = [f"{label[a]} in {s}" for a in agents if a != BASELINE for s in scenarios
+             if float(imp[(a, s)]["ci_low"]) > 0.5]
+    lines.append("Better than relay ESC with confidence (the CI of P above 0.5): "
+                 + (", ".join(beats) if beats else "none") + ".")
+    shaky = [a for a in agents if unstable[a] > 0]
+    if shaky:
+        lines.append("Unstable events (IQM per episode, summed over scenarios): "
+                     + ", ".join(f"{label[a]} {unstable[a]:.1f}" for a in shaky) + ".")
+    if run:
+        lines.append(f"Wall time of this run: {run['wall_time_s'] / 60:.0f} min on {run['cpus']} CPUs "
+                     f"({run['jobs']} training processes); commit {stamp.get('commit', '?')[:12]}.")
+    return "\n".join(lines) + "\n"
+
+
+def write_readme(out: Path, readme: Path) -> None:
+    """Replace the README's generated benchmark block with :func:`benchmark_markdown`."""
+    text = readme.read_text()
+    if README_BEGIN not in text or README_END not in text:
+        raise ValueError(f"{readme} has no generated block; add the lines\n{README_BEGIN}\n{README_END}")
+    head, rest = text.split(README_BEGIN, 1)
+    _, tail = rest.split(README_END, 1)
+    readme.write_text(head + README_BEGIN + "\n" + benchmark_markdown(out) + README_END + tail)
 
 
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(prog="gfm-env benchmark", description=__doc__.splitlines()[0])
-    parser.add_argument("--seeds", type=int, default=10)
-    parser.add_argument("--events", type=int, default=N_EVENTS)
-    parser.add_argument("--scenarios", nargs="*", default=list(SCENARIOS), choices=list(SCENARIOS))
-    parser.add_argument("--models", nargs="*", default=[], help="name=path of SB3 models to include "
-                        "(the name starts with the algorithm: ppo, ppo_s1, sac, ...)")
-    parser.add_argument("--out", type=Path, default=Path("results"))
-    parser.add_argument("--plot-only", action="store_true")
+    size = parser.add_mutually_exclusive_group()
+    size.add_argument("--quick", action="store_true", help="smoke run (2 seeds x 96 events, 2 lists of 12 events)")
+    size.add_argument("--full", action="store_true", help=f"the headline run ({FULL.train_seeds} seeds x "
+                      f"{FULL.train_events:,} events per algorithm, {FULL.eval_lists} lists; the default)")
+    parser.add_argument("--train-events", type=int, help="training events per run (overrides the size)")
+    parser.add_argument("--train-seeds", type=int)
+    parser.add_argument("--eval-lists", type=int)
+    parser.add_argument("--algos", nargs="*", choices=["ppo", "sac", "td3", "a2c", "ddpg"])
+    parser.add_argument("--scenarios", nargs="*", choices=list(SCENARIOS))
+    parser.add_argument("--jobs", type=int, default=min(2, os.cpu_count() or 1), help="parallel training processes")
+    parser.add_argument("--out", type=Path, default=Path("results/benchmark"))
+    parser.add_argument("--force", action="store_true", help="redo every step")
+    parser.add_argument("--report", action="store_true", help="only the tables and figures, from the result files")
+    parser.add_argument("--readme", type=Path, help="also rewrite the generated block of this README")
     args = parser.parse_args(argv)
-    from gfm_env.figures import plot_benchmark, write_benchmark_table
-    from gfm_env.results import write_csv
-
-    if not args.plot_only:
-        from gfm_env.experiments.training import ALGOS
-
-        for flag in ("seeds", "events"):
-            if getattr(args, flag) <= 0:
-                parser.error(f"--{flag} must be a positive integer, got {getattr(args, flag)}")
-        agents = hand_written_agents()
-        for spec in args.models:
-            name, sep, path = spec.partition("=")
-            algo = name.split("_")[0]
-            if not sep or algo not in ALGOS:
-                parser.error(f"--models takes name=path with a name starting with one of {sorted(ALGOS)}, "
-                             f"got {spec!r}")
-            agents[name] = ALGOS[algo].load(path, device="cpu")
-        best = best_gains()
-        rows, traces = benchmark(agents, args.scenarios, args.seeds, args.events, best)
-        args.out.mkdir(parents=True, exist_ok=True)
-        write_csv(args.out / "benchmark.csv", rows)
-        write_csv(args.out / "benchmark_traces.csv", traces)
-        (args.out / "benchmark_oracle.json").write_text(json.dumps(best, indent=2))
-    write_benchmark_table(args.out / "benchmark.csv", args.out / "benchmark.md")
-    plot_benchmark(args.out / "benchmark_traces.csv", args.out)
+    for flag in ("train_events", "train_seeds", "eval_lists", "jobs"):
+        value = getattr(args, flag)
+        if value is not None and value <= 0:
+            parser.error(f"--{flag.replace('_', '-')} must be a positive integer, got {value}")
+    logging.basicConfig(level=logging.INFO, format="%(asctime)s %(message)s")
+    if not args.report:
+        budget = QUICK if args.quick else FULL
+        changes = {k: getattr(args, k) for k in ("train_events", "train_seeds", "eval_lists") if getattr(args, k)}
+        if args.algos:
+            changes["algos"] = tuple(args.algos)
+        if args.scenarios:
+            changes["scenarios"] = tuple(args.scenarios)
+        if "scenarios" in changes and BASELINE and "random" not in changes["scenarios"] and not changes["scenarios"]:
+            parser.error("--scenarios needs at least one scenario")
+        budget = dataclasses.replace(budget, **changes)
+        Benchmark(args.out, budget, jobs=args.jobs, force=args.force).run()
+    else:
+        write_report(args.out)
+    if args.readme:
+        write_readme(args.out, args.readme)
     print((args.out / "benchmark.md").read_text())

@@ -6,11 +6,13 @@ same files unchanged. The zoo keys ``n_timesteps``, ``n_envs``, ``policy``,
 ``noise_type``/``noise_std`` and ``policy_kwargs`` (a string) mean what they mean there;
 every other key goes to the algorithm. One timestep is one disturbance event. Runs write
 under ``out_dir``: ``checkpoints/`` (an interrupted run resumes from the newest),
-``best/`` (EvalCallback), ``monitor.csv`` (with the cost terms) and ``final.zip``.
+``best/`` (EvalCallback), ``monitor.csv`` (with the cost terms) and ``final.zip``; every
+checkpoint and the final model carry a provenance stamp (:mod:`gfm_env.provenance`), so
+rerunning resumes only a run made with the same settings and never retrains a finished one.
 
 Command line (``gfm-env train`` or ``python scripts/train.py``)::
 
-    gfm-env train --algo ppo [--timesteps 20000] [--env gfm_env/DroopTuningRandom-v0] [--seed 0]
+    gfm-env train --algo ppo [--timesteps 20000] [--env gfm_env/DroopTuningRandom-v1] [--seed 0]
 """
 
 from __future__ import annotations
@@ -26,12 +28,15 @@ import numpy as np
 import yaml
 from stable_baselines3 import A2C, DDPG, PPO, SAC, TD3
 from stable_baselines3.common.base_class import BaseAlgorithm
-from stable_baselines3.common.callbacks import CallbackList, CheckpointCallback, EvalCallback
+from stable_baselines3.common.callbacks import BaseCallback, CallbackList, EvalCallback
+from stable_baselines3.common.monitor import ResultsWriter
 from stable_baselines3.common.noise import NormalActionNoise
 from stable_baselines3.common.vec_env import VecMonitor
 
 from agents.sb3 import BatchedVecEnv
 from gfm_env import ENV_IDS
+from gfm_env.config import make_config
+from gfm_env.provenance import content_hash, make_stamp, read_sidecar, seal, status, up_to_date
 
 logger = logging.getLogger(__name__)
 
@@ -40,6 +45,7 @@ ALGOS: dict[str, type[BaseAlgorithm]] = {"ppo": PPO, "sac": SAC, "td3": TD3, "a2
 HYPERPARAMS = resources.files("agents") / "hyperparams"
 #: Zoo keys that configure the run rather than the algorithm.
 RUN_KEYS = ("n_timesteps", "n_envs", "policy", "noise_type", "noise_std")
+DEFAULT_ENV = "gfm_env/DroopTuningRandom-v1"
 INFO_KEYWORDS = ("J", "mp", "E_avg_norm", "R_mean_norm", "R_max_norm", "F_final_norm", "stable")
 
 
@@ -79,27 +85,108 @@ def _model(algo: str, env: Any, hp: dict[str, Any], seed: int) -> BaseAlgorithm:
     return ALGOS[algo](policy, env, seed=seed, verbose=0, device="cpu", **hp)
 
 
-def _latest_checkpoint(folder: Path) -> Path | None:
-    found = sorted(folder.glob("*_steps.zip"), key=lambda p: int(re.findall(r"(\d+)_steps", p.name)[0]))
-    return found[-1] if found else None
+class StampedCheckpoint(BaseCallback):
+    """Save the model (and an off-policy replay buffer) every ``save_freq`` vector steps,
+    each sealed with the run's stamp, the events done and the monitor's length, so a
+    resume can pick the newest *intact* checkpoint and cut the monitor back to it."""
+
+    def __init__(self, save_freq: int, folder: Path, prefix: str, stamp: dict[str, Any], monitor: Path):
+        super().__init__()
+        self.save_freq, self.folder, self.prefix, self.stamp, self.monitor = save_freq, folder, prefix, stamp, monitor
+
+    def _on_step(self) -> bool:
+        if self.n_calls % self.save_freq == 0:
+            save_checkpoint(self.model, self.folder, self.prefix, self.stamp, self.monitor)
+        return True
 
 
-def train(algo: str, env_id: str = "gfm_env/DroopTuningRandom-v0", timesteps: int | None = None, seed: int = 0,
+def save_checkpoint(model: BaseAlgorithm, folder: Path, prefix: str, stamp: dict[str, Any], monitor: Path) -> Path:
+    folder.mkdir(parents=True, exist_ok=True)
+    path = folder / f"{prefix}_{model.num_timesteps}_steps.zip"
+    model.save(path)
+    extra: dict[str, Any] = {"events": int(model.num_timesteps), "monitor_lines": _count_lines(monitor)}
+    if getattr(model, "replay_buffer", None) is not None:
+        buffer = folder / f"{prefix}_replay_buffer_{model.num_timesteps}_steps.pkl"
+        model.save_replay_buffer(buffer)
+        seal(buffer, stamp)
+        extra["replay_buffer"] = buffer.name
+    seal(path, stamp, extra)
+    return path
+
+
+def _count_lines(path: Path) -> int:
+    if not path.exists():
+        return 0
+    with open(path, "rb") as f:
+        return sum(1 for _ in f)
+
+
+def checkpoints(folder: Path) -> list[tuple[int, Path]]:
+    """``(events, path)`` of every checkpoint in ``folder``, oldest first."""
+    found = []
+    for p in folder.glob("*_steps.zip") if folder.exists() else []:
+        m = re.search(r"_(\d+)_steps\.zip$", p.name)
+        if m:
+            found.append((int(m.group(1)), p))
+    return sorted(found)
+
+
+def _resume_point(algo: str, folder: Path, stamp: dict[str, Any], env: Any
+                  ) -> tuple[BaseAlgorithm, dict[str, Any]] | None:
+    """The newest checkpoint that is intact, made by this run and loads (with its replay
+    buffer); older ones are tried in turn when the newest is truncated."""
+    for _, path in reversed(checkpoints(folder)):
+        if status(path, stamp) != "ok":
+            logger.warning("checkpoint %s is %s; trying an older one", path, status(path, stamp))
+            continue
+        record = read_sidecar(path) or {}
+        try:
+            model = ALGOS[algo].load(path, env=env, device="cpu")
+            if record.get("replay_buffer"):
+                buffer = folder / record["replay_buffer"]
+                if status(buffer, stamp) != "ok":
+                    raise ValueError(f"replay buffer {buffer.name} is missing or truncated")
+                model.load_replay_buffer(buffer)
+        except Exception as err:  # a checkpoint that does not load is skipped, whatever the cause
+            logger.warning("checkpoint %s does not load (%s); trying an older one", path, err)
+            continue
+        return model, record
+    return None
+
+
+def run_stamp(algo: str, env_id: str, timesteps: int, seed: int, n_envs: int, hp: dict[str, Any],
+              env_kwargs: dict[str, Any], checkpoint_every: int) -> dict[str, Any]:
+    """What identifies a training run: algorithm, env (id and arguments), hyperparameters,
+    seed, budget in events and checkpoint spacing."""
+    return make_stamp("train", algo=algo, env_id=env_id, seed=seed, budget_events=timesteps, n_envs=n_envs,
+                      checkpoint_every=checkpoint_every,
+                      config_hash=content_hash(hp, make_config(**env_kwargs)))
+
+
+def train(algo: str, env_id: str = DEFAULT_ENV, timesteps: int | None = None, seed: int = 0,
           out_dir: Path = Path("results/rl"), n_envs: int | None = None, eval_freq: int = 2_000,
-          progress: bool = True, hyperparams: dict[str, Any] | None = None, **env_overrides: Any) -> Path:
-    """Train (or resume) one SB3 baseline; returns the path of the final model.
+          progress: bool = True, hyperparams: dict[str, Any] | None = None, checkpoint_every: int | None = None,
+          **env_overrides: Any) -> Path:
+    """Train (or resume, or reuse) one SB3 baseline; returns the path of the final model.
+
+    Safe to rerun: a finished run (``final.zip`` sealed with the same stamp) is returned
+    as it is; an interrupted one resumes from its newest intact checkpoint (older ones if
+    that is truncated), with the replay buffer of SAC/TD3/DDPG, and the monitor log cut
+    back to that checkpoint and appended to; a run folder made with other settings is
+    started afresh. (A resumed run is not bit-identical to an uninterrupted one: the
+    random streams restart at the checkpoint.)
 
     Args:
         algo: ``ppo``, ``sac``, ``td3``, ``a2c`` or ``ddpg``.
         env_id: Registered id to train on (its kwargs, plus ``env_overrides``).
-        timesteps: Training events in total (a resumed run trains the remainder); default
-            the YAML's ``n_timesteps``.
+        timesteps: Training events in total; default the YAML's ``n_timesteps``.
         seed: Seed of the model and of the training events.
         out_dir: Run folder.
         n_envs: Parallel environments (default from the YAML).
-        eval_freq: Events between evaluations.
+        eval_freq: Events between SB3 evaluations (``EvalCallback``, 2 episodes); 0: none.
         progress: Show a progress bar.
         hyperparams: Entries that replace the YAML's (e.g. a shorter ``n_steps``).
+        checkpoint_every: Events between checkpoints (default ``eval_freq``, or 2,000).
         **env_overrides: Env arguments on top of the id's registered ones.
     """
     hp = {**load_hyperparams(algo, env_id), **(hyperparams or {})}
@@ -107,38 +194,62 @@ def train(algo: str, env_id: str = "gfm_env/DroopTuningRandom-v0", timesteps: in
     if not (isinstance(timesteps, int) and timesteps > 0):
         raise ValueError(f"timesteps must be a positive integer, got {timesteps!r}")
     n_envs = int(n_envs or hp.get("n_envs", 8))
+    checkpoint_every = int(checkpoint_every or eval_freq or 2_000)
+    if checkpoint_every <= 0:
+        raise ValueError(f"checkpoint_every must be a positive integer, got {checkpoint_every!r}")
     kwargs = env_kwargs_of(env_id, **env_overrides)
+    stamp = run_stamp(algo, env_id, timesteps, seed, n_envs, hp, kwargs, checkpoint_every)
+    final = out_dir / "final.zip"
+    if up_to_date(final, stamp, f"the {algo} run in {out_dir}"):
+        logger.info("%s: finished run found, not retrained", out_dir)
+        return final
     out_dir.mkdir(parents=True, exist_ok=True)
-    env = VecMonitor(BatchedVecEnv(n_envs, **kwargs), str(out_dir / "monitor.csv"), info_keywords=INFO_KEYWORDS)
+    monitor = out_dir / "monitor.csv"
+    env = VecMonitor(BatchedVecEnv(n_envs, **kwargs), info_keywords=INFO_KEYWORDS)
     env.seed(seed)
-    eval_env = VecMonitor(BatchedVecEnv(2, **kwargs))
-    eval_env.seed(10_000 + seed)
     ckpt_dir = out_dir / "checkpoints"
-    latest = _latest_checkpoint(ckpt_dir) if ckpt_dir.exists() else None
-    if latest is not None:
-        model = ALGOS[algo].load(latest, env=env, device="cpu")
-        logger.info("resuming %s from %s (%d events done)", algo, latest.name, model.num_timesteps)
+    resumed = _resume_point(algo, ckpt_dir, stamp, env)
+    if resumed is not None:
+        model, record = resumed
+        _truncate_lines(monitor, int(record.get("monitor_lines", 0)))
+        logger.info("resuming %s from %d events", out_dir, model.num_timesteps)
     else:
         model = _model(algo, env, hp, seed)
+    env.results_writer = ResultsWriter(str(monitor), header={"t_start": env.t_start, "env_id": env_id},
+                                       extra_keys=INFO_KEYWORDS, override_existing=resumed is None)
     remaining = timesteps - model.num_timesteps
     if remaining > 0:
-        callbacks = [
-            CheckpointCallback(save_freq=max(1, eval_freq // n_envs), save_path=str(ckpt_dir), name_prefix=algo),
-            EvalCallback(eval_env, n_eval_episodes=2, eval_freq=max(1, eval_freq // n_envs),
-                         best_model_save_path=str(out_dir / "best"), log_path=str(out_dir / "eval"), verbose=0),
-        ]
-        model.learn(remaining, callback=CallbackList(callbacks), reset_num_timesteps=latest is None,
+        every = max(1, checkpoint_every // n_envs)
+        callbacks: list[BaseCallback] = [StampedCheckpoint(every, ckpt_dir, algo, stamp, monitor)]
+        if eval_freq:
+            eval_env = VecMonitor(BatchedVecEnv(2, **kwargs))
+            eval_env.seed(10_000 + seed)
+            callbacks.append(EvalCallback(eval_env, n_eval_episodes=2, eval_freq=max(1, eval_freq // n_envs),
+                                          best_model_save_path=str(out_dir / "best"), log_path=str(out_dir / "eval"),
+                                          verbose=0))
+        model.learn(remaining, callback=CallbackList(callbacks), reset_num_timesteps=resumed is None,
                     progress_bar=progress)
-    final = out_dir / "final.zip"
+    env.close()
     model.save(final)
+    seal(final, stamp, {"events": int(model.num_timesteps)})
     return final
+
+
+def _truncate_lines(path: Path, n: int) -> None:
+    """Keep the first ``n`` lines of ``path`` (the monitor rows logged up to a checkpoint)."""
+    if not path.exists():
+        return
+    with open(path, "rb") as f:
+        lines = f.readlines()
+    if len(lines) > n:
+        path.write_bytes(b"".join(lines[:n]))
 
 
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(prog="gfm-env train", description="Train a Stable-Baselines3 baseline on a "
                                      "DroopTuning env (one timestep = one event); rerunning resumes.")
     parser.add_argument("--algo", choices=sorted(ALGOS), default="ppo")
-    parser.add_argument("--env", default="gfm_env/DroopTuningRandom-v0", choices=sorted(ENV_IDS))
+    parser.add_argument("--env", default=DEFAULT_ENV, choices=sorted(ENV_IDS))
     parser.add_argument("--timesteps", type=int, default=None, help="training events (default: the YAML's)")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--n-envs", type=int, default=None)

@@ -1,0 +1,208 @@
+"""Per-event oracle: each event's own cost-optimal droop gain, by batched simulation, cached on disk.
+
+The benchmark's regret is measured against the best any gain in the range could do on
+*the same event*. Events come from :func:`gfm_env.env.event_plan`, so the oracle sees
+exactly what the env charges (same references, same :func:`~gfm_env.evaluate.charged_cost`).
+
+Search, per event (all events of a topology batched into one simulation per round):
+
+1. a grid of :data:`GRID_POINTS` (21) gains spanning the range, ends included;
+2. golden-section refinement on the bracket around the best grid point
+   (:data:`GOLDEN_ITERATIONS` = 14 rounds shrink the 1.9e-3-pu bracket to 2e-6 pu).
+
+J* is the lowest cost seen, and the gain that gave it. The cost is flat near its minimum
+and can have a second, shallower minimum (S4); the grid makes the search global at its
+spacing, 0.00095 pu. Every evaluation is kept (``evals``), so the static oracle (the
+best *fixed* gain over a whole episode, :meth:`CostTable.best_fixed_gains`) reuses them.
+
+Cache: ``<cache_dir>/oracle_<model hash>.json``, keyed inside by a hash of each event's
+content (topology, disturbance, references) under a hash of everything else that sets
+J (model, cost, window, penalty rule); the search range is the config's ``mp_range``. A cache file that does not parse is
+set aside (renamed ``.corrupt``) and rebuilt, with a warning naming it.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import math
+import os
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from gfm_env.config import EnvConfig
+from gfm_env.env import PlannedEvent
+from gfm_env.evaluate import charged_cost, score
+from gfm_env.provenance import content_hash
+from gfm_env.simulator import get_system
+
+logger = logging.getLogger(__name__)
+
+GRID_POINTS = 21
+GOLDEN_ITERATIONS = 14
+#: Rows per batched simulation.
+MAX_BATCH = 256
+_INV_PHI = (math.sqrt(5.0) - 1.0) / 2.0
+
+
+def scoring_hash(cfg: EnvConfig) -> str:
+    """Hash of everything besides the event that sets an event's J (model, cost, window, penalty)."""
+    if cfg.per_gfm:
+        raise ValueError("the scalar oracle needs a common gain (per_gfm=False)")
+    return content_hash("oracle-v1", cfg.model, cfg.cost, cfg.t_end, cfg.penalty, cfg.unstable_penalty)
+
+
+def event_hash(event: PlannedEvent) -> str:
+    """Hash of one event's content: topology, disturbance (loads, trips, times) and references."""
+    return content_hash(event.topology, event.disturbance.loads, event.disturbance.trips, event.refs)
+
+
+@dataclass(frozen=True)
+class Optimum:
+    """The best gain found for an event and its cost."""
+
+    mp: float
+    J: float
+
+
+class CostTable:
+    """J(event, mp) for one env configuration, memoised and persisted.
+
+    Args:
+        cfg: The env configuration whose J this is (``per_gfm=False``).
+        cache_dir: Folder of the on-disk cache (None: in memory only).
+    """
+
+    def __init__(self, cfg: EnvConfig, cache_dir: Path | None = None):
+        self.cfg = cfg
+        self.key = scoring_hash(cfg)
+        self.path = None if cache_dir is None else Path(cache_dir) / f"oracle_{self.key}.json"
+        self.evals: dict[str, dict[float, float]] = {}
+        self.optima: dict[str, Optimum] = {}
+        self.n_simulated = 0
+        if self.path is not None and self.path.exists():
+            self._load()
+
+    # -- persistence ---------------------------------------------------------------------
+    def _load(self) -> None:
+        assert self.path is not None
+        try:
+            data = json.loads(self.path.read_text())
+            if data.get("scoring_hash") != self.key:
+                raise ValueError("scoring hash differs")
+            self.evals = {k: {float(m): float(j) for m, j in v} for k, v in data["evals"].items()}
+            self.optima = {k: Optimum(float(m), float(j)) for k, (m, j) in data["optima"].items()}
+        except (OSError, ValueError, KeyError, TypeError) as err:
+            bad = self.path.with_name(self.path.name + ".corrupt")
+            logger.warning("oracle cache %s is unreadable (%s); moved to %s and rebuilt", self.path, err, bad.name)
+            os.replace(self.path, bad)
+            self.evals, self.optima = {}, {}
+
+    def save(self) -> None:
+        if self.path is None:
+            return
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        data = {"scoring_hash": self.key, "grid_points": GRID_POINTS, "golden_iterations": GOLDEN_ITERATIONS,
+                "optima": {k: [o.mp, o.J] for k, o in self.optima.items()},
+                "evals": {k: sorted(v.items()) for k, v in self.evals.items()}}
+        tmp = self.path.with_name(self.path.name + ".tmp")
+        tmp.write_text(json.dumps(data))
+        os.replace(tmp, self.path)
+
+    # -- evaluation ----------------------------------------------------------------------
+    def cost(self, requests: Iterable[tuple[PlannedEvent, float]]) -> np.ndarray:
+        """J of each (event, mp), simulating only the pairs not seen before (batched per topology)."""
+        requests = [(ev, float(mp)) for ev, mp in requests]
+        keys = [event_hash(ev) for ev, _ in requests]
+        todo: dict[tuple[str, float], PlannedEvent] = {}
+        for (ev, mp), k in zip(requests, keys):
+            if mp not in self.evals.get(k, {}):
+                todo[(k, mp)] = ev
+        by_topology: dict[str, list[tuple[str, float, PlannedEvent]]] = {}
+        for (k, mp), ev in todo.items():
+            by_topology.setdefault(ev.topology, []).append((k, mp, ev))
+        for topology, items in by_topology.items():
+            system = get_system(topology, self.cfg.model)
+            for start in range(0, len(items), MAX_BATCH):
+                chunk = items[start:start + MAX_BATCH]
+                sc = score(system, [ev.disturbance for *_, ev in chunk], np.array([mp for _, mp, _ in chunk]),
+                           spec=self.cfg.cost, t_end=self.cfg.t_end, refs=[ev.refs for *_, ev in chunk])
+                J = charged_cost(sc, self.cfg.cost.weights, self.cfg.penalty, self.cfg.unstable_penalty)
+                for (k, mp, _), j in zip(chunk, J):
+                    self.evals.setdefault(k, {})[mp] = float(j)
+                self.n_simulated += len(chunk)
+        return np.array([self.evals[k][mp] for k, (_, mp) in zip(keys, requests)])
+
+    def grid(self) -> np.ndarray:
+        lo, hi = self.cfg.mp_range
+        return np.linspace(lo, hi, GRID_POINTS)
+
+    def optimum(self, events: Sequence[PlannedEvent]) -> list[Optimum]:
+        """Each event's best gain and J (grid, then golden section; cached)."""
+        lo, hi = self.cfg.mp_range
+        keys = [f"{event_hash(ev)}@{lo!r},{hi!r}" for ev in events]
+        new = list({k: ev for k, ev in zip(keys, events) if k not in self.optima}.items())
+        if new:
+            self._search(new)
+            self.save()
+        return [self.optima[k] for k in keys]
+
+    def _search(self, items: list[tuple[str, PlannedEvent]]) -> None:
+        g = self.grid()
+        evs = [ev for _, ev in items]
+        J = self.cost((ev, mp) for ev in evs for mp in g).reshape(len(evs), len(g))
+        best = np.argmin(J, axis=1)
+        a = g[np.maximum(best - 1, 0)]
+        b = g[np.minimum(best + 1, len(g) - 1)]
+        c, d = b - _INV_PHI * (b - a), a + _INV_PHI * (b - a)
+        fc = self.cost(zip(evs, c))
+        fd = self.cost(zip(evs, d))
+        for _ in range(GOLDEN_ITERATIONS):
+            left = fc < fd  # minimum in [a, d]
+            b = np.where(left, d, b)
+            a = np.where(left, a, c)
+            new_c, new_d = b - _INV_PHI * (b - a), a + _INV_PHI * (b - a)
+            probe = np.where(left, new_c, new_d)
+            fp = self.cost(zip(evs, probe))
+            c, fc, d, fd = (np.where(left, new_c, d), np.where(left, fp, fd),
+                            np.where(left, c, new_d), np.where(left, fc, fp))
+        lo, hi = self.cfg.mp_range
+        for k, ev in items:
+            inside = {m: j for m, j in self.evals[event_hash(ev)].items() if lo <= m <= hi}
+            mp, j = min(inside.items(), key=lambda kv: (kv[1], kv[0]))
+            self.optima[k] = Optimum(mp, j)
+
+    def best_fixed_gains(self, lists: Sequence[Sequence[PlannedEvent]]) -> list[Optimum]:
+        """Per episode list, the fixed gain with the lowest total J over its events (the static
+        oracle), and that total: grid, then golden section on the sum, batched over lists."""
+        g = self.grid()
+        totals = np.array([[self.cost((ev, mp) for ev in events).sum() for mp in g] for events in lists])
+        best = np.argmin(totals, axis=1)
+        a = g[np.maximum(best - 1, 0)]
+        b = g[np.minimum(best + 1, len(g) - 1)]
+        seen = [{float(m): float(t) for m, t in zip(g, row)} for row in totals]
+
+        def total(gains: np.ndarray) -> np.ndarray:
+            flat = self.cost((ev, mp) for events, mp in zip(lists, gains) for ev in events)
+            sums, start = [], 0
+            for events, mp, s in zip(lists, gains, seen):
+                sums.append(flat[start:start + len(events)].sum())
+                s[float(mp)] = float(sums[-1])
+                start += len(events)
+            return np.array(sums)
+
+        c, d = b - _INV_PHI * (b - a), a + _INV_PHI * (b - a)
+        fc, fd = total(c), total(d)
+        for _ in range(GOLDEN_ITERATIONS):
+            left = fc < fd
+            b = np.where(left, d, b)
+            a = np.where(left, a, c)
+            new_c, new_d = b - _INV_PHI * (b - a), a + _INV_PHI * (b - a)
+            fp = total(np.where(left, new_c, new_d))
+            c, fc, d, fd = (np.where(left, new_c, d), np.where(left, fp, fd),
+                            np.where(left, c, new_d), np.where(left, fc, fp))
+        self.save()
+        return [Optimum(*(float(v) for v in min(s.items(), key=lambda kv: (kv[1], kv[0])))) for s in seen]
