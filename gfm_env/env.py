@@ -241,9 +241,9 @@ class DroopTuningEnv(gym.Env):
     term of a stable event counts at most :data:`gfm_env.evaluate.TERM_CAP` = 25 (the
     observation's clip), so a stable event costs at most 25 Σw = 1050.04, and an
     unstable event costs (25 + 1) Σw = 1092.04: always more than any stable event, of any
-    size, in any topology. The cap leaves every event of the paper's kind untouched (their
-    terms stay within 3x the references); it binds only for large random events whose
-    terms exceed 25 times the paper event's. In the v0 ids (``penalty="constant"``) an
+    size, in any topology. The cap leaves the paper event untouched at every gain of the
+    range (its terms stay below 3.6 times the references); it binds only for large random
+    events whose terms exceed 25 times the paper event's. In the v0 ids (``penalty="constant"``) an
     unstable event gives ``-unstable_penalty`` (default -100), which large stable random
     events undercut (they cost up to several hundred). ``info`` holds J, the raw
     and normalised terms, the applied gain, the topology, the disturbance, ``stable``,

@@ -70,28 +70,6 @@ def render_event(traj: object | None, gains: list[float], mp_range: tuple[float,
     return image
 
 
-def write_benchmark_table(csv_path: Path, md_path: Path) -> None:
-    """Median [IQR] of every metric per agent and scenario, as Markdown."""
-    rows = read_csv(csv_path)
-    metrics = [k for k in rows[0] if k not in ("agent", "scenario", "seed")]
-    lines = ["| agent | scenario | " + " | ".join(metrics) + " |", "|---|---|" + "---|" * len(metrics)]
-    for agent in dict.fromkeys(r["agent"] for r in rows):
-        for sc in dict.fromkeys(r["scenario"] for r in rows):
-            sel = [r for r in rows if r["agent"] == agent and r["scenario"] == sc]
-            cells = []
-            for m in metrics:
-                v = np.array([float(r[m]) for r in sel])
-                v = v[np.isfinite(v)]
-                if len(v) == 0:
-                    cells.append("-")
-                    continue
-                q1, med, q3 = np.percentile(v, [25, 50, 75])
-                fmt = "{:.4f}" if m == "droop_oscillation" else "{:.2f}"
-                cells.append(f"{fmt.format(med)} [{fmt.format(q1)}, {fmt.format(q3)}]")
-            lines.append(f"| {agent} | {sc} | " + " | ".join(cells) + " |")
-    md_path.write_text("\n".join(lines) + "\n")
-
-
 def plot_benchmark(traces_csv: Path, out_dir: Path, seed: int | None = None) -> None:
     """Droop and cost vs event for every agent, one column per scenario (first seed)."""
     rows = read_csv(traces_csv)

@@ -17,8 +17,9 @@ best *fixed* gain over a whole episode, :meth:`CostTable.best_fixed_gains`) reus
 
 Cache: ``<cache_dir>/oracle_<model hash>.json``, keyed inside by a hash of each event's
 content (topology, disturbance, references) under a hash of everything else that sets
-J (model, cost, window, penalty rule); the search range is the config's ``mp_range``. A cache file that does not parse is
-set aside (renamed ``.corrupt``) and rebuilt, with a warning naming it.
+J (model, cost, window, penalty rule); optima are kept per search range (the config's
+``mp_range``). A cache file that does not parse is set aside (renamed ``.corrupt``) and
+rebuilt, with a warning naming it.
 """
 
 from __future__ import annotations

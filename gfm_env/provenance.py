@@ -86,7 +86,7 @@ def make_stamp(kind: str, **fields: Any) -> dict[str, Any]:
     from gfm_env import __version__
 
     return {"kind": kind, "gfm_env_version": __version__, **_canonical(fields), "commit": commit(),
-            "created": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds")}
+            "created": datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds")}
 
 
 def _key(stamp: dict[str, Any]) -> dict[str, Any]:

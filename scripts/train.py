@@ -2,11 +2,11 @@
 
 Usage (the same as ``gfm-env train``)::
 
-    python scripts/train.py --algo ppo --timesteps 20000 [--env gfm_env/DroopTuningRandom-v0] [--seed 0]
+    python scripts/train.py --algo ppo --timesteps 20000 [--env gfm_env/DroopTuningRandom-v1] [--seed 0]
 
 Writes ``results/rl/<algo>_<env>_s<seed>/`` (checkpoints, best model, monitor.csv, final.zip);
-rerunning the same command resumes an interrupted run from its newest checkpoint. The job
-itself is :mod:`gfm_env.experiments.training`.
+rerunning the same command resumes an interrupted run from its newest intact checkpoint and
+never retrains a finished one. The job itself is :mod:`gfm_env.experiments.training`.
 """
 
 import os

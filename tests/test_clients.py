@@ -63,7 +63,7 @@ def test_a_plain_wheel_runs_every_subcommand(tmp_path):
     where = _run([str(py), "-c", "import gfm_env, agents; print(gfm_env.__file__); print(agents.__file__)"], work)
     assert all(line.startswith(str(venv)) for line in where.split()), where
     cli = str(venv / "bin" / "gfm-env")
-    for sub in ("reproduce", "sweep", "calibrate", "train", "bench", "benchmark", "learning-curve"):
+    for sub in ("reproduce", "sweep", "calibrate", "train", "bench", "benchmark"):
         assert "usage: gfm-env" in _run([cli, sub, "--help"], work)
     _run([cli, "sweep", "--quick", "--out", "out"], work)
     assert len((work / "out" / "sweep.csv").read_text().splitlines()) == 1 + 4 * len(sweep_gains(QUICK_STEP))

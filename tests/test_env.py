@@ -21,7 +21,11 @@ from gfm_env.paper import J_REFERENCE, MP_RANGE
 def test_checkers_pass_without_warnings(env_id):
     with warnings.catch_warnings():
         warnings.simplefilter("error")
-        env = gym.make(env_id, render_mode="rgb_array")
+        if env_id.endswith("-v0"):  # Gymnasium points users of an older version to the current one
+            with pytest.warns(DeprecationWarning, match="out of date. You should consider upgrading to version `v1`"):
+                env = gym.make(env_id, render_mode="rgb_array")
+        else:
+            env = gym.make(env_id, render_mode="rgb_array")
         check_env(env.unwrapped)
         sb3_check_env(env.unwrapped)
     # n_events is the one source of the episode length: no TimeLimit is registered.

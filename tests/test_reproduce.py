@@ -9,8 +9,8 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 CLI = [sys.executable, "-m", "gfm_env.experiments.cli"]
 FILES = ("fig3_cost_vs_droop.png", "fig4_esc_tracking.png", "fig5_frequency_response.png",
-         "benchmark_droop_cost.png", "benchmark.md", "benchmark.csv", "report.md", "sweep.csv",
-         "esc_tracking.csv", "fig5.csv")
+         "benchmark/benchmark_droop_cost.png", "benchmark/benchmark.md", "benchmark/benchmark.csv",
+         "benchmark/learning_curve.png", "report.md", "sweep.csv", "esc_tracking.csv", "fig5.csv")
 
 
 @pytest.fixture(scope="module")
@@ -48,3 +48,20 @@ def test_an_interrupted_run_keeps_finished_steps(quick_run):
     subprocess.run([*CLI, "reproduce", "--quick", "--out", str(quick_run)], cwd=ROOT,
                    check=True, capture_output=True, timeout=600)
     assert (quick_run / "sweep.csv").stat().st_mtime_ns == before  # present results are not recomputed
+
+
+def test_a_full_run_after_a_quick_one_redoes_every_step(quick_run):
+    """The quick run's files carry the quick budget's stamp, which the full run does not accept."""
+    from gfm_env.experiments.reproduce import FULL, QUICK
+    from gfm_env.experiments.sweep import STEP
+    from gfm_env.provenance import make_stamp, up_to_date
+
+    assert up_to_date(quick_run / "sweep.csv", make_stamp("reproduce", sweep_step=QUICK.sweep_step))
+    assert FULL.sweep_step == STEP
+    for name in ("sweep.csv", "esc_tracking.csv", "fig5.csv"):
+        assert not up_to_date(quick_run / name, make_stamp("reproduce", sweep_step=FULL.sweep_step))
+    from gfm_env.experiments.benchmark import Benchmark
+
+    full = Benchmark(quick_run / "benchmark", FULL.benchmark)
+    full._lists = Benchmark(quick_run / "benchmark", QUICK.benchmark).lists  # (the full lists take minutes)
+    assert not up_to_date(quick_run / "benchmark" / "oracle.csv", full.stamp("oracle"))

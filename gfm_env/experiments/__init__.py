@@ -6,9 +6,10 @@ the ``gfm-env`` command (:mod:`gfm_env.experiments.cli`) and the thin files unde
 
 - :mod:`~gfm_env.experiments.sweep`: J vs mp in S1-S4 (paper Fig. 3).
 - :mod:`~gfm_env.experiments.calibrate`: which model knobs move the optimum.
-- :mod:`~gfm_env.experiments.training`: SB3 baselines (zoo-style YAML, resume).
-- :mod:`~gfm_env.experiments.benchmark`: every agent on the same seeded event lists.
-- :mod:`~gfm_env.experiments.learning_curve`: regret of each checkpoint vs relay ESC.
+- :mod:`~gfm_env.experiments.training`: SB3 baselines (zoo-style YAML, stamped, safe resume).
+- :mod:`~gfm_env.experiments.benchmark`: every agent on the same seeded event lists, per-event
+  oracle, multi-seed training, learning curves, the README's table.
+- :mod:`~gfm_env.experiments.statistics`: IQM, median, stratified bootstrap CIs, P(improvement).
 - :mod:`~gfm_env.experiments.bench_sim`: simulator speed and accuracy.
 - :mod:`~gfm_env.experiments.reproduce`: all of the paper's figures and ``report.md``.
 

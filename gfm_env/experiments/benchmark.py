@@ -356,7 +356,7 @@ class Benchmark:
                 distinct.setdefault(content_hash([event_hash(e) for e in plan]), seed)
             run_seeds = sorted(distinct.values())
             groups: dict[tuple[float, float], dict[str, Policy]] = {}
-            for k, (name, seed, events, agent) in enumerate(policies):
+            for k, (*_, agent) in enumerate(policies):
                 rng = getattr(agent, "mp_range", MP_RANGE)
                 groups.setdefault(tuple(rng), {})[str(k)] = policy_of(agent)
             traces: dict[str, Trace] = {}
@@ -436,15 +436,12 @@ def _train_task(task: tuple) -> str:
 
 
 # -- the report (from the result files alone) ----------------------------------------------
-def _float(x: str) -> float:
-    return float(x) if x not in ("", "nan") else float("nan")
-
-
 def episode_rows(out: Path) -> list[dict[str, Any]]:
     """benchmark.csv's rows: the metrics of every (agent, training seed, checkpoint, scenario, list)."""
     traces = read_csv(verified(out / "traces.csv"))
     oracle = read_csv(verified(out / "oracle.csv"))
-    static = {(r["scenario"], int(r["list_seed"])): float(r["J_total"]) for r in read_csv(verified(out / "static_oracle.csv"))}
+    static = {(r["scenario"], int(r["list_seed"])): float(r["J_total"])
+              for r in read_csv(verified(out / "static_oracle.csv"))}
     best = {}
     for r in oracle:
         best[r["event_hash"]] = min(best.get(r["event_hash"], np.inf), float(r["J_star"]))
@@ -509,9 +506,10 @@ def write_report(out: Path) -> None:
                 m = score_matrix(rows, algo, scenario, "dynamic_regret", events)
                 curve.append({"agent": algo, "train_events": events, "scenario": scenario,
                               **interval_estimates({algo: m})[algo]})
-    for scenario in scenarios:
+    for scenario in scenarios:  # relay ESC does not train: its level, at 0 events
+        base = {BASELINE: score_matrix(final, BASELINE, scenario, "dynamic_regret")}
         curve.append({"agent": BASELINE, "train_events": 0, "scenario": scenario,
-                      **interval_estimates({BASELINE: score_matrix(final, BASELINE, scenario, "dynamic_regret")})[BASELINE]})
+                      **interval_estimates(base)[BASELINE]})
     write_csv_stamped(out / "learning_curve.csv", curve, _report_stamp(out))
     plot_learning_curves(out / "learning_curve.csv", out / "learning_curve.png")
     md = benchmark_markdown(out)
@@ -577,7 +575,7 @@ def benchmark_markdown(out: Path) -> str:
             text = fmt(cell[(a, s, "dynamic_regret")])
             cells.append(f"**{text}**" if best[s] == a else text)
         lines.append(f"| {label[a]} | " + " | ".join(cells) + " |")
-    lines += ["", f"Probability of a lower regret than relay ESC on the same list (P, [95 % CI]):", "",
+    lines += ["", "Probability of a lower regret than relay ESC on the same list (P, [95 % CI]):", "",
               "| agent | " + " | ".join(scenarios) + " |", "|---|" + "---|" * len(scenarios)]
     imp = {(r["agent"], r["scenario"]): r for r in improvement}
     for a in agents:
@@ -643,8 +641,6 @@ def main(argv: list[str] | None = None) -> None:
             changes["algos"] = tuple(args.algos)
         if args.scenarios:
             changes["scenarios"] = tuple(args.scenarios)
-        if "scenarios" in changes and BASELINE and "random" not in changes["scenarios"] and not changes["scenarios"]:
-            parser.error("--scenarios needs at least one scenario")
         budget = dataclasses.replace(budget, **changes)
         Benchmark(args.out, budget, jobs=args.jobs, force=args.force).run()
     else:

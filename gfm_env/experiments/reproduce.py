@@ -1,23 +1,29 @@
 """Reproduce the paper end to end: Fig. 3, Fig. 4, Fig. 5, the agent benchmark, a report.
 
-Each step writes its result files atomically and is skipped when they already exist, so
-an interrupted run resumes where it stopped (``force=True`` redoes everything). Figures
-and the report are drawn from the result files only.
+Each step writes its result files atomically and seals them with a stamp of the budget;
+a step is skipped only when its files are intact and carry the same stamp, so an
+interrupted run resumes where it stopped and a full run after ``--quick`` redoes
+everything (``force=True`` redoes it anyway). Figures and the report are drawn from the
+result files only.
 """
 
 from __future__ import annotations
 
-import json
+import dataclasses
 import logging
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
+from gfm_env.experiments.benchmark import FULL as BENCH_FULL
+from gfm_env.experiments.benchmark import QUICK as BENCH_QUICK
+from gfm_env.experiments.benchmark import Benchmark, BenchmarkBudget
 from gfm_env.experiments.sweep import QUICK_STEP, STEP
 from gfm_env.paper import COST_LEVELS, ESC_BANDS, MP_RANGE, OPTIMA, REFERENCE_MP
+from gfm_env.provenance import make_stamp, seal, up_to_date
 from gfm_env.results import read_csv, write_csv
 
 logger = logging.getLogger(__name__)
@@ -29,23 +35,15 @@ class Budget:
 
     Attributes:
         sweep_step: Gain step of the Fig. 3 sweep [pu].
-        seeds: Seeds per benchmark scenario.
-        train_events: SB3 training events per algorithm.
-        scenarios: Benchmark scenarios.
-        hyperparams: Per-algorithm overrides of the YAML (the quick run's short rollouts).
+        benchmark: The agent benchmark's budget (:mod:`gfm_env.experiments.benchmark`).
     """
 
     sweep_step: float
-    seeds: int
-    train_events: dict[str, int]
-    scenarios: tuple[str, ...]
-    hyperparams: dict[str, dict] = field(default_factory=dict)
+    benchmark: BenchmarkBudget
 
 
-QUICK = Budget(sweep_step=QUICK_STEP, seeds=2, train_events={"ppo": 64}, scenarios=("case2", "random"),
-               hyperparams={"ppo": {"n_envs": 4, "n_steps": 16, "batch_size": 64}})
-FULL = Budget(sweep_step=STEP, seeds=10, train_events={"ppo": 4000, "sac": 2000, "td3": 2000},
-              scenarios=("case1", "case2", "case3", "random"))
+QUICK = Budget(sweep_step=QUICK_STEP, benchmark=dataclasses.replace(BENCH_QUICK, scenarios=("case2", "random")))
+FULL = Budget(sweep_step=STEP, benchmark=BENCH_FULL)
 
 
 # -- simulation steps (each writes CSV) --------------------------------------------------
@@ -90,21 +88,9 @@ def run_fig5(out: Path) -> None:
     write_csv(out / "fig5.csv", rows)
 
 
-def run_rl_and_benchmark(out: Path, budget: Budget) -> None:
-    """Train the SB3 baselines, then benchmark every agent (``benchmark.csv`` and traces)."""
-    from gfm_env.experiments.benchmark import benchmark, hand_written_agents
-    from gfm_env.experiments.training import ALGOS, train
-
-    models = {}
-    for algo, events in budget.train_events.items():
-        hp = dict(budget.hyperparams.get(algo, {}))
-        path = train(algo, "gfm_env/DroopTuningRandom-v0", events, seed=0, out_dir=out / "rl" / f"{algo}_s0",
-                     n_envs=hp.pop("n_envs", None), eval_freq=max(events // 2, 16), hyperparams=hp)
-        models[algo] = ALGOS[algo].load(path, device="cpu")
-    rows, traces = benchmark({**hand_written_agents(), **models}, budget.scenarios, budget.seeds, best=_optima(out))
-    write_csv(out / "benchmark_traces.csv", traces)
-    write_csv(out / "benchmark.csv", rows)
-    (out / "rl_budget.json").write_text(json.dumps(budget.train_events))
+def run_benchmark(out: Path, budget: Budget, force: bool = False) -> None:
+    """Train the SB3 baselines and benchmark every agent (``benchmark/``, its own resumable steps)."""
+    Benchmark(out / "benchmark", budget.benchmark, force=force).run()
 
 
 def _optima(out: Path) -> dict[str, float]:
@@ -116,19 +102,11 @@ def _optima(out: Path) -> dict[str, float]:
 # -- figures and report (read results only) ----------------------------------------------
 def draw(out: Path) -> None:
     """All figures and ``report.md`` from the result files."""
-    from gfm_env.figures import (
-        plot_benchmark,
-        plot_esc_tracking,
-        plot_fig5,
-        plot_sweep,
-        write_benchmark_table,
-    )
+    from gfm_env.figures import plot_esc_tracking, plot_fig5, plot_sweep
 
     plot_sweep(out / "sweep.csv", out / "fig3_cost_vs_droop.png")
     plot_esc_tracking(out / "esc_tracking.csv", out / "fig4_esc_tracking.png")
     plot_fig5(out / "fig5.csv", out / "fig5_frequency_response.png")
-    write_benchmark_table(out / "benchmark.csv", out / "benchmark.md")
-    plot_benchmark(out / "benchmark_traces.csv", out)
     write_report(out)
 
 
@@ -166,33 +144,43 @@ def write_report(out: Path) -> None:
                      f"{'sustained oscillation' if float(mp) == REFERENCE_MP else 'damped'} | {pp:.4f} Hz | "
                      f"{FIG5_NOTE if float(mp) == REFERENCE_MP else ''} |")
     lines += ["", "![Fig. 4](fig4_esc_tracking.png)", "", "![Fig. 5](fig5_frequency_response.png)", "",
-              "## Agent benchmark (median [IQR] over seeds)", "",
-              f"SB3 training budgets (events): {(out / 'rl_budget.json').read_text()}", "",
-              (out / "benchmark.md").read_text(), "![benchmark](benchmark_droop_cost.png)", ""]
+              "## Agent benchmark", "", (out / "benchmark" / "benchmark.md").read_text(), "",
+              "![benchmark](benchmark/benchmark_droop_cost.png)", "",
+              "![learning curves](benchmark/learning_curve.png)", ""]
     tmp = out / "report.tmp"
     tmp.write_text("\n".join(lines))
     tmp.replace(out / "report.md")
 
 
 def reproduce(out: Path = Path("results"), quick: bool = False, force: bool = False) -> Path:
-    """Run every missing step, then draw the figures and the report; returns report.md."""
+    """Run every step whose results are missing or were made with another budget or
+    version, then draw the figures and the report; returns report.md.
+
+    Each step's files are sealed with a stamp of the budget (:mod:`gfm_env.provenance`),
+    so a full run after a quick one in the same folder redoes every step, and a truncated
+    file is redone rather than trusted.
+    """
     budget = QUICK if quick else FULL
     out.mkdir(parents=True, exist_ok=True)
     steps: list[tuple[str, Callable[[], None], tuple[str, ...]]] = [
         ("Fig. 3 sweep", lambda: run_sweep(out, budget.sweep_step), ("sweep.csv",)),
         ("Fig. 4 ESC tracking", lambda: run_esc_tracking(out), ("esc_tracking.csv",)),
         ("Fig. 5 frequency response", lambda: run_fig5(out), ("fig5.csv",)),
-        ("SB3 training and benchmark", lambda: run_rl_and_benchmark(out, budget),
-         ("benchmark.csv", "benchmark_traces.csv", "rl_budget.json")),
     ]
     from tqdm import tqdm
 
+    stamp = make_stamp("reproduce", sweep_step=budget.sweep_step)
     for name, step, files in tqdm(steps, desc="reproduce", unit="step"):
-        if not force and all((out / f).exists() for f in files):
+        if not force and all(up_to_date(out / f, stamp, name) for f in files):
             logger.info("%s: results present, skipped", name)
             continue
         t0 = time.perf_counter()
         step()
+        for f in files:
+            seal(out / f, stamp)
         logger.info("%s: %.1f s", name, time.perf_counter() - t0)
+    t0 = time.perf_counter()
+    run_benchmark(out, budget, force)
+    logger.info("benchmark: %.1f s", time.perf_counter() - t0)
     draw(out)
     return out / "report.md"

@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import argparse
 import logging
+import os
 import re
 from importlib import resources
 from pathlib import Path
@@ -154,13 +155,17 @@ def _resume_point(algo: str, folder: Path, stamp: dict[str, Any], env: Any
     return None
 
 
-def run_stamp(algo: str, env_id: str, timesteps: int, seed: int, n_envs: int, hp: dict[str, Any],
-              env_kwargs: dict[str, Any], checkpoint_every: int) -> dict[str, Any]:
-    """What identifies a training run: algorithm, env (id and arguments), hyperparameters,
-    seed, budget in events and checkpoint spacing."""
-    return make_stamp("train", algo=algo, env_id=env_id, seed=seed, budget_events=timesteps, n_envs=n_envs,
-                      checkpoint_every=checkpoint_every,
-                      config_hash=content_hash(hp, make_config(**env_kwargs)))
+def run_stamps(algo: str, env_id: str, timesteps: int, seed: int, n_envs: int, hp: dict[str, Any],
+               env_kwargs: dict[str, Any]) -> tuple[dict[str, Any], dict[str, Any]]:
+    """``(final, checkpoint)`` stamps of a training run. Both name the algorithm, the env
+    (id and arguments), the hyperparameters (``n_timesteps`` aside), the seed and
+    ``n_envs``; the final model's adds the budget in events. So a larger budget resumes
+    from the checkpoints of a shorter run with the same settings (the YAMLs' schedules are
+    constant), while anything else starts afresh."""
+    hp = {k: v for k, v in hp.items() if k != "n_timesteps"}
+    fields = {"algo": algo, "env_id": env_id, "seed": seed, "n_envs": n_envs,
+              "config_hash": content_hash(hp, make_config(**env_kwargs))}
+    return make_stamp("train", budget_events=timesteps, **fields), make_stamp("train-checkpoint", **fields)
 
 
 def train(algo: str, env_id: str = DEFAULT_ENV, timesteps: int | None = None, seed: int = 0,
@@ -198,7 +203,7 @@ def train(algo: str, env_id: str = DEFAULT_ENV, timesteps: int | None = None, se
     if checkpoint_every <= 0:
         raise ValueError(f"checkpoint_every must be a positive integer, got {checkpoint_every!r}")
     kwargs = env_kwargs_of(env_id, **env_overrides)
-    stamp = run_stamp(algo, env_id, timesteps, seed, n_envs, hp, kwargs, checkpoint_every)
+    stamp, ckpt_stamp = run_stamps(algo, env_id, timesteps, seed, n_envs, hp, kwargs)
     final = out_dir / "final.zip"
     if up_to_date(final, stamp, f"the {algo} run in {out_dir}"):
         logger.info("%s: finished run found, not retrained", out_dir)
@@ -208,19 +213,20 @@ def train(algo: str, env_id: str = DEFAULT_ENV, timesteps: int | None = None, se
     env = VecMonitor(BatchedVecEnv(n_envs, **kwargs), info_keywords=INFO_KEYWORDS)
     env.seed(seed)
     ckpt_dir = out_dir / "checkpoints"
-    resumed = _resume_point(algo, ckpt_dir, stamp, env)
+    resumed = _resume_point(algo, ckpt_dir, ckpt_stamp, env)
     if resumed is not None:
         model, record = resumed
         _truncate_lines(monitor, int(record.get("monitor_lines", 0)))
         logger.info("resuming %s from %d events", out_dir, model.num_timesteps)
     else:
+        _set_aside(ckpt_dir)
         model = _model(algo, env, hp, seed)
     env.results_writer = ResultsWriter(str(monitor), header={"t_start": env.t_start, "env_id": env_id},
                                        extra_keys=INFO_KEYWORDS, override_existing=resumed is None)
     remaining = timesteps - model.num_timesteps
     if remaining > 0:
         every = max(1, checkpoint_every // n_envs)
-        callbacks: list[BaseCallback] = [StampedCheckpoint(every, ckpt_dir, algo, stamp, monitor)]
+        callbacks: list[BaseCallback] = [StampedCheckpoint(every, ckpt_dir, algo, ckpt_stamp, monitor)]
         if eval_freq:
             eval_env = VecMonitor(BatchedVecEnv(2, **kwargs))
             eval_env.seed(10_000 + seed)
@@ -233,6 +239,20 @@ def train(algo: str, env_id: str = DEFAULT_ENV, timesteps: int | None = None, se
     model.save(final)
     seal(final, stamp, {"events": int(model.num_timesteps)})
     return final
+
+
+def _set_aside(folder: Path) -> None:
+    """Move what an earlier run left in ``folder`` to ``folder/stale/`` when a run starts
+    afresh (none of it could be resumed: other settings, truncated, or unloadable), so it
+    neither mixes with this run's checkpoints nor counts in its learning curve."""
+    if not folder.exists():
+        return
+    files = [f for f in folder.iterdir() if f.is_file()]
+    if files:
+        (folder / "stale").mkdir(exist_ok=True)
+        for f in files:
+            os.replace(f, folder / "stale" / f.name)
+        logger.warning("%d files of an earlier run moved to %s", len(files), folder / "stale")
 
 
 def _truncate_lines(path: Path, n: int) -> None:
