@@ -156,16 +156,19 @@ def _resume_point(algo: str, folder: Path, stamp: dict[str, Any], env: Any
 
 
 def run_stamps(algo: str, env_id: str, timesteps: int, seed: int, n_envs: int, hp: dict[str, Any],
-               env_kwargs: dict[str, Any]) -> tuple[dict[str, Any], dict[str, Any]]:
+               env_kwargs: dict[str, Any], checkpoint_every: int) -> tuple[dict[str, Any], dict[str, Any]]:
     """``(final, checkpoint)`` stamps of a training run. Both name the algorithm, the env
-    (id and arguments), the hyperparameters (``n_timesteps`` aside), the seed and
-    ``n_envs``; the final model's adds the budget in events. So a larger budget resumes
-    from the checkpoints of a shorter run with the same settings (the YAMLs' schedules are
-    constant), while anything else starts afresh."""
+    (id and arguments), the seed and ``n_envs``; the final model's adds the budget in
+    events, the checkpoint spacing (the learning curve's points) and the hyperparameters as
+    given, the checkpoints' the hyperparameters without ``n_timesteps``. So a larger budget
+    resumes from the checkpoints of a shorter run with the same settings (the YAMLs'
+    schedules are constant), while anything else starts afresh."""
+    fields = {"algo": algo, "env_id": env_id, "seed": seed, "n_envs": n_envs}
+    config = make_config(**env_kwargs)
+    final = make_stamp("train", budget_events=timesteps, checkpoint_every=checkpoint_every,
+                       config_hash=content_hash(hp, config), **fields)
     hp = {k: v for k, v in hp.items() if k != "n_timesteps"}
-    fields = {"algo": algo, "env_id": env_id, "seed": seed, "n_envs": n_envs,
-              "config_hash": content_hash(hp, make_config(**env_kwargs))}
-    return make_stamp("train", budget_events=timesteps, **fields), make_stamp("train-checkpoint", **fields)
+    return final, make_stamp("train-checkpoint", config_hash=content_hash(hp, config), **fields)
 
 
 def train(algo: str, env_id: str = DEFAULT_ENV, timesteps: int | None = None, seed: int = 0,
@@ -203,7 +206,7 @@ def train(algo: str, env_id: str = DEFAULT_ENV, timesteps: int | None = None, se
     if checkpoint_every <= 0:
         raise ValueError(f"checkpoint_every must be a positive integer, got {checkpoint_every!r}")
     kwargs = env_kwargs_of(env_id, **env_overrides)
-    stamp, ckpt_stamp = run_stamps(algo, env_id, timesteps, seed, n_envs, hp, kwargs)
+    stamp, ckpt_stamp = run_stamps(algo, env_id, timesteps, seed, n_envs, hp, kwargs, checkpoint_every)
     final = out_dir / "final.zip"
     if up_to_date(final, stamp, f"the {algo} run in {out_dir}"):
         logger.info("%s: finished run found, not retrained", out_dir)
