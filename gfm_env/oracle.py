@@ -28,7 +28,7 @@ import json
 import logging
 import math
 import os
-from collections.abc import Iterable, Sequence
+from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -155,21 +155,7 @@ class CostTable:
         g = self.grid()
         evs = [ev for _, ev in items]
         J = self.cost((ev, mp) for ev in evs for mp in g).reshape(len(evs), len(g))
-        best = np.argmin(J, axis=1)
-        a = g[np.maximum(best - 1, 0)]
-        b = g[np.minimum(best + 1, len(g) - 1)]
-        c, d = b - _INV_PHI * (b - a), a + _INV_PHI * (b - a)
-        fc = self.cost(zip(evs, c))
-        fd = self.cost(zip(evs, d))
-        for _ in range(GOLDEN_ITERATIONS):
-            left = fc < fd  # minimum in [a, d]
-            b = np.where(left, d, b)
-            a = np.where(left, a, c)
-            new_c, new_d = b - _INV_PHI * (b - a), a + _INV_PHI * (b - a)
-            probe = np.where(left, new_c, new_d)
-            fp = self.cost(zip(evs, probe))
-            c, fc, d, fd = (np.where(left, new_c, d), np.where(left, fp, fd),
-                            np.where(left, c, new_d), np.where(left, fc, fp))
+        golden_refine(g, J, lambda gains: self.cost(zip(evs, gains)))
         lo, hi = self.cfg.mp_range
         for k, ev in items:
             inside = {m: j for m, j in self.evals[event_hash(ev)].items() if lo <= m <= hi}
@@ -181,9 +167,6 @@ class CostTable:
         oracle), and that total: grid, then golden section on the sum, batched over lists."""
         g = self.grid()
         totals = np.array([[self.cost((ev, mp) for ev in events).sum() for mp in g] for events in lists])
-        best = np.argmin(totals, axis=1)
-        a = g[np.maximum(best - 1, 0)]
-        b = g[np.minimum(best + 1, len(g) - 1)]
         seen = [{float(m): float(t) for m, t in zip(g, row)} for row in totals]
 
         def total(gains: np.ndarray) -> np.ndarray:
@@ -195,15 +178,30 @@ class CostTable:
                 start += len(events)
             return np.array(sums)
 
-        c, d = b - _INV_PHI * (b - a), a + _INV_PHI * (b - a)
-        fc, fd = total(c), total(d)
-        for _ in range(GOLDEN_ITERATIONS):
-            left = fc < fd
-            b = np.where(left, d, b)
-            a = np.where(left, a, c)
-            new_c, new_d = b - _INV_PHI * (b - a), a + _INV_PHI * (b - a)
-            fp = total(np.where(left, new_c, new_d))
-            c, fc, d, fd = (np.where(left, new_c, d), np.where(left, fp, fd),
-                            np.where(left, c, new_d), np.where(left, fc, fp))
+        golden_refine(g, totals, total)
         self.save()
         return [Optimum(*(float(v) for v in min(s.items(), key=lambda kv: (kv[1], kv[0])))) for s in seen]
+
+
+def golden_refine(grid: np.ndarray, grid_costs: np.ndarray, f: Callable[[np.ndarray], np.ndarray]) -> None:
+    """Golden-section search of n problems at once, each on the bracket around its best grid point.
+
+    Args:
+        grid: The gains tried first (m,).
+        grid_costs: Their costs per problem (n, m).
+        f: Costs of n gains, one per problem (n,) -> (n,); it records what it evaluates
+            (the caller takes its optimum from those records).
+    """
+    best = np.argmin(grid_costs, axis=1)
+    a = grid[np.maximum(best - 1, 0)]
+    b = grid[np.minimum(best + 1, len(grid) - 1)]
+    c, d = b - _INV_PHI * (b - a), a + _INV_PHI * (b - a)
+    fc, fd = f(c), f(d)
+    for _ in range(GOLDEN_ITERATIONS):
+        left = fc < fd  # the minimum lies in [a, d]
+        b = np.where(left, d, b)
+        a = np.where(left, a, c)
+        new_c, new_d = b - _INV_PHI * (b - a), a + _INV_PHI * (b - a)
+        fp = f(np.where(left, new_c, new_d))
+        c, fc, d, fd = (np.where(left, new_c, d), np.where(left, fp, fd),
+                        np.where(left, c, new_d), np.where(left, fc, fp))

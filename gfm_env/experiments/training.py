@@ -222,7 +222,7 @@ def train(algo: str, env_id: str = DEFAULT_ENV, timesteps: int | None = None, se
         _truncate_lines(monitor, int(record.get("monitor_lines", 0)))
         logger.info("resuming %s from %d events", out_dir, model.num_timesteps)
     else:
-        _set_aside(ckpt_dir)
+        set_aside(ckpt_dir)
         model = _model(algo, env, hp, seed)
     env.results_writer = ResultsWriter(str(monitor), header={"t_start": env.t_start, "env_id": env_id},
                                        extra_keys=INFO_KEYWORDS, override_existing=resumed is None)
@@ -244,10 +244,11 @@ def train(algo: str, env_id: str = DEFAULT_ENV, timesteps: int | None = None, se
     return final
 
 
-def _set_aside(folder: Path) -> None:
+def set_aside(folder: Path) -> None:
     """Move what an earlier run left in ``folder`` to ``folder/stale/`` when a run starts
-    afresh (none of it could be resumed: other settings, truncated, or unloadable), so it
-    neither mixes with this run's checkpoints nor counts in its learning curve."""
+    afresh (none of it could be resumed: other settings, truncated, unloadable, or a
+    forced redo), so it neither mixes with this run's checkpoints nor counts in its
+    learning curve."""
     if not folder.exists():
         return
     files = [f for f in folder.iterdir() if f.is_file()]
