@@ -15,6 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from gfm_env.devices import ModelConfig
+from gfm_env.executor import Executor, mapper
 from gfm_env.metrics import TERMS, CostSpec, total_cost, trajectory_terms
 from gfm_env.observation import OBS_CAP
 from gfm_env.paper import REFERENCE_MP, TOPOLOGIES
@@ -146,19 +147,27 @@ def charged_cost(sc: EventScore, weights: dict[str, float], penalty: str = "capp
 
 
 def sweep_rows(gains: np.ndarray, config: ModelConfig | None = None, spec: CostSpec | None = None,
-               disturbance: Disturbance | None = None, t_end: float = 10.0) -> list[dict[str, object]]:
+               disturbance: Disturbance | None = None, t_end: float = 10.0,
+               executor: Executor | None = None) -> list[dict[str, object]]:
     """J, raw and normalised terms and standard metrics for every gain in every topology.
 
-    One batched simulation per topology; one row per (topology, gain), the columns of
-    ``results/sweep.csv``.
+    One task per topology (a batched simulation over all gains, :func:`topology_rows`),
+    run by ``executor`` (default: here, in order); one row per (topology, gain), the
+    columns of ``results/sweep.csv``.
     """
+    tasks = [(topology, np.asarray(gains, dtype=float), config, spec, disturbance, t_end) for topology in TOPOLOGIES]
+    return [row for rows in mapper(executor)(topology_rows, tasks) for row in rows]
+
+
+def topology_rows(task: tuple) -> list[dict[str, object]]:
+    """The sweep rows of one topology: ``(topology, gains, config, spec, disturbance, t_end)``."""
+    topology, gains, config, spec, disturbance, t_end = task
+    sc = score(get_system(topology, config), disturbance, gains, spec=spec, t_end=t_end)
     rows = []
-    for topology in TOPOLOGIES:
-        sc = score(get_system(topology, config), disturbance, gains, spec=spec, t_end=t_end)
-        for i, mp in enumerate(gains):
-            row = {"scenario": topology, "mp": float(mp), "J": float(sc.J[i])}
-            row.update({k: float(v[i]) for k, v in sc.raw.items()})
-            row.update({f"{k}_norm": float(v[i]) for k, v in sc.normalised.items()})
-            row["stable"] = bool(sc.stable[i])
-            rows.append(row)
+    for i, mp in enumerate(gains):
+        row = {"scenario": topology, "mp": float(mp), "J": float(sc.J[i])}
+        row.update({k: float(v[i]) for k, v in sc.raw.items()})
+        row.update({f"{k}_norm": float(v[i]) for k, v in sc.normalised.items()})
+        row["stable"] = bool(sc.stable[i])
+        rows.append(row)
     return rows

@@ -37,6 +37,7 @@ import numpy as np
 from gfm_env.config import EnvConfig
 from gfm_env.env import PlannedEvent
 from gfm_env.evaluate import charged_cost, score
+from gfm_env.executor import Executor, mapper
 from gfm_env.provenance import content_hash
 from gfm_env.simulator import get_system
 
@@ -44,7 +45,7 @@ logger = logging.getLogger(__name__)
 
 GRID_POINTS = 21
 GOLDEN_ITERATIONS = 14
-#: Rows per batched simulation.
+#: Rows per batched simulation (one task of the executor).
 MAX_BATCH = 256
 _INV_PHI = (math.sqrt(5.0) - 1.0) / 2.0
 
@@ -75,10 +76,16 @@ class CostTable:
     Args:
         cfg: The env configuration whose J this is (``per_gfm=False``).
         cache_dir: Folder of the on-disk cache (None: in memory only).
+        executor: Runs the simulation chunks (default: here, in order); J does not
+            depend on it, since every row of a batch is integrated on its own.
+        batch: Rows per chunk (one batched simulation, one task).
     """
 
-    def __init__(self, cfg: EnvConfig, cache_dir: Path | None = None):
-        self.cfg = cfg
+    def __init__(self, cfg: EnvConfig, cache_dir: Path | None = None, executor: Executor | None = None,
+                 batch: int = MAX_BATCH):
+        if isinstance(batch, bool) or not (isinstance(batch, int) and batch > 0):
+            raise ValueError(f"batch must be a positive integer, got {batch!r}")
+        self.cfg, self.executor, self.batch = cfg, executor, batch
         self.key = scoring_hash(cfg)
         self.path = None if cache_dir is None else Path(cache_dir) / f"oracle_{self.key}.json"
         self.evals: dict[str, dict[float, float]] = {}
@@ -125,16 +132,14 @@ class CostTable:
         by_topology: dict[str, list[tuple[str, float, PlannedEvent]]] = {}
         for (k, mp), ev in todo.items():
             by_topology.setdefault(ev.topology, []).append((k, mp, ev))
-        for topology, items in by_topology.items():
-            system = get_system(topology, self.cfg.model)
-            for start in range(0, len(items), MAX_BATCH):
-                chunk = items[start:start + MAX_BATCH]
-                sc = score(system, [ev.disturbance for *_, ev in chunk], np.array([mp for _, mp, _ in chunk]),
-                           spec=self.cfg.cost, t_end=self.cfg.t_end, refs=[ev.refs for *_, ev in chunk])
-                J = charged_cost(sc, self.cfg.cost.weights, self.cfg.penalty, self.cfg.unstable_penalty)
-                for (k, mp, _), j in zip(chunk, J):
-                    self.evals.setdefault(k, {})[mp] = float(j)
-                self.n_simulated += len(chunk)
+        chunks = [items[start:start + self.batch] for items in by_topology.values()
+                  for start in range(0, len(items), self.batch)]
+        tasks = [(self.cfg, chunk[0][2].topology, [ev.disturbance for *_, ev in chunk],
+                  np.array([mp for _, mp, _ in chunk]), [ev.refs for *_, ev in chunk]) for chunk in chunks]
+        for chunk, J in zip(chunks, mapper(self.executor)(charged_chunk, tasks)):
+            for (k, mp, _), j in zip(chunk, J):
+                self.evals.setdefault(k, {})[mp] = float(j)
+            self.n_simulated += len(chunk)
         return np.array([self.evals[k][mp] for k, (_, mp) in zip(keys, requests)])
 
     def grid(self) -> np.ndarray:
@@ -181,6 +186,13 @@ class CostTable:
         golden_refine(g, totals, total)
         self.save()
         return [Optimum(*(float(v) for v in min(s.items(), key=lambda kv: (kv[1], kv[0])))) for s in seen]
+
+
+def charged_chunk(task: tuple[EnvConfig, str, list, np.ndarray, list]) -> np.ndarray:
+    """J the env charges for one batch ``(cfg, topology, disturbances, gains, refs)`` of one topology."""
+    cfg, topology, disturbances, gains, refs = task
+    sc = score(get_system(topology, cfg.model), disturbances, gains, spec=cfg.cost, t_end=cfg.t_end, refs=refs)
+    return charged_cost(sc, cfg.cost.weights, cfg.penalty, cfg.unstable_penalty)
 
 
 def golden_refine(grid: np.ndarray, grid_costs: np.ndarray, f: Callable[[np.ndarray], np.ndarray]) -> None:

@@ -42,11 +42,9 @@ import argparse
 import dataclasses
 import json
 import logging
-import multiprocessing
 import os
 import time
 from collections.abc import Callable, Sequence
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -56,7 +54,9 @@ import numpy as np
 from agents.base import Agent
 from gfm_env.config import EnvConfig, make_config
 from gfm_env.env import DroopTuningVectorEnv, PlannedEvent, event_plan
+from gfm_env import executor as executors
 from gfm_env.evaluate import unstable_cost
+from gfm_env.executor import Executor, LocalExecutor
 from gfm_env.oracle import CostTable, event_hash
 from gfm_env.paper import MP_RANGE, N_EVENTS, REFERENCE_MP
 from gfm_env.provenance import content_hash, make_stamp, read_sidecar, seal, up_to_date, verified, write_text
@@ -76,6 +76,8 @@ RULES: dict[str, Any] = {"penalty": "capped"}
 #: Metrics the summary reports (benchmark.csv has all of :func:`episode_metrics`).
 SUMMARY_METRICS = ("dynamic_regret", "static_regret", "mean_cost", "unstable_events", "unstable_avoidable")
 BASELINE = "relay_esc"
+#: Policies per evaluation task (one vector env of policies x lists rows).
+POLICIES_PER_TASK = 8
 EVAL_SEED0 = 1000
 #: Parallel training processes by default: one per core, at most two (this project's machine).
 DEFAULT_JOBS = min(2, os.cpu_count() or 1)
@@ -244,12 +246,22 @@ def make_lists(budget: BenchmarkBudget) -> Lists:
 
 
 class Benchmark:
-    """One benchmark run in ``out`` with ``budget`` (see the module docstring)."""
+    """One benchmark run in ``out`` with ``budget`` (see the module docstring).
 
-    def __init__(self, out: Path, budget: BenchmarkBudget, jobs: int = DEFAULT_JOBS, force: bool = False):
-        if not (isinstance(jobs, int) and jobs > 0):
+    Every step is a list of independent tasks for ``executor`` (default: a
+    :class:`~gfm_env.executor.LocalExecutor` of ``jobs`` processes): the oracle's
+    simulation chunks, one training run per (algorithm, seed), one rollout per chunk of
+    :data:`POLICIES_PER_TASK` policies and scenario. The results do not depend on the
+    executor, and the stamps do not name it, so a run interrupted on one resumes on another.
+    """
+
+    def __init__(self, out: Path, budget: BenchmarkBudget, jobs: int = DEFAULT_JOBS, force: bool = False,
+                 executor: Executor | None = None):
+        if isinstance(jobs, bool) or not (isinstance(jobs, int) and jobs > 0):
             raise ValueError(f"jobs must be a positive integer, got {jobs!r}")
-        self.out, self.budget, self.jobs, self.force = Path(out), budget, jobs, force
+        self.out, self.budget, self.force = Path(out), budget, force
+        self.executor = executor if executor is not None else LocalExecutor(jobs)
+        self.jobs = self.executor.workers
         self.budget_stamp = dataclasses.asdict(budget)
         self._lists: Lists | None = None
 
@@ -276,7 +288,8 @@ class Benchmark:
         if self._fresh(path, stamp, "the oracle") and self._fresh(static_path, stamp, "the static oracle"):
             return
         t0 = time.perf_counter()
-        table = CostTable(scenario_config("random", self.budget.n_events), self.out / "oracle_cache")
+        table = CostTable(scenario_config("random", self.budget.n_events), self.out / "oracle_cache",
+                          executor=self.executor)
         rows, static_rows = [], []
         for scenario, plans in self.lists.plans.items():
             seeds = sorted(plans)
@@ -304,19 +317,14 @@ class Benchmark:
         """Every (algorithm, seed) run; finished runs are kept, interrupted ones resume."""
         tasks = [(algo, seed, str(path), self.budget.train_events, self.budget.env_id, self.budget.checkpoint_every,
                   self.budget.hyperparams.get(algo, {}), self.force) for algo, seed, path in self.run_dirs()]
-        if self.jobs == 1:
-            for task in tasks:
-                _train_task(task)
-            return
-        ctx = multiprocessing.get_context("spawn")
-        with ProcessPoolExecutor(max_workers=self.jobs, mp_context=ctx, initializer=_worker_init) as pool:
-            for done in pool.map(_train_task, tasks):
-                logger.info("trained %s", done)
+        for done in self.executor.map(_train_task, tasks):
+            logger.info("trained %s", done)
 
     def policies(self) -> list[tuple[str, int, int, Any]]:
         """(agent, train_seed, train_events, policy) of every tuner, final model and checkpoint
-        (``train_events`` -1 for a tuner or a final model, ``train_seed`` -1 for a tuner)."""
-        from gfm_env.experiments.training import ALGOS, checkpoints
+        (``train_events`` -1 for a tuner or a final model, ``train_seed`` -1 for a tuner); an
+        SB3 policy is the path of its verified zip, loaded where it runs (:func:`_rollout_task`)."""
+        from gfm_env.experiments.training import checkpoints
 
         out: list[tuple[str, int, int, Any]] = [(name, -1, -1, agent) for name, agent in hand_written_agents().items()]
         for algo, seed, path in self.run_dirs():
@@ -324,12 +332,7 @@ class Benchmark:
             for events, ckpt in checkpoints(path / "checkpoints"):
                 out.append((algo, seed, events, ckpt))
             out.append((algo, seed, -1, final))  # -1: the final model
-        loaded = []
-        for name, seed, events, obj in out:
-            if isinstance(obj, Path):
-                obj = ALGOS[name].load(obj, device="cpu")
-            loaded.append((name, seed, events, obj))
-        return loaded
+        return out
 
     def evaluate(self) -> None:
         """Every policy on every list (``traces.csv``)."""
@@ -340,33 +343,37 @@ class Benchmark:
             return
         t0 = time.perf_counter()
         policies = self.policies()
-        rows = []
+        tasks, where = [], []
         for scenario, plans in self.lists.plans.items():
-            # Lists with identical events (the paper cases' repeatable event) run once.
-            key = {seed: content_hash([event_hash(e) for e in plan]) for seed, plan in plans.items()}
-            distinct: dict[str, int] = {}
-            for seed in sorted(plans):
-                distinct.setdefault(key[seed], seed)
-            run_seeds = sorted(distinct.values())
-            groups: dict[tuple[float, float], dict[str, Policy]] = {}
-            for k, (*_, agent) in enumerate(policies):
-                rng = getattr(agent, "mp_range", MP_RANGE)
-                groups.setdefault(tuple(rng), {})[str(k)] = policy_of(agent)
-            traces: dict[str, Trace] = {}
+            run_seeds, _ = distinct_lists(plans)
+            groups: dict[tuple[float, float], list[tuple[str, Any]]] = {}
+            for k, (name, *_, agent) in enumerate(policies):
+                rng = MP_RANGE if isinstance(agent, Path) else getattr(agent, "mp_range", MP_RANGE)
+                groups.setdefault(tuple(rng), []).append((str(k), (name, str(agent)) if isinstance(agent, Path)
+                                                          else agent))
             for rng, group in groups.items():
                 extra = {} if rng == tuple(MP_RANGE) else {"mp_range": rng}
-                traces.update(run_many(group, scenario, run_seeds, self.budget.n_events, **extra))
+                for start in range(0, len(group), POLICIES_PER_TASK):
+                    tasks.append((group[start:start + POLICIES_PER_TASK], scenario, run_seeds, self.budget.n_events,
+                                  extra))
+                    where.append(scenario)
+        traces: dict[str, dict[str, Trace]] = {s: {} for s in self.lists.plans}
+        for scenario, result in zip(where, self.executor.map(_rollout_task, tasks)):
+            traces[scenario].update(result)
+        rows = []
+        for scenario, plans in self.lists.plans.items():
+            _, row_of = distinct_lists(plans)
             for seed, plan in sorted(plans.items()):
-                i = run_seeds.index(distinct[key[seed]])
+                i = row_of[seed]
                 for k, (name, train_seed, events, _) in enumerate(policies):
-                    tr = traces[str(k)]
+                    tr = traces[scenario][str(k)]
                     for t, e in enumerate(plan):
                         rows.append({"agent": name, "train_seed": train_seed, "train_events": events,
                                      "scenario": scenario, "list_seed": seed, "event": t,
                                      "topology": tr.topology[i, t], "event_hash": event_hash(e),
                                      "mp": tr.mp[i, t], "J": tr.J[i, t], "stable": bool(tr.stable[i, t])})
         write_csv_stamped(path, rows, stamp)
-        logger.info("evaluation: %d policies, %.1f s", len(policies), time.perf_counter() - t0)
+        logger.info("evaluation: %d policies in %d tasks, %.1f s", len(policies), len(tasks), time.perf_counter() - t0)
 
     def report(self) -> None:
         """benchmark.csv, the summaries, the learning curve, benchmark.md and the figures."""
@@ -382,9 +389,20 @@ class Benchmark:
             step()
             logger.info("%s: %.1f s", name, time.perf_counter() - t)
         wall = time.perf_counter() - t0
-        write_text(self.out / "run.json", json.dumps({"wall_time_s": wall, "jobs": self.jobs, "cpus": os.cpu_count()},
-                                                     indent=2), self.stamp("run"))
+        run = {"wall_time_s": wall, "jobs": self.jobs, "executor": self.executor.name, "cpus": os.cpu_count()}
+        write_text(self.out / "run.json", json.dumps(run, indent=2), self.stamp("run"))
         logger.info("benchmark: %.1f s", wall)
+
+
+def distinct_lists(plans: dict[int, list[PlannedEvent]]) -> tuple[list[int], dict[int, int]]:
+    """The seeds of the lists with distinct events, and each list's row among them: lists
+    with identical events (the paper cases' repeatable event) are simulated once."""
+    first: dict[str, int] = {}
+    key = {seed: content_hash([event_hash(e) for e in plan]) for seed, plan in sorted(plans.items())}
+    for seed, k in key.items():
+        first.setdefault(k, seed)
+    run_seeds = sorted(first.values())
+    return run_seeds, {seed: run_seeds.index(first[k]) for seed, k in key.items()}
 
 
 def write_csv_stamped(path: Path, rows: Sequence[dict[str, Any]], stamp: dict[str, Any]) -> None:
@@ -393,13 +411,14 @@ def write_csv_stamped(path: Path, rows: Sequence[dict[str, Any]], stamp: dict[st
     seal(path, stamp)
 
 
-def _worker_init() -> None:
-    """One thread per worker process: the processes are the parallelism."""
-    import numba
-    import torch
+def _rollout_task(task: tuple) -> dict[str, Trace]:
+    """:func:`run_many` of ``(policies, scenario, seeds, n_events, env_overrides)``; a policy is a
+    hand-written agent or ``(algo, path)`` of an SB3 zip, loaded here."""
+    from gfm_env.experiments.training import ALGOS
 
-    numba.set_num_threads(1)
-    torch.set_num_threads(1)
+    group, scenario, seeds, n_events, extra = task
+    policies = {k: policy_of(ALGOS[p[0]].load(p[1], device="cpu") if isinstance(p, tuple) else p) for k, p in group}
+    return run_many(policies, scenario, seeds, n_events, **extra)
 
 
 def _train_task(task: tuple) -> str:
@@ -591,7 +610,7 @@ def benchmark_markdown(out: Path) -> str:
     lines += _curve_sentences(out, label)
     if run:
         lines.append(f"Wall time of this run: {run['wall_time_s'] / 60:.0f} min on {run['cpus']} CPUs "
-                     f"({run['jobs']} training processes); commit {stamp.get('commit', '?')[:12]}.")
+                     f"({run['jobs']} {'Ray workers' if run.get('executor') == 'ray' else 'training processes'}); commit {stamp.get('commit', '?')[:12]}.")
     return "\n".join(lines) + "\n"
 
 
@@ -635,7 +654,8 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--eval-lists", type=int)
     parser.add_argument("--algos", nargs="*", choices=["ppo", "sac", "td3", "a2c", "ddpg"])
     parser.add_argument("--scenarios", nargs="*", choices=list(SCENARIOS))
-    parser.add_argument("--jobs", type=int, default=DEFAULT_JOBS, help="parallel training processes")
+    parser.add_argument("--jobs", type=int, default=DEFAULT_JOBS, help="local worker processes")
+    executors.add_arguments(parser, jobs=None)
     parser.add_argument("--out", type=Path, default=Path("results/benchmark"))
     parser.add_argument("--force", action="store_true", help="redo every step")
     parser.add_argument("--report", action="store_true", help="only the tables and figures, from the result files")
@@ -654,7 +674,8 @@ def main(argv: list[str] | None = None) -> None:
         if args.scenarios:
             changes["scenarios"] = tuple(args.scenarios)
         budget = dataclasses.replace(budget, **changes)
-        Benchmark(args.out, budget, jobs=args.jobs, force=args.force).run()
+        with executors.from_args(parser, args) as executor:
+            Benchmark(args.out, budget, force=args.force, executor=executor).run()
     else:
         write_report(args.out)
     if args.readme:

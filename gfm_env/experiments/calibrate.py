@@ -8,6 +8,10 @@ damping of the least damped GFM mode at equilibrium). Writes
 ``results/calibration.csv``. Command line (``gfm-env calibrate`` or ``python scripts/calibrate.py``)::
 
     gfm-env calibrate [--step 0.001] [--base default|limited] [--only NAME ...]
+                      [--executor local|ray] [--jobs N] [--ray-address HOST:PORT]
+
+Each variant is one task (:func:`study_task`), so the variants run in parallel on any
+executor (:mod:`gfm_env.executor`) with the same rows.
 """
 
 from __future__ import annotations
@@ -18,8 +22,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
-from tqdm import tqdm
 
+from gfm_env import executor as executors
 from gfm_env.paper import FIG5_DAMPED_MP, MP_RANGE, REFERENCE_MP, TOPOLOGIES
 
 
@@ -124,12 +128,22 @@ def study(v: Variant, gains: np.ndarray, base: str = "default") -> dict:
     return row
 
 
+def study_task(task: tuple[Variant, np.ndarray, str]) -> dict:
+    """:func:`study` of ``(variant, gains, base)``; an infeasible variant gives a row with its error."""
+    v, gains, base = task
+    try:
+        return study(v, gains, base)
+    except ValueError as err:  # e.g. a GFM starting beyond Emax: the variant is infeasible
+        return {"variant": v.name, "error": str(err)}
+
+
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(prog="gfm-env calibrate", description=__doc__.splitlines()[0])
     parser.add_argument("--step", type=float, default=0.001, help="gain step [pu]")
     parser.add_argument("--only", nargs="*", help="run only the variants with these names")
     parser.add_argument("--base", default="default", help="preset the variants modify: default or limited")
     parser.add_argument("--out", type=Path, default=Path("results/calibration.csv"))
+    executors.add_arguments(parser)
     args = parser.parse_args(argv)
     from gfm_env.experiments.sweep import sweep_gains
 
@@ -138,13 +152,9 @@ def main(argv: list[str] | None = None) -> None:
     except ValueError as err:
         parser.error(f"--step: {err}")
     variants = [v for v in VARIANTS if not args.only or v.name in args.only]
-    rows = []
     t0 = time.perf_counter()
-    for v in tqdm(variants, desc="variants"):
-        try:
-            rows.append(study(v, gains, args.base))
-        except ValueError as err:  # e.g. a GFM starting beyond Emax: the variant is infeasible
-            rows.append({"variant": v.name, "error": str(err)})
+    with executors.from_args(parser, args) as executor:
+        rows = executor.map(study_task, [(v, gains, args.base) for v in variants])
     from gfm_env.results import write_csv
 
     write_csv(args.out, rows)

@@ -24,10 +24,15 @@ def reproduce_main(argv: list[str]) -> None:
     parser.add_argument("--quick", action="store_true", help="smoke run (about a minute)")
     parser.add_argument("--force", action="store_true", help="redo steps whose results exist")
     parser.add_argument("--out", type=Path, default=Path("results"))
+    from gfm_env import executor as executors
+    from gfm_env.experiments.benchmark import DEFAULT_JOBS
+
+    executors.add_arguments(parser, jobs=DEFAULT_JOBS)
     args = parser.parse_args(argv)
     from gfm_env.experiments.reproduce import reproduce
 
-    report = reproduce(args.out, quick=args.quick, force=args.force)
+    with executors.from_args(parser, args) as executor:
+        report = reproduce(args.out, quick=args.quick, force=args.force, executor=executor)
     print(f"report -> {report}")
 
 

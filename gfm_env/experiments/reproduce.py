@@ -21,6 +21,7 @@ import numpy as np
 from gfm_env.experiments.benchmark import FULL as BENCH_FULL
 from gfm_env.experiments.benchmark import QUICK as BENCH_QUICK
 from gfm_env.experiments.benchmark import Benchmark, BenchmarkBudget
+from gfm_env.executor import Executor
 from gfm_env.experiments.sweep import QUICK_STEP, STEP
 from gfm_env.paper import COST_LEVELS, ESC_BANDS, MP_RANGE, OPTIMA, REFERENCE_MP
 from gfm_env.provenance import make_stamp, seal, up_to_date
@@ -47,11 +48,11 @@ FULL = Budget(sweep_step=STEP, benchmark=BENCH_FULL)
 
 
 # -- simulation steps (each writes CSV) --------------------------------------------------
-def run_sweep(out: Path, step: float) -> None:
+def run_sweep(out: Path, step: float, executor: Executor | None = None) -> None:
     """Fig. 3 data: J and its terms vs mp in S1-S4 (``sweep.csv``)."""
     from gfm_env.experiments.sweep import run_sweep as sweep
 
-    sweep(out, step)
+    sweep(out, step, executor=executor)
 
 
 def run_esc_tracking(out: Path) -> None:
@@ -88,9 +89,9 @@ def run_fig5(out: Path) -> None:
     write_csv(out / "fig5.csv", rows)
 
 
-def run_benchmark(out: Path, budget: Budget, force: bool = False) -> None:
+def run_benchmark(out: Path, budget: Budget, force: bool = False, executor: Executor | None = None) -> None:
     """Train the SB3 baselines and benchmark every agent (``benchmark/``, its own resumable steps)."""
-    Benchmark(out / "benchmark", budget.benchmark, force=force).run()
+    Benchmark(out / "benchmark", budget.benchmark, force=force, executor=executor).run()
 
 
 def _optima(out: Path) -> dict[str, float]:
@@ -152,9 +153,13 @@ def write_report(out: Path) -> None:
     tmp.replace(out / "report.md")
 
 
-def reproduce(out: Path = Path("results"), quick: bool = False, force: bool = False) -> Path:
+def reproduce(out: Path = Path("results"), quick: bool = False, force: bool = False,
+              executor: Executor | None = None) -> Path:
     """Run every step whose results are missing or were made with another budget or
     version, then draw the figures and the report; returns report.md.
+
+    ``executor`` runs the sweep's and the benchmark's tasks (default: the benchmark's
+    local processes, :data:`~gfm_env.experiments.benchmark.DEFAULT_JOBS`).
 
     Each step's files are sealed with a stamp of the budget (:mod:`gfm_env.provenance`),
     so a full run after a quick one in the same folder redoes every step, and a truncated
@@ -163,7 +168,7 @@ def reproduce(out: Path = Path("results"), quick: bool = False, force: bool = Fa
     budget = QUICK if quick else FULL
     out.mkdir(parents=True, exist_ok=True)
     steps: list[tuple[str, Callable[[], None], tuple[str, ...]]] = [
-        ("Fig. 3 sweep", lambda: run_sweep(out, budget.sweep_step), ("sweep.csv",)),
+        ("Fig. 3 sweep", lambda: run_sweep(out, budget.sweep_step, executor), ("sweep.csv",)),
         ("Fig. 4 ESC tracking", lambda: run_esc_tracking(out), ("esc_tracking.csv",)),
         ("Fig. 5 frequency response", lambda: run_fig5(out), ("fig5.csv",)),
     ]
@@ -180,7 +185,7 @@ def reproduce(out: Path = Path("results"), quick: bool = False, force: bool = Fa
             seal(out / f, stamp)
         logger.info("%s: %.1f s", name, time.perf_counter() - t0)
     t0 = time.perf_counter()
-    run_benchmark(out, budget, force)
+    run_benchmark(out, budget, force, executor)
     logger.info("benchmark: %.1f s", time.perf_counter() - t0)
     draw(out)
     return out / "report.md"

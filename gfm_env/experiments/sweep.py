@@ -4,7 +4,11 @@ Writes ``<out>/sweep.csv`` (one row per scenario and gain) and ``<out>/sweep.png
 Command line (``gfm-env sweep`` or ``python scripts/sweep.py``)::
 
     gfm-env sweep [--step 0.0005] [--quick] [--config default|bare|limited] [--out results]
+    gfm-env sweep --executor ray [--ray-address HOST:PORT]   # one task per topology on Ray
     gfm-env sweep --plot-only          # redraw the figure from the CSV
+
+Each topology is one task (a batched simulation over every gain), so ``--executor``
+(:mod:`gfm_env.executor`) changes where the work runs, never the numbers.
 """
 
 from __future__ import annotations
@@ -16,6 +20,8 @@ from pathlib import Path
 
 import numpy as np
 
+from gfm_env import executor as executors
+from gfm_env.executor import Executor
 from gfm_env.paper import MP_RANGE, REFERENCE_MP
 
 logger = logging.getLogger(__name__)
@@ -36,13 +42,13 @@ def sweep_gains(step: float) -> np.ndarray:
     return np.append(np.round(np.arange(lo, hi + 1e-9, step), 6), REFERENCE_MP)
 
 
-def run_sweep(out: Path, step: float = STEP, config: str = "default") -> Path:
+def run_sweep(out: Path, step: float = STEP, config: str = "default", executor: Executor | None = None) -> Path:
     """J and its terms vs mp in S1-S4 under preset ``config``; writes and returns ``sweep.csv``."""
     from gfm_env.devices import preset
     from gfm_env.evaluate import sweep_rows
     from gfm_env.results import write_csv
 
-    rows = sweep_rows(sweep_gains(step), preset(config))
+    rows = sweep_rows(sweep_gains(step), preset(config), executor=executor)
     path = Path(out) / "sweep.csv"
     write_csv(path, rows)
     return path
@@ -55,6 +61,7 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--config", default="default", help="model preset: default, bare or limited")
     parser.add_argument("--out", type=Path, default=Path("results"))
     parser.add_argument("--plot-only", action="store_true", help="redraw sweep.png from sweep.csv")
+    executors.add_arguments(parser)
     args = parser.parse_args(argv)
     csv_path = args.out / "sweep.csv"
 
@@ -67,8 +74,9 @@ def main(argv: list[str] | None = None) -> None:
             sweep_gains(step)
         except ValueError as err:
             parser.error(f"--step: {err}")
-        t0 = time.perf_counter()
-        run_sweep(args.out, step, args.config)
+        with executors.from_args(parser, args) as executor:
+            t0 = time.perf_counter()
+            run_sweep(args.out, step, args.config, executor)
         rows = read_csv(csv_path)
         print(f"{len(rows)} events in {time.perf_counter() - t0:.1f} s -> {csv_path}")
         for topology in dict.fromkeys(r["scenario"] for r in rows):
