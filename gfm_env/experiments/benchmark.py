@@ -52,9 +52,9 @@ from typing import Any
 import numpy as np
 
 from agents.base import Agent
+from gfm_env import executor as executors
 from gfm_env.config import EnvConfig, make_config
 from gfm_env.env import DroopTuningVectorEnv, PlannedEvent, event_plan
-from gfm_env import executor as executors
 from gfm_env.evaluate import unstable_cost
 from gfm_env.executor import Executor, LocalExecutor
 from gfm_env.oracle import CostTable, event_hash
@@ -609,8 +609,9 @@ def benchmark_markdown(out: Path) -> str:
         f"{label[a]} {u:.0f} of {n:,} ({v:.0f} avoidable by some gain)" for a, (u, v, n) in unstable.items()) + ".")
     lines += _curve_sentences(out, label)
     if run:
+        workers = "Ray workers" if run.get("executor") == "ray" else "training processes"
         lines.append(f"Wall time of this run: {run['wall_time_s'] / 60:.0f} min on {run['cpus']} CPUs "
-                     f"({run['jobs']} {'Ray workers' if run.get('executor') == 'ray' else 'training processes'}); commit {stamp.get('commit', '?')[:12]}.")
+                     f"({run['jobs']} {workers}); commit {stamp.get('commit', '?')[:12]}.")
     return "\n".join(lines) + "\n"
 
 

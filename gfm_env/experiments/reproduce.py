@@ -18,10 +18,10 @@ from pathlib import Path
 
 import numpy as np
 
+from gfm_env.executor import Executor
 from gfm_env.experiments.benchmark import FULL as BENCH_FULL
 from gfm_env.experiments.benchmark import QUICK as BENCH_QUICK
 from gfm_env.experiments.benchmark import Benchmark, BenchmarkBudget
-from gfm_env.executor import Executor
 from gfm_env.experiments.sweep import QUICK_STEP, STEP
 from gfm_env.paper import COST_LEVELS, ESC_BANDS, MP_RANGE, OPTIMA, REFERENCE_MP
 from gfm_env.provenance import make_stamp, seal, up_to_date
