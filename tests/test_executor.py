@@ -198,3 +198,62 @@ def test_ray_job_resumes_locally_through_the_stamps(tmp_path, ray_executor):
     (tmp_path / "traces.csv").unlink()
     Benchmark(tmp_path, budget, executor=ray_executor).evaluate()
     assert (tmp_path / "traces.csv").read_bytes() == local_traces
+
+
+# -- gfm-env tune ---------------------------------------------------------------------------
+def test_tune_rejects_zero_trials_without_starting_ray(tmp_path):
+    res = _cli("tune", "--algo", "ppo", "--trials", "0", "--out", str(tmp_path))
+    assert res.returncode == 2 and "--trials must be a positive integer, got 0" in res.stderr
+    assert "Traceback" not in res.stderr and not any(tmp_path.iterdir())
+
+
+def test_tune_names_an_unreachable_address(tmp_path):
+    res = _cli("tune", "--trials", "2", "--ray-address", "127.0.0.1:1", "--out", str(tmp_path))
+    assert res.returncode == 2 and "--ray-address: ray_address '127.0.0.1:1' is unreachable" in res.stderr
+
+
+@pytest.mark.slow
+def test_tiny_tune_writes_a_zoo_yaml_the_zoo_trains_from(tmp_path):
+    """Three ASHA trials of PPO on a local Ray; the best configuration comes back in the zoo
+    layout, within the search space, and rl_zoo3.train runs from the file unchanged."""
+    import yaml
+
+    from gfm_env.experiments.training import load_hyperparams
+    from gfm_env.experiments.tune import SPACES, run_tune
+    from gfm_env.provenance import status
+
+    env_id = "gfm_env/DroopTuningRandom-v1"
+    fixed = {"n_envs": 2, "n_steps": 8, "batch_size": 16}
+    path = run_tune("ppo", 3, tmp_path, env_id, train_events=32, rungs=2, val_lists=2, val_events=4, num_cpus=2,
+                    fixed=fixed)
+    import ray
+
+    assert not ray.is_initialized()
+    entry = yaml.safe_load(path.read_text())[env_id]
+    base = load_hyperparams("ppo", env_id)
+    assert set(entry) == set(base) and {k: entry[k] for k in fixed} == fixed
+    for key, (kind, *args) in SPACES["ppo"].items():
+        if key in fixed:
+            continue
+        if kind == "choice":
+            assert entry[key] in args[0]
+        else:
+            assert args[0] <= entry[key] <= args[1]
+    from gfm_env.results import read_csv
+
+    rows = read_csv(tmp_path / "tune_ppo.csv")
+    assert len(rows) == 3 and max(int(r["rungs"]) for r in rows) == 2
+    finished = [r for r in rows if int(r["rungs"]) == 2]
+    assert float(min(finished, key=lambda r: float(r["mean_cost"]))["config/learning_rate"]) == entry["learning_rate"]
+    assert status(path, None) == "ok" and status(tmp_path / "tune_ppo.csv", None) == "ok"
+    mtime = path.stat().st_mtime_ns
+    again = run_tune("ppo", 3, tmp_path, env_id, train_events=32, rungs=2, val_lists=2, val_events=4, num_cpus=2,
+                     fixed=fixed)
+    assert again == path and path.stat().st_mtime_ns == mtime and not ray.is_initialized()  # stamped: not redone
+    res = subprocess.run([sys.executable, "-m", "rl_zoo3.train", "--algo", "ppo", "--env", env_id, "--gym-packages",
+                          "gfm_env", "-conf", str(path), "-n", "16", "--eval-freq", "-1", "--log-folder", "logs",
+                          "--seed", "0", "-params", "env_kwargs:dict(n_events=8)"],
+                         cwd=tmp_path, capture_output=True, text=True, timeout=600,
+                         env={**os.environ, "OPENBLAS_NUM_THREADS": "1"})
+    assert res.returncode == 0, res.stderr[-3000:]
+    assert list((tmp_path / "logs" / "ppo").glob("*/*.zip"))
