@@ -70,3 +70,25 @@ def test_a_plain_wheel_runs_every_subcommand(tmp_path):
     _run([cli, "train", "--algo", "ppo", "--env", "gfm_env/DroopTuning-v0", "--timesteps", "32", "--n-envs", "2",
           "--eval-freq", "16", "--out", "run"], work)  # reads the YAML shipped as package data
     assert (work / "run" / "final.zip").exists()
+
+
+@pytest.mark.slow
+def test_rllib_ppo_recipe_in_its_own_venv(tmp_path):
+    """scripts/rllib_ppo.py as its docstring runs it: a venv with ray[rllib] (which pins an
+    older Gymnasium) that sees this project's packages behind its own; two PPO iterations on
+    the vector entry point."""
+    venv = tmp_path / "venv-rllib"
+    _run([sys.executable, "-m", "venv", str(venv)], tmp_path)
+    py = venv / "bin" / "python"
+    _run([str(py), "-m", "pip", "install", "-q", "ray[rllib]==2.61.0"], tmp_path, timeout=900)
+    own = _run([str(py), "-c", "import site; print(site.getsitepackages()[0])"], tmp_path).strip()
+    main = sysconfig.get_paths()["purelib"]
+    Path(own, "zz_gfm_env.pth").write_text(f"import site; site.addsitedir({main!r})\n")
+    out = tmp_path / "rllib.json"
+    _run([str(py), str(ROOT / "scripts" / "rllib_ppo.py"), "--iterations", "2", "--num-envs", "4", "--n-events", "12",
+          "--batch", "48", "--out", str(out)], tmp_path)
+    import json
+
+    history = json.loads(out.read_text())["history"]
+    assert [h["events"] for h in history] == [48, 96]
+    assert all(h["episode_return_mean"] is not None and -1e4 < h["episode_return_mean"] < 0 for h in history)

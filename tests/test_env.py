@@ -152,6 +152,29 @@ def test_vector_env_autoresets_next_step():
     assert np.all(r == 0) and not trunc.any() and np.all(obs[:, ObservationLayout().progress] == 0)
 
 
+def test_lanes_that_only_reset_are_not_simulated(monkeypatch):
+    """Next-step autoreset (RLlib's and Gymnasium's default): a lane whose episode ended is
+    reset by the next step without simulating an event for it; the other lanes step on."""
+    import gfm_env.env as env_module
+
+    rows: list[int] = []
+    real = env_module.score
+
+    def counting(system, events, *args, **kwargs):
+        rows.append(len(events))
+        return real(system, events, *args, **kwargs)
+
+    monkeypatch.setattr(env_module, "score", counting)
+    venv = gym.make_vec("gfm_env/DroopTuning-v1", num_envs=2, vectorization_mode="vector_entry_point", n_events=2)
+    venv.reset(seed=0)
+    a = np.zeros((2, 1), dtype=np.float32)
+    venv.step(a)
+    venv.unwrapped._needs_reset[1] = True  # lane 1 ended an episode a step early
+    rows.clear()
+    _, r, _, _, info = venv.step(a)
+    assert sum(rows) == 1 and r[1] == 0 and info["_J"].tolist() == [True, False]
+
+
 def test_env_pickles_mid_episode():
     env = gym.make("gfm_env/DroopTuning-v0")
     env.reset(seed=0)

@@ -10,8 +10,11 @@ the ``gfm-env`` command (:mod:`gfm_env.experiments.cli`) and the thin files unde
 - :mod:`~gfm_env.experiments.benchmark`: every agent on the same seeded event lists, per-event
   oracle, multi-seed training, learning curves, the README's table.
 - :mod:`~gfm_env.experiments.statistics`: IQM, median, stratified bootstrap CIs, P(improvement).
+- :mod:`~gfm_env.experiments.tune`: Ray Tune (ASHA) search of the SB3 hyperparameters.
 - :mod:`~gfm_env.experiments.bench_sim`: simulator speed and accuracy.
+- :mod:`~gfm_env.experiments.bench_scale`: executor throughput, Ray overhead, a projection.
 - :mod:`~gfm_env.experiments.reproduce`: all of the paper's figures and ``report.md``.
 
-Nothing here is imported by ``import gfm_env``.
+Jobs hand their independent tasks to an executor (:mod:`gfm_env.executor`: this process,
+local processes or Ray). Nothing here is imported by ``import gfm_env``.
 """

@@ -290,6 +290,8 @@ class Benchmark:
         t0 = time.perf_counter()
         table = CostTable(scenario_config("random", self.budget.n_events), self.out / "oracle_cache",
                           executor=self.executor)
+        # Every scenario's events in one search, so each round's chunks run side by side.
+        table.optimum([e for plans in self.lists.plans.values() for s in sorted(plans) for e in plans[s]])
         rows, static_rows = [], []
         for scenario, plans in self.lists.plans.items():
             seeds = sorted(plans)

@@ -54,7 +54,7 @@ VAL_SEED0 = 20_000
 #: Search space per algorithm: key -> ("loguniform", low, high) or ("choice", [values]).
 #: Only keys present in the algorithm's YAML entry are searched.
 _OFF_POLICY = {
-    "learning_rate": ("loguniform", 1e-4, 3e-3),
+    "learning_rate": ("loguniform", 1e-4, 1e-2),
     "batch_size": ("choice", [64, 128, 256]),
     "gamma": ("choice", [0.0, 0.5, 0.9, 0.99]),
     "tau": ("choice", [0.005, 0.02, 0.05]),
@@ -64,7 +64,7 @@ _OFF_POLICY = {
 }
 SPACES: dict[str, dict[str, tuple]] = {
     "ppo": {
-        "learning_rate": ("loguniform", 1e-5, 3e-3),
+        "learning_rate": ("loguniform", 1e-5, 1e-2),
         "n_steps": ("choice", [15, 30, 60]),
         "batch_size": ("choice", [60, 120, 240]),
         "n_epochs": ("choice", [5, 10, 20]),
@@ -74,7 +74,7 @@ SPACES: dict[str, dict[str, tuple]] = {
         "policy_kwargs": ("choice", ["dict(net_arch=[64, 64])", "dict(net_arch=[256, 256])"]),
     },
     "a2c": {
-        "learning_rate": ("loguniform", 1e-5, 3e-3),
+        "learning_rate": ("loguniform", 1e-5, 1e-2),
         "n_steps": ("choice", [4, 8, 16]),
         "gamma": ("choice", [0.0, 0.5, 0.9, 0.99]),
         "gae_lambda": ("choice", [0.8, 0.9, 0.95, 1.0]),
