@@ -257,3 +257,16 @@ def test_tiny_tune_writes_a_zoo_yaml_the_zoo_trains_from(tmp_path):
                          env={**os.environ, "OPENBLAS_NUM_THREADS": "1"})
     assert res.returncode == 0, res.stderr[-3000:]
     assert list((tmp_path / "logs" / "ppo").glob("*/*.zip"))
+
+
+def test_scale_projection_model():
+    """T(W) = ceil(n/W) t + n o: rounds of tasks plus the driver's per-task cost; no gain past n workers."""
+    from gfm_env.experiments.bench_scale import job_time, projection
+
+    assert job_time(4, 1.0, 0.01, 2) == pytest.approx(2.04)
+    job = projection({"j": {"tasks": 4, "task_s": 1.0}}, overhead=0.01, cores=2, machines=(1, 2, 4))["j"]
+    assert [r["workers"] for r in job["rows"]] == [2, 4, 8]
+    assert [r["speedup"] for r in job["rows"]] == pytest.approx([4.04 / 2.04, 4.04 / 1.04, 4.04 / 1.04])
+    assert job["workers_where_overhead_is_half"] is None
+    tiny = projection({"j": {"tasks": 1000, "task_s": 0.001}}, overhead=0.001, cores=2, machines=(1,))["j"]
+    assert tiny["workers_where_overhead_is_half"] == 2  # driver cost 1 s vs 0.5 s of compute
