@@ -222,13 +222,14 @@ def test_tiny_tune_writes_a_zoo_yaml_the_zoo_trains_from(tmp_path):
     from gfm_env.experiments.tune import SPACES, run_tune
     from gfm_env.provenance import status
 
-    env_id = "gfm_env/DroopTuningRandom-v1"
-    fixed = {"n_envs": 2, "n_steps": 8, "batch_size": 16}
-    path = run_tune("ppo", 3, tmp_path, env_id, train_events=32, rungs=2, val_lists=2, val_events=4, num_cpus=2,
-                    fixed=fixed)
     import ray
 
-    assert not ray.is_initialized()
+    env_id = "gfm_env/DroopTuningRandom-v1"
+    fixed = {"n_envs": 2, "n_steps": 8, "batch_size": 16}
+    running = ray.is_initialized()  # the module's Ray, if an earlier test started it
+    path = run_tune("ppo", 3, tmp_path, env_id, train_events=32, rungs=2, val_lists=2, val_events=4, num_cpus=2,
+                    fixed=fixed)
+    assert ray.is_initialized() == running  # a Ray the search started is stopped again
     entry = yaml.safe_load(path.read_text())[env_id]
     base = load_hyperparams("ppo", env_id)
     assert set(entry) == set(base) and {k: entry[k] for k in fixed} == fixed
@@ -249,7 +250,7 @@ def test_tiny_tune_writes_a_zoo_yaml_the_zoo_trains_from(tmp_path):
     mtime = path.stat().st_mtime_ns
     again = run_tune("ppo", 3, tmp_path, env_id, train_events=32, rungs=2, val_lists=2, val_events=4, num_cpus=2,
                      fixed=fixed)
-    assert again == path and path.stat().st_mtime_ns == mtime and not ray.is_initialized()  # stamped: not redone
+    assert again == path and path.stat().st_mtime_ns == mtime  # stamped: not redone
     res = subprocess.run([sys.executable, "-m", "rl_zoo3.train", "--algo", "ppo", "--env", env_id, "--gym-packages",
                           "gfm_env", "-conf", str(path), "-n", "16", "--eval-freq", "-1", "--log-folder", "logs",
                           "--seed", "0", "-params", "env_kwargs:dict(n_events=8)"],
