@@ -11,6 +11,14 @@ Each task also has a ``-v1`` id, the current version: the same dynamics, with an
 event always charged more than any stable one (``penalty="capped"``); the v0 ids keep
 the original constant penalty, so results made with them stay reproducible.
 
+Spatial droop (registered at the current version only): random topologies and random
+events confined to one area of the system, the area drawn before each event
+(``event_area="random"``; ``observe_area=True`` shows it to contextual policies):
+
+- ``gfm_env/DroopTuningLocal-v1``: one common gain (the baseline of the other two).
+- ``gfm_env/DroopTuningZonal-v1``: one gain per area (5 actions, :data:`gfm_env.areas.AREAS`).
+- ``gfm_env/DroopTuningPQ-v1``: the common gain and the common Q-V droop ``mq`` (2 actions).
+
 Each has a ``vector_entry_point`` that steps all copies in one batched simulation:
 ``gym.make_vec(id, num_envs=64, vectorization_mode="vector_entry_point")``. The episode
 length has one source, the env argument ``n_events`` (default 60): no
@@ -28,12 +36,17 @@ _TASKS = {
     "DroopTuningSwitching": {"schedule": "case", "case": 1},
     "DroopTuningRandom": {"schedule": "random", "disturbance": "random"},
     "DroopTuningMIMO": {"per_gfm": True},
+    "DroopTuningLocal": {"schedule": "random", "disturbance": "random", "event_area": "random"},
+    "DroopTuningZonal": {"schedule": "random", "disturbance": "random", "event_area": "random", "zonal": True},
+    "DroopTuningPQ": {"schedule": "random", "disturbance": "random", "event_area": "random", "tune_mq": True},
 }
 #: What each version changes (see the Version History of :class:`gfm_env.env.DroopTuningEnv`).
 VERSIONS = {0: {}, 1: {"penalty": "capped"}}
+#: The first version of a task added after v0 (it has no older ids).
+_SINCE = {"DroopTuningLocal": 1, "DroopTuningZonal": 1, "DroopTuningPQ": 1}
 #: Every registered id and its keyword arguments.
 ENV_IDS = {f"gfm_env/{task}-v{v}": {**kwargs, **changes}
-           for v, changes in VERSIONS.items() for task, kwargs in _TASKS.items()}
+           for v, changes in VERSIONS.items() for task, kwargs in _TASKS.items() if v >= _SINCE.get(task, 0)}
 
 
 def register_envs() -> None:

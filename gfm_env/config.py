@@ -28,10 +28,16 @@ from typing import Any, Literal
 
 import numpy as np
 
+from gfm_env.areas import AREAS, check_area
 from gfm_env.devices import PRESETS, ModelConfig, preset
 from gfm_env.metrics import ROCOF_WINDOW_S, CostSpec
 from gfm_env.paper import CASES, MP_RANGE, N_EVENTS
 from gfm_env.scenarios import DisturbanceSampler, check_topology
+
+#: Range of the common Q-V droop gain ``mq`` that ``tune_mq=True`` adds to the action
+#: [pu V / pu Q]: a 1-10 % reactive-power droop, the span grid codes and inverter
+#: settings use (REGFM_A1's default here is 0.05, the WECC model specification's example).
+MQ_RANGE = (0.01, 0.1)
 
 
 @dataclass(frozen=True)
@@ -50,6 +56,16 @@ class EnvConfig:
             truncates after this many steps (registration sets no other time limit).
         mp_range: Gain range the action [-1, 1] maps onto [pu].
         per_gfm: One gain per GFM (35 actions) instead of one shared gain.
+        zonal: One gain per area (5 actions, :data:`gfm_env.areas.AREAS` order), shared by
+            the area's GFMs; exclusive with ``per_gfm``.
+        tune_mq: Add one action, the Q-V droop ``mq`` of every GFM, mapped onto ``mq_range``
+            (last action).
+        mq_range: Range of ``mq`` under ``tune_mq`` [pu V / pu Q]; positive and increasing.
+        event_area: Confine random events to one area: an area name, or ``"random"`` for
+            an area drawn (uniformly) before each event; load changes at that area's load
+            buses, trips among its own lines (an area without a trippable line gets load
+            changes only). None: events anywhere. Needs ``disturbance="random"``.
+        observe_area: Append a one-hot of the area of the *next* event (needs ``event_area``).
         observe_topology: Append a one-hot of the current topology to the observation.
         unstable_penalty: J charged for an unstable event under ``penalty="constant"``
             (reward = -penalty).
@@ -80,6 +96,11 @@ class EnvConfig:
     n_events: int = N_EVENTS
     mp_range: tuple[float, float] = MP_RANGE
     per_gfm: bool = False
+    zonal: bool = False
+    tune_mq: bool = False
+    mq_range: tuple[float, float] = MQ_RANGE
+    event_area: str | None = None
+    observe_area: bool = False
     observe_topology: bool = False
     unstable_penalty: float = 100.0
     penalty: Literal["constant", "capped"] = "constant"
@@ -108,10 +129,32 @@ class EnvConfig:
         if not (math.isfinite(self.t_end) and self.t_end > ROCOF_WINDOW_S):
             raise ValueError(f"t_end must be finite and longer than the {ROCOF_WINDOW_S}-s RoCoF window [s], "
                              f"got {self.t_end!r}")
+        if self.per_gfm and self.zonal:
+            raise ValueError("per_gfm and zonal are exclusive: one gain per GFM or one per area")
+        lo, hi = self.mq_range
+        if not (math.isfinite(lo) and math.isfinite(hi) and 0 < lo < hi):
+            raise ValueError(f"mq_range must be positive and increasing (0 < low < high) [pu V / pu Q], "
+                             f"got {self.mq_range!r}")
+        if self.event_area is not None:
+            if self.event_area != "random":
+                try:
+                    check_area(self.event_area)
+                except ValueError:
+                    raise ValueError(f"event_area must be None, 'random' or one of {list(AREAS)}, "
+                                     f"got {self.event_area!r}") from None
+            if self.disturbance != "random":
+                raise ValueError("event_area needs disturbance='random' (the paper event changes every load)")
+        if self.observe_area and self.event_area is None:
+            raise ValueError("observe_area needs event_area ('random' or an area name)")
+
+    @property
+    def n_gains(self) -> int:
+        """Droop-gain actions: 35 per GFM, 5 per area, or 1 shared."""
+        return 35 if self.per_gfm else len(AREAS) if self.zonal else 1
 
     @property
     def n_actions(self) -> int:
-        return 35 if self.per_gfm else 1
+        return self.n_gains + int(self.tune_mq)
 
 
 def make_config(**kwargs: Any) -> EnvConfig:

@@ -17,6 +17,7 @@ import numpy as np
 from gymnasium import spaces
 from gymnasium.vector import AutoresetMode, VectorEnv
 
+from gfm_env.areas import AREAS, gfm_area_index
 from gfm_env.config import EnvConfig, make_config
 from gfm_env.evaluate import charged_cost, event_references, reference_terms, score
 from gfm_env.metrics import TERMS
@@ -36,7 +37,29 @@ def observation_space(cfg: EnvConfig) -> spaces.Box:
 
 def layout_of(cfg: EnvConfig) -> ObservationLayout:
     """The observation layout of an env with configuration ``cfg``."""
-    return ObservationLayout(cfg.n_actions, cfg.observe_topology)
+    return ObservationLayout(cfg.n_actions, cfg.observe_topology, cfg.observe_area)
+
+
+def gains_of(cfg: EnvConfig, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray | None]:
+    """The droop gains and the Q-V droop an env with ``cfg`` applies for actions (B, n_actions).
+
+    Actions are clipped to [-1, 1] and mapped linearly onto ``mp_range`` (and the last onto
+    ``mq_range`` under ``tune_mq``). Returns ``mp``: (B,) for a common gain, (B, 35) per
+    GFM or per area (each GFM takes its area's gain, :func:`gfm_env.areas.gfm_area_index`);
+    and ``mq`` (B,) or None.
+    """
+    a = np.clip(np.asarray(actions, dtype=float), -1.0, 1.0)
+    lo, hi = cfg.mp_range
+    mp = lo + 0.5 * (a[:, :cfg.n_gains] + 1.0) * (hi - lo)
+    if cfg.zonal:
+        mp = mp[:, gfm_area_index()]
+    elif not cfg.per_gfm:
+        mp = mp[:, 0]
+    mq = None
+    if cfg.tune_mq:
+        q_lo, q_hi = cfg.mq_range
+        mq = q_lo + 0.5 * (a[:, -1] + 1.0) * (q_hi - q_lo)
+    return mp, mq
 
 
 @dataclass(frozen=True)
@@ -47,6 +70,7 @@ class PlannedEvent:
     disturbance: Disturbance
     refs: dict[str, float]
     ref_fallback: bool
+    area: str | None = None
 
 
 def event_plan(cfg: EnvConfig, seed: int, n_events: int | None = None) -> list[PlannedEvent]:
@@ -59,8 +83,9 @@ def event_plan(cfg: EnvConfig, seed: int, n_events: int | None = None) -> list[P
     """
     ep = _Episodes(cfg, 1)
     ep.reset(0, gym.utils.seeding.np_random(int(seed))[0])
-    drawn = []
+    drawn, areas = [], []
     for _ in range(cfg.n_events if n_events is None else n_events):
+        areas.append(ep.area[0])
         drawn.append(ep.draw(0))
         ep.advance(0)
     plan: list[PlannedEvent | None] = [None] * len(drawn)
@@ -68,7 +93,7 @@ def event_plan(cfg: EnvConfig, seed: int, n_events: int | None = None) -> list[P
         idx = [k for k, (t, _) in enumerate(drawn) if t == topology]
         refs, fallback = ep.references(topology, [drawn[k][1] for k in idx])
         for k, ref, fb in zip(idx, refs, fallback):
-            plan[k] = PlannedEvent(topology, drawn[k][1], ref, bool(fb))
+            plan[k] = PlannedEvent(topology, drawn[k][1], ref, bool(fb), areas[k])
     return plan  # type: ignore[return-value]
 
 
@@ -80,6 +105,7 @@ class _Episodes:
         self.rngs: list[np.random.Generator] = [np.random.default_rng() for _ in range(n)]
         self.k = np.zeros(n, dtype=np.int64)
         self.topology = [cfg.topology] * n
+        self.area: list[str | None] = [None] * n
         self.action = np.zeros((n, cfg.n_actions))
         self.J = np.zeros(n)
         self.norm = np.zeros((n, len(TERMS)))
@@ -102,19 +128,27 @@ class _Episodes:
             return others[int(rng.integers(len(others)))]
         return self.topology[i]
 
+    def _area_for_event(self, i: int) -> str | None:
+        """Area of env ``i``'s next event (localised events), decided before it like the topology."""
+        area = self.cfg.event_area
+        if area == "random":
+            return AREAS[int(self.rngs[i].integers(len(AREAS)))]
+        return area
+
     def _event(self, i: int, topology: str) -> Disturbance:
         if self.cfg.disturbance == "paper":
             return default_disturbance()
-        return self.cfg.sampler.sample(self.rngs[i], topology)
+        return self.cfg.sampler.sample(self.rngs[i], topology, self.area[i])
 
     def draw(self, i: int) -> tuple[str, Disturbance]:
         """The topology and event of env ``i``'s next step (consumes its generator)."""
         return self.topology[i], self._event(i, self.topology[i])
 
     def advance(self, i: int) -> None:
-        """Count env ``i``'s event and decide the topology of its next one."""
+        """Count env ``i``'s event and decide the topology (and area) of its next one."""
         self.k[i] += 1
         self.topology[i] = self._topology_for_event(i)
+        self.area[i] = self._area_for_event(i)
 
     def references(self, topology: str, events: list[Disturbance]) -> tuple[list[dict[str, float]], np.ndarray]:
         """Reference terms of each event, and where event normalisation fell back."""
@@ -134,6 +168,7 @@ class _Episodes:
             self.topology[i] = CASES[self.cfg.case][0][1]
         else:
             self.topology[i] = self.cfg.topology
+        self.area[i] = self._area_for_event(i)
         self.action[i] = 0.0
         self.J[i] = 0.0
         self.norm[i] = 0.0
@@ -142,19 +177,20 @@ class _Episodes:
     def step(self, rows: np.ndarray, actions: np.ndarray) -> list[dict[str, Any]]:
         """Simulate one event for each env in ``rows`` (one batched call per topology)."""
         cfg = self.cfg
-        lo, hi = cfg.mp_range
         clipped = np.any((actions < -1.0) | (actions > 1.0), axis=1)
         a = np.clip(actions, -1.0, 1.0)
-        mp = lo + 0.5 * (a + 1.0) * (hi - lo)
+        mp, mq = gains_of(cfg, a)
+        areas = [self.area[i] for i in rows]
         plan = [(r, i, *self.draw(i)) for r, i in enumerate(rows)]
         infos: list[dict[str, Any]] = [{} for _ in rows]
         for topology in dict.fromkeys(p[2] for p in plan):
             group = [p for p in plan if p[2] == topology]
             gains = np.array([mp[r] for r, *_ in group])
-            gains = gains if cfg.per_gfm else gains[:, 0]
+            extra = {} if mq is None else {"mq": np.array([mq[r] for r, *_ in group])}
             events = [p[3] for p in group]
             refs, fallback = self.references(topology, events)
-            sc = score(get_system(topology, cfg.model), events, gains, spec=cfg.cost, t_end=cfg.t_end, refs=refs)
+            sc = score(get_system(topology, cfg.model), events, gains, spec=cfg.cost, t_end=cfg.t_end, refs=refs,
+                       **extra)
             charged = charged_cost(sc, cfg.cost.weights, cfg.penalty, cfg.unstable_penalty)
             self.last_score = sc
             for g, (r, i, _, ev) in enumerate(group):
@@ -172,15 +208,22 @@ class _Episodes:
                     **{f"{k}_norm": float(sc.normalised[k][g]) for k in TERMS},
                     **{k: float(sc.raw[k][g]) for k in ("nadir_hz", "rocof_hz_s", "settling_time")},
                 }
-                if cfg.per_gfm:
+                if cfg.per_gfm or cfg.zonal:
                     infos[r]["mp_per_gfm"] = mp[r].copy()
+                if cfg.zonal:
+                    lo, hi = cfg.mp_range
+                    infos[r]["mp_per_area"] = lo + 0.5 * (a[r, :cfg.n_gains] + 1.0) * (hi - lo)
+                if mq is not None:
+                    infos[r]["mq"] = float(mq[r])
+                if cfg.event_area is not None:
+                    infos[r]["area"] = areas[r]
         for i in rows:
             self.advance(i)  # the next event's topology, shown in the observation
         return infos
 
     def observation(self, i: int) -> np.ndarray:
         return self.layout.pack(self.action[i], self.J[i], self.norm[i], self.k[i] / self.cfg.n_events,
-                                self.topology[i])
+                                self.topology[i], self.area[i])
 
     def done(self, i: int, info: dict[str, Any]) -> tuple[bool, bool]:
         terminated = bool(self.cfg.terminate_on_instability and not info["stable"])

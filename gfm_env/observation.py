@@ -9,13 +9,16 @@ Layout (float32, in this order):
 =============  ==========================  =====================================================
 field          size                        meaning
 =============  ==========================  =====================================================
-``action``     n_actions (1, or 35)        last action applied, in [-1, 1]
+``action``     n_actions (1, 5, 35; +1     last action applied, in [-1, 1]
+               with mq)
 ``J``          1                           last cost over :data:`gfm_env.paper.J_REFERENCE`
                                            (the J of the baseline gain), clipped to [0, OBS_CAP]
 ``terms``      4 (E_avg, R_mean, R_max,    last normalised cost terms, clipped to [0, OBS_CAP]
                F_final)
 ``progress``   1                           fraction of the episode elapsed, in [0, 1]
 ``topology``   4 (S1-S4), optional         one-hot of the topology the *next* event happens in
+``area``       5 (NETS ... AREA5),         one-hot of the area the *next* event happens in
+               optional                    (localised events, ``observe_area``)
 =============  ==========================  =====================================================
 
 After ``reset`` everything but ``progress`` (0) is 0: no event has happened yet.
@@ -28,6 +31,7 @@ from dataclasses import dataclass
 import numpy as np
 from gymnasium import spaces
 
+from gfm_env.areas import AREAS
 from gfm_env.metrics import TERMS
 from gfm_env.paper import J_REFERENCE, TOPOLOGIES
 
@@ -47,6 +51,8 @@ class Observation:
         terms: Normalised cost terms of the last event, (n, 4).
         progress: Fraction of the episode elapsed, (n,).
         topology: Index into S1-S4 of the next event's topology when observed, else None.
+        area: Index into :data:`gfm_env.areas.AREAS` of the next event's area when
+            observed, else None.
     """
 
     action: np.ndarray
@@ -54,6 +60,7 @@ class Observation:
     terms: np.ndarray
     progress: np.ndarray
     topology: np.ndarray | None
+    area: np.ndarray | None = None
 
 
 @dataclass(frozen=True)
@@ -61,12 +68,14 @@ class ObservationLayout:
     """Where each field of the observation sits.
 
     Attributes:
-        n_actions: Action size of the env (1, or 35 per GFM).
+        n_actions: Action size of the env (1, 5 per area, 35 per GFM; one more with mq).
         observe_topology: Whether the one-hot of the topology is appended.
+        observe_area: Whether the one-hot of the next event's area is appended.
     """
 
     n_actions: int = 1
     observe_topology: bool = False
+    observe_area: bool = False
 
     @property
     def action(self) -> slice:
@@ -91,22 +100,28 @@ class ObservationLayout:
         return slice(start, start + len(TOPOLOGY_NAMES)) if self.observe_topology else None
 
     @property
+    def area(self) -> slice | None:
+        start = self.progress.stop + (len(TOPOLOGY_NAMES) if self.observe_topology else 0)
+        return slice(start, start + len(AREAS)) if self.observe_area else None
+
+    @property
     def size(self) -> int:
-        return self.progress.stop + (len(TOPOLOGY_NAMES) if self.observe_topology else 0)
+        return self.progress.stop + (len(TOPOLOGY_NAMES) if self.observe_topology else 0) + \
+            (len(AREAS) if self.observe_area else 0)
 
     @classmethod
     def infer(cls, obs_dim: int, n_actions: int = 1) -> ObservationLayout:
-        """The layout of an observation of ``obs_dim`` values (with or without topology).
+        """The layout of an observation of ``obs_dim`` values (with or without topology and area).
 
         Raises:
-            ValueError: ``obs_dim`` fits neither layout for ``n_actions``.
+            ValueError: ``obs_dim`` fits no layout for ``n_actions``.
         """
-        for observe in (False, True):
-            layout = cls(n_actions, observe)
+        layouts = [cls(n_actions, topo, area) for area in (False, True) for topo in (False, True)]
+        for layout in layouts:
             if layout.size == obs_dim:
                 return layout
         raise ValueError(f"observation of {obs_dim} values fits no DroopTuning layout with n_actions={n_actions} "
-                         f"(expected {cls(n_actions).size} or {cls(n_actions, True).size})")
+                         f"(expected one of {[layout.size for layout in layouts]})")
 
     def space(self) -> spaces.Box:
         """The observation space: finite float32 bounds per field."""
@@ -117,9 +132,12 @@ class ObservationLayout:
         high[self.progress] = 1.0
         if self.topology is not None:
             high[self.topology] = 1.0
+        if self.area is not None:
+            high[self.area] = 1.0
         return spaces.Box(low, high, dtype=np.float32)
 
-    def pack(self, action: np.ndarray, J: float, terms: np.ndarray, progress: float, topology: str) -> np.ndarray:
+    def pack(self, action: np.ndarray, J: float, terms: np.ndarray, progress: float, topology: str,
+             area: str | None = None) -> np.ndarray:
         """One observation from its fields (J unscaled; terms already normalised)."""
         out = np.zeros(self.size, dtype=np.float32)
         out[self.action] = action
@@ -128,6 +146,8 @@ class ObservationLayout:
         out[self.progress] = min(progress, 1.0)
         if self.topology is not None:
             out[self.topology] = [float(t == topology) for t in TOPOLOGY_NAMES]
+        if self.area is not None:
+            out[self.area] = [float(a == area) for a in AREAS]
         return out
 
     def unpack(self, obs: np.ndarray) -> Observation:
@@ -139,4 +159,5 @@ class ObservationLayout:
             action=obs[:, self.action], J=obs[:, self.J.start] * J_REFERENCE, terms=obs[:, self.terms],
             progress=obs[:, self.progress.start],
             topology=np.argmax(obs[:, self.topology], axis=1) if self.topology is not None else None,
+            area=np.argmax(obs[:, self.area], axis=1) if self.area is not None else None,
         )

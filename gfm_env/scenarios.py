@@ -14,6 +14,7 @@ from typing import Literal
 
 import numpy as np
 
+from gfm_env.areas import branches_within, load_buses_of
 from gfm_env.case68 import Case, load_case68
 from gfm_env.network import is_connected
 from gfm_env.paper import CASES as PAPER_CASES
@@ -219,21 +220,32 @@ class DisturbanceSampler:
         if not self.trippable:
             object.__setattr__(self, "trippable", _trippable_lines(load_case68()))
 
-    def sample(self, rng: np.random.Generator, topology: str = "S1") -> Disturbance:
-        """Draw one event using only ``rng``; trips never island ``topology``."""
+    def sample(self, rng: np.random.Generator, topology: str = "S1", area: str | None = None) -> Disturbance:
+        """Draw one event using only ``rng``; trips never island ``topology``.
+
+        With ``area`` (:data:`gfm_env.areas.AREAS`) the load change hits only that area's
+        load buses (at most as many as it has) and a trip only one of its own lines; an area
+        without a trippable line gets the load change alone. Without it the draws are
+        exactly those of the unconfined sampler.
+        """
         case = load_case68()
-        n = int(rng.integers(self.n_buses_range[0], self.n_buses_range[1] + 1))
-        buses = tuple(sorted(int(b) for b in rng.choice(case.load_buses, size=n, replace=False)))
+        pool = case.load_buses if area is None else load_buses_of(area)
+        n_hi = min(self.n_buses_range[1], len(pool))
+        n = int(rng.integers(min(self.n_buses_range[0], n_hi), n_hi + 1))
+        buses = tuple(sorted(int(b) for b in rng.choice(pool, size=n, replace=False)))
         size = float(rng.uniform(*self.size_range))
         t_off = self.t_off if rng.random() < self.pulse_probability else None
         loads = (LoadChange(size=size, buses=buses, t_off=t_off),)
         trips: tuple[LineTrip, ...] = ()
         if rng.random() < self.trip_probability:
             out = [case.branch_index(b) for b in TOPOLOGIES[check_topology(topology)]]
-            ok = [b for b in self.trippable if case.branch_index(b) not in out
-                  and is_connected(case, out + [case.branch_index(b)])]
-            trips = (LineTrip(ok[int(rng.integers(len(ok)))]),)
-        name = f"load {size:+.1%} at {n} buses" + (f" + trip {trips[0].branch}" if trips else "")
+            lines = self.trippable if area is None else tuple(b for b in self.trippable if b in branches_within(area))
+            ok = [b for b in lines
+                  if case.branch_index(b) not in out and is_connected(case, out + [case.branch_index(b)])]
+            if ok:
+                trips = (LineTrip(ok[int(rng.integers(len(ok)))]),)
+        where = "" if area is None else f" in {area}"
+        name = f"load {size:+.1%} at {n} buses{where}" + (f" + trip {trips[0].branch}" if trips else "")
         return Disturbance(loads=loads, trips=trips, name=name)
 
 

@@ -19,6 +19,7 @@ from typing import Literal
 import numpy as np
 
 from gfm_env.case68 import F_NOM_HZ
+from gfm_env.devices import MQ
 from gfm_env.integrate import SolverState, SolverStats, dopri5_segment
 from gfm_env.scenarios import Disturbance, default_disturbance
 from gfm_env.solver import ANGLE_LIMIT, OMEGA_LIMIT, integrate_batch
@@ -121,6 +122,7 @@ def simulate(
     fixed_step: float | None = None,
     record: Literal["frequency", "full"] = "frequency",
     engine: Literal["numba", "numpy"] = "numba",
+    mq: float | np.ndarray | None = None,
 ) -> Trajectory:
     """Simulate B disturbance events from equilibrium, in one batched integration.
 
@@ -141,12 +143,16 @@ def simulate(
             (fast; a batch row equals its single run exactly); ``"numpy"``: a numpy
             Dormand-Prince with one step shared by the batch, on the same compiled
             right-hand side (limiter modes from each state, no switch location).
+        mq: Q-V droop gain of every GFM [pu V / pu Q]: scalar or one per row (B,);
+            default the configuration's ``mq``. The equilibrium does not depend on it
+            (Qf = Qset there), so the rows share the system's initial state. Needs
+            ``engine="numba"``.
 
     Returns:
         The trajectory. Divergence never raises: the row gets ``stable=False``.
 
     Raises:
-        ValueError: Bad window, sampling, tolerance, gain or disturbance.
+        ValueError: Bad window, sampling, tolerance, gain (mp, mq) or disturbance.
     """
     if not (np.isfinite(t_end) and t_end > 0):
         raise ValueError(f"t_end (window) must be finite and > 0 s, got {t_end!r}")
@@ -162,10 +168,23 @@ def simulate(
         raise ValueError(f"engine must be 'numba' or 'numpy', got {engine!r}")
     events, mp_arr = _as_batch(system, disturbance, mp)
     B = len(events)
+    mq_arr = None
+    if mq is not None:
+        if engine != "numba":
+            raise ValueError("mq per call needs engine='numba' (the numpy engine takes the configuration's mq)")
+        mq_arr = np.asarray(mq, dtype=float)
+        mq_arr = np.full(B, float(mq_arr)) if mq_arr.ndim == 0 else mq_arr
+        if mq_arr.shape != (B,):
+            raise ValueError(f"mq must be a scalar or one value per row ({B}), got shape {np.shape(mq)}")
+        if not np.all(np.isfinite(mq_arr) & (mq_arr > 0)):
+            raise ValueError(f"mq must be finite and > 0 pu (typical 0.01-0.1); got {mq_arr[:5]}")
     n_t = int(round(t_end / dt_out)) + 1
     t_out = np.linspace(0.0, (n_t - 1) * dt_out, n_t)
-    run = _run_numba if engine == "numba" else _run_numpy
-    rec, alive, t_fail, stats = run(system, events, mp_arr, t_out, rtol, atol, fixed_step, record == "full")
+    if engine == "numba":
+        rec, alive, t_fail, stats = _run_numba(system, events, mp_arr, t_out, rtol, atol, fixed_step, record == "full",
+                                               mq_arr)
+    else:
+        rec, alive, t_fail, stats = _run_numpy(system, events, mp_arr, t_out, rtol, atol, fixed_step, record == "full")
     M = system.sg.M
     dw_coi = rec["dw_sg"] @ M / M.sum()
     if not np.all(alive):
@@ -215,9 +234,10 @@ def _empty_record(B: int, n_t: int, system: System, full: bool) -> dict[str, np.
 
 
 def _run_numba(system: System, events: tuple[Disturbance, ...], mp: np.ndarray, t_out: np.ndarray,
-               rtol: float, atol: float, fixed_step: float | None, full: bool
+               rtol: float, atol: float, fixed_step: float | None, full: bool, mq: np.ndarray | None = None
                ) -> tuple[dict[str, np.ndarray], np.ndarray, np.ndarray, SolverStats]:
-    """Per-row compiled integration (rows in parallel, each on its own breakpoints)."""
+    """Per-row compiled integration (rows in parallel, each on its own breakpoints; ``mq``
+    per row replaces the configuration's in each row's scalar parameters)."""
     B, n_t = len(mp), len(t_out)
     seg = _Segments(system, events, float(t_out[-1]))
     o_sg = np.empty((B, n_t, system.n_sg))
@@ -226,8 +246,12 @@ def _run_numba(system: System, events: tuple[Disturbance, ...], mp: np.ndarray, 
     counters = np.zeros((B, 3), dtype=np.int64)
     t_fail = np.full(B, np.inf)
     x0 = np.ascontiguousarray(np.repeat(system.x0[None, :], B, axis=0))
+    sgp, gp, sc = system.params
+    sc_rows = np.ascontiguousarray(np.repeat(sc[None, :], B, axis=0))
+    if mq is not None:
+        sc_rows[:, MQ] = mq
     integrate_batch(x0, np.ascontiguousarray(np.stack(seg.mats)), seg.idx, seg.end, seg.count,
-                    mp, *system.params, t_out, rtol, atol, -1.0 if fixed_step is None else fixed_step, full,
+                    mp, sgp, gp, sc_rows, t_out, rtol, atol, -1.0 if fixed_step is None else fixed_step, full,
                     OMEGA_LIMIT, ANGLE_LIMIT, o_sg, o_g, o_net, counters, t_fail)
     rec = {"dw_sg": o_sg, "dw_gfm": o_g}
     if full:

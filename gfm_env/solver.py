@@ -262,6 +262,9 @@ def integrate_batch(x0: np.ndarray, Ys: np.ndarray, seg_idx: np.ndarray, seg_end
                     t_fail: np.ndarray) -> None:
     """Integrate B rows in parallel; outputs (B, n_t, ...) and t_fail (B,).
 
+    ``mp`` (B, ng) and the GFM scalar parameters ``sc`` (B, n_sc) are per row (a Q-V droop
+    ``mq`` per row, say); the SG and per-unit GFM parameters are shared.
+
     Rows are dealt to the threads alternately (prange splits its range into contiguous
     blocks), so a batch sorted by cost, such as a gain sweep, still loads every core.
     """
@@ -269,7 +272,7 @@ def integrate_batch(x0: np.ndarray, Ys: np.ndarray, seg_idx: np.ndarray, seg_end
     order = np.concatenate((np.arange(0, B, 2), np.arange(1, B, 2)))
     for k in prange(B):
         b = order[k]
-        t_fail[b] = integrate_row(x0[b], Ys, seg_idx[b], seg_end[b], n_seg[b], mp[b], sgp, gp, sc, t_out, rtol,
+        t_fail[b] = integrate_row(x0[b], Ys, seg_idx[b], seg_end[b], n_seg[b], mp[b], sgp, gp, sc[b], t_out, rtol,
                                   atol, fixed_step, full, omega_limit, angle_limit, o_sg[b], o_g[b], o_net[b],
                                   counters[b])
 

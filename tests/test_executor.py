@@ -216,13 +216,12 @@ def test_tune_names_an_unreachable_address(tmp_path):
 def test_tiny_tune_writes_a_zoo_yaml_the_zoo_trains_from(tmp_path):
     """Three ASHA trials of PPO on a local Ray; the best configuration comes back in the zoo
     layout, within the search space, and rl_zoo3.train runs from the file unchanged."""
+    import ray
     import yaml
 
     from gfm_env.experiments.training import load_hyperparams
     from gfm_env.experiments.tune import SPACES, run_tune
     from gfm_env.provenance import status
-
-    import ray
 
     env_id = "gfm_env/DroopTuningRandom-v1"
     fixed = {"n_envs": 2, "n_steps": 8, "batch_size": 16}

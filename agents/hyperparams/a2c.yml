@@ -15,3 +15,6 @@ gfm_env/DroopTuning-v1: *a2c
 gfm_env/DroopTuningSwitching-v1: *a2c
 gfm_env/DroopTuningRandom-v1: *a2c
 gfm_env/DroopTuningMIMO-v1: *a2c
+gfm_env/DroopTuningLocal-v1: *a2c
+gfm_env/DroopTuningZonal-v1: *a2c
+gfm_env/DroopTuningPQ-v1: *a2c

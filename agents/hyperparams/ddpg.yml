@@ -21,3 +21,6 @@ gfm_env/DroopTuning-v1: *ddpg
 gfm_env/DroopTuningSwitching-v1: *ddpg
 gfm_env/DroopTuningRandom-v1: *ddpg
 gfm_env/DroopTuningMIMO-v1: *ddpg
+gfm_env/DroopTuningLocal-v1: *ddpg
+gfm_env/DroopTuningZonal-v1: *ddpg
+gfm_env/DroopTuningPQ-v1: *ddpg

@@ -19,3 +19,6 @@ gfm_env/DroopTuning-v1: *ppo
 gfm_env/DroopTuningSwitching-v1: *ppo
 gfm_env/DroopTuningRandom-v1: *ppo
 gfm_env/DroopTuningMIMO-v1: *ppo
+gfm_env/DroopTuningLocal-v1: *ppo
+gfm_env/DroopTuningZonal-v1: *ppo
+gfm_env/DroopTuningPQ-v1: *ppo

@@ -19,3 +19,6 @@ gfm_env/DroopTuning-v1: *sac
 gfm_env/DroopTuningSwitching-v1: *sac
 gfm_env/DroopTuningRandom-v1: *sac
 gfm_env/DroopTuningMIMO-v1: *sac
+gfm_env/DroopTuningLocal-v1: *sac
+gfm_env/DroopTuningZonal-v1: *sac
+gfm_env/DroopTuningPQ-v1: *sac

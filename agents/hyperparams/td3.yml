@@ -21,3 +21,6 @@ gfm_env/DroopTuning-v1: *td3
 gfm_env/DroopTuningSwitching-v1: *td3
 gfm_env/DroopTuningRandom-v1: *td3
 gfm_env/DroopTuningMIMO-v1: *td3
+gfm_env/DroopTuningLocal-v1: *td3
+gfm_env/DroopTuningZonal-v1: *td3
+gfm_env/DroopTuningPQ-v1: *td3
