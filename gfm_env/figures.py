@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import matplotlib
@@ -172,4 +173,69 @@ def plot_learning_curves(csv_path: Path, png_path: Path) -> None:
     axes[0, 0].legend(fontsize=7)
     fig.tight_layout()
     fig.savefig(png_path, dpi=110)
+    plt.close(fig)
+
+
+def network_layout() -> dict[int, tuple[float, float]]:
+    """2-D positions of the 68 buses: a spectral layout of the network graph (the two
+    smallest non-trivial eigenvectors of its Laplacian, weighted by 1/x per branch), the
+    case having no geographic coordinates."""
+    from scipy.linalg import eigh
+
+    from gfm_env.case68 import load_case68
+
+    case = load_case68()
+    n = case.n_bus
+    L = np.zeros((n, n))
+    for f, t, x in zip(case.f_bus, case.t_bus, case.x):
+        i, j = case.bus_index[int(f)], case.bus_index[int(t)]
+        w = 1.0 / max(abs(float(x)), 1e-3)
+        w = np.log1p(w)  # keep short transformer branches from collapsing their buses together
+        L[i, j] -= w
+        L[j, i] -= w
+        L[i, i] += w
+        L[j, j] += w
+    _, vec = eigh(L)
+    return {int(b): (float(vec[k, 1]), float(vec[k, 2])) for k, b in enumerate(case.bus)}
+
+
+def plot_zonal_network(oracle_csv: Path, png_path: Path) -> None:
+    """The 68-bus network with its five areas; each GFM coloured by its area's gain in the
+    zonal per-event oracle (median over the events), one panel per disturbed area."""
+    from matplotlib.colors import Normalize
+
+    from gfm_env.areas import AREAS, bus_areas
+    from gfm_env.case68 import load_case68
+
+    rows = [r for r in read_csv(oracle_csv) if r["mode"] == "zonal"]
+    case, areas, pos = load_case68(), bus_areas(), network_layout()
+    lo, hi = MP_RANGE
+    disturbed = [a for a in AREAS if any(r["area"] == a for r in rows)]
+    if not disturbed:
+        return
+    fig, axes = plt.subplots(1, len(disturbed), figsize=(3.3 * len(disturbed), 3.6), squeeze=False)
+    norm = Normalize(lo, hi)
+    markers = dict(zip(AREAS, "osD^v"))
+    for ax, area in zip(axes[0], disturbed):
+        sel = [np.array(json.loads(r["action"])) for r in rows if r["area"] == area]
+        gains = lo + 0.5 * (np.median(np.array(sel), axis=0) + 1.0) * (hi - lo)
+        for f, t in zip(case.f_bus, case.t_bus):
+            (x1, y1), (x2, y2) = pos[int(f)], pos[int(t)]
+            ax.plot([x1, x2], [y1, y2], color="0.8", lw=0.6, zorder=1)
+        for g in case.gen_bus:
+            x, y = pos[int(g)]
+            ax.plot(x, y, "s", color="k", ms=3, zorder=2)
+        sc = None
+        for a in AREAS:
+            buses = [b for b in case.load_buses if areas[b] == a]
+            xy = np.array([pos[b] for b in buses])
+            sc = ax.scatter(xy[:, 0], xy[:, 1], c=np.full(len(buses), gains[AREAS.index(a)]), cmap="viridis",
+                            norm=norm, marker=markers[a], s=40 if a == area else 22,
+                            edgecolors="r" if a == area else "none", zorder=3, label=a)
+        ax.set_title(f"event in {area} ({len(sel)} events)", fontsize=9)
+        ax.set_xticks([])
+        ax.set_yticks([])
+    axes[0, 0].legend(fontsize=6, loc="lower left", markerscale=0.7)
+    fig.colorbar(sc, ax=axes[0].tolist(), shrink=0.8, label="zonal optimal mp [pu] (median)")
+    fig.savefig(png_path, dpi=110, bbox_inches="tight")
     plt.close(fig)

@@ -52,8 +52,9 @@ _INV_PHI = (math.sqrt(5.0) - 1.0) / 2.0
 
 def scoring_hash(cfg: EnvConfig) -> str:
     """Hash of everything besides the event that sets an event's J (model, cost, window, penalty)."""
-    if cfg.per_gfm:
-        raise ValueError("the scalar oracle needs a common gain (per_gfm=False)")
+    if cfg.n_actions != 1:
+        raise ValueError("the scalar oracle needs a common gain and no mq action (per_gfm, zonal, tune_mq off); "
+                         "gfm_env.mimo_oracle searches the others")
     return content_hash("oracle-v1", cfg.model, cfg.cost, cfg.t_end, cfg.penalty, cfg.unstable_penalty)
 
 

@@ -424,9 +424,11 @@ def _rollout_task(task: tuple) -> dict[str, Trace]:
 
 
 def _train_task(task: tuple) -> str:
+    """Train one run: ``(algo, seed, path, events, env_id, checkpoint_every, hyperparams, force[, env_overrides])``."""
     from gfm_env.experiments.training import set_aside, train
 
-    algo, seed, path, events, env_id, every, hp, force = task
+    algo, seed, path, events, env_id, every, hp, force, *rest = task
+    overrides = dict(rest[0]) if rest else {}
     hp = dict(hp)
     n_envs = hp.pop("n_envs", None)
     path = Path(path)
@@ -435,7 +437,7 @@ def _train_task(task: tuple) -> str:
             (path / "final.zip").unlink()
         set_aside(path / "checkpoints")
     train(algo, env_id, events, seed=seed, out_dir=path, n_envs=n_envs, eval_freq=0, progress=False,
-          hyperparams=hp, checkpoint_every=every)
+          hyperparams=hp, checkpoint_every=every, **overrides)
     return str(path)
 
 

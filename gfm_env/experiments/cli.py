@@ -15,7 +15,8 @@ from pathlib import Path
 
 #: Subcommand -> module of gfm_env.experiments whose main(argv) runs it.
 JOBS = {"sweep": "sweep", "calibrate": "calibrate", "train": "training", "bench": "bench_sim",
-        "benchmark": "benchmark", "tune": "tune", "scale": "bench_scale"}
+        "benchmark": "benchmark", "tune": "tune", "scale": "bench_scale",
+        "spatial": "spatial"}
 
 
 def reproduce_main(argv: list[str]) -> None:

@@ -1,0 +1,203 @@
+"""Per-event oracle for a multi-dimensional action (zonal, P+Q, per-GFM), by batched coordinate search.
+
+The scalar oracle (:mod:`gfm_env.oracle`) gives each event's best common gain; this one
+gives its best action vector, for an env whose action has ``n`` channels, searching the
+box [-1, 1]^n of action units (the env maps each channel onto its gain range).
+
+Method: cyclic coordinate search, batched across events. It starts from each event's
+best *common* gain (every gain channel at the scalar optimum, a Q-V droop channel at the
+model's ``mq``), so the result is never worse than the best common gain (for the zonal and
+per-GFM modes the start is the common env's optimum bit for bit). Each pass visits every
+channel in turn: a grid of ``grid`` values along it (others held), then
+``golden_rounds`` of golden-section search on the bracket around the best grid value;
+the channel keeps the best value seen, the current one included, so J never rises.
+
+Why coordinate search: every event of a batch evaluates the same kind of candidate at the
+same time, so each grid or golden step is one batched simulation of all events (the
+engine's strength); bounds are trivial; and the result is deterministic. Nelder-Mead
+runs sequentially per event (n + 1 simplex points, one move at a time), and CMA-ES needs
+random populations of ~4 + 3 ln n per generation and many generations; both parallelise
+across events less cleanly. What coordinate search can miss: optima reached only by
+moving several channels together (strong interactions); the result is an upper bound on
+the true per-event optimum, tighter with more passes (the number is recorded).
+
+Cache: ``<cache_dir>/mimo_oracle_<hash>.json`` (hash of the model, cost, window, penalty,
+action mode and search settings), evaluations keyed by event hash and action vector, the
+optima by event hash and start; a cache that does not parse is set aside and rebuilt.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import math
+import os
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from gfm_env.config import EnvConfig
+from gfm_env.env import PlannedEvent, gains_of
+from gfm_env.evaluate import charged_cost, score
+from gfm_env.executor import Executor, mapper
+from gfm_env.oracle import MAX_BATCH, event_hash
+from gfm_env.provenance import content_hash
+from gfm_env.simulator import get_system
+
+logger = logging.getLogger(__name__)
+
+_INV_PHI = (math.sqrt(5.0) - 1.0) / 2.0
+
+
+@dataclass(frozen=True)
+class VectorOptimum:
+    """The best action found for an event (action units), its gains and its cost."""
+
+    action: tuple[float, ...]
+    J: float
+
+
+def action_chunk(task: tuple[EnvConfig, str, list, np.ndarray, list]) -> np.ndarray:
+    """J the env charges for one batch ``(cfg, topology, disturbances, actions (B, n), refs)``."""
+    cfg, topology, disturbances, actions, refs = task
+    mp, mq = gains_of(cfg, actions)
+    extra = {} if mq is None else {"mq": mq}
+    sc = score(get_system(topology, cfg.model), disturbances, mp, spec=cfg.cost, t_end=cfg.t_end, refs=refs, **extra)
+    return charged_cost(sc, cfg.cost.weights, cfg.penalty, cfg.unstable_penalty)
+
+
+class VectorCostTable:
+    """J(event, action vector) for one multi-channel env configuration, memoised and persisted.
+
+    Args:
+        cfg: The env configuration (its ``n_actions`` channels).
+        cache_dir: Folder of the on-disk cache (None: in memory only).
+        executor: Runs the simulation chunks (default: here); J does not depend on it.
+        grid: Grid values per channel and pass (ends included).
+        golden_rounds: Golden-section rounds per channel and pass.
+        passes: Passes over all channels.
+    """
+
+    def __init__(self, cfg: EnvConfig, cache_dir: Path | None = None, executor: Executor | None = None,
+                 grid: int = 9, golden_rounds: int = 6, passes: int = 2, batch: int = MAX_BATCH):
+        for name, value, low in (("grid", grid, 3), ("golden_rounds", golden_rounds, 0), ("passes", passes, 1),
+                                 ("batch", batch, 1)):
+            if isinstance(value, bool) or not (isinstance(value, int) and value >= low):
+                raise ValueError(f"{name} must be an integer >= {low}, got {value!r}")
+        self.cfg, self.executor, self.batch = cfg, executor, batch
+        self.grid, self.golden_rounds, self.passes = grid, golden_rounds, passes
+        self.n = cfg.n_actions
+        self.key = content_hash("mimo-oracle-v1", cfg.model, cfg.cost, cfg.t_end, cfg.penalty, cfg.unstable_penalty,
+                                cfg.mp_range, cfg.mq_range, cfg.per_gfm, cfg.zonal, cfg.tune_mq, grid, golden_rounds,
+                                passes)
+        self.path = None if cache_dir is None else Path(cache_dir) / f"mimo_oracle_{self.key}.json"
+        self.evals: dict[str, float] = {}
+        self.optima: dict[str, VectorOptimum] = {}
+        self.n_simulated = 0
+        if self.path is not None and self.path.exists():
+            self._load()
+
+    # -- persistence ---------------------------------------------------------------------
+    def _load(self) -> None:
+        assert self.path is not None
+        try:
+            data = json.loads(self.path.read_text())
+            if data.get("key") != self.key:
+                raise ValueError("hash differs")
+            self.evals = {k: float(v) for k, v in data["evals"].items()}
+            self.optima = {k: VectorOptimum(tuple(float(x) for x in a), float(j)) for k, (a, j) in data["optima"].items()}
+        except (OSError, ValueError, KeyError, TypeError) as err:
+            bad = self.path.with_name(self.path.name + ".corrupt")
+            logger.warning("oracle cache %s is unreadable (%s); moved to %s and rebuilt", self.path, err, bad.name)
+            os.replace(self.path, bad)
+            self.evals, self.optima = {}, {}
+
+    def save(self) -> None:
+        if self.path is None:
+            return
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        data = {"key": self.key, "evals": self.evals,
+                "optima": {k: [list(o.action), o.J] for k, o in self.optima.items()}}
+        tmp = self.path.with_name(self.path.name + ".tmp")
+        tmp.write_text(json.dumps(data))
+        os.replace(tmp, self.path)
+
+    # -- evaluation ----------------------------------------------------------------------
+    @staticmethod
+    def _key(event_key: str, action: np.ndarray) -> str:
+        return event_key + "|" + ",".join(repr(float(v)) for v in action)
+
+    def cost(self, events: Sequence[PlannedEvent], actions: np.ndarray) -> np.ndarray:
+        """J of each (event, action row), simulating only pairs not seen before (batched per topology)."""
+        actions = np.asarray(actions, dtype=float).reshape(len(events), self.n)
+        if np.any(np.abs(actions) > 1):
+            raise ValueError("actions must lie in [-1, 1] (action units)")
+        keys = [self._key(event_hash(ev), a) for ev, a in zip(events, actions)]
+        todo: dict[str, tuple[PlannedEvent, np.ndarray]] = {}
+        for k, ev, a in zip(keys, events, actions):
+            if k not in self.evals:
+                todo.setdefault(k, (ev, a))
+        by_topology: dict[str, list[tuple[str, PlannedEvent, np.ndarray]]] = {}
+        for k, (ev, a) in todo.items():
+            by_topology.setdefault(ev.topology, []).append((k, ev, a))
+        chunks = [items[s:s + self.batch] for items in by_topology.values() for s in range(0, len(items), self.batch)]
+        tasks = [(self.cfg, chunk[0][1].topology, [ev.disturbance for _, ev, _ in chunk],
+                  np.array([a for *_, a in chunk]), [ev.refs for _, ev, _ in chunk]) for chunk in chunks]
+        for chunk, J in zip(chunks, mapper(self.executor)(action_chunk, tasks)):
+            for (k, _, _), j in zip(chunk, J):
+                self.evals[k] = float(j)
+            self.n_simulated += len(chunk)
+        return np.array([self.evals[k] for k in keys])
+
+    def optimum(self, events: Sequence[PlannedEvent], start: np.ndarray) -> list[VectorOptimum]:
+        """Each event's best action by coordinate search from ``start`` (n_events, n) (cached)."""
+        start = np.asarray(start, dtype=float).reshape(len(events), self.n)
+        keys = [self._key(event_hash(ev), s) for ev, s in zip(events, start)]
+        new = [i for i, k in enumerate(keys) if k not in self.optima]
+        # One search per distinct (event, start).
+        first: dict[str, int] = {}
+        for i in new:
+            first.setdefault(keys[i], i)
+        idx = list(first.values())
+        if idx:
+            x, J = self._search([events[i] for i in idx], start[idx])
+            for i, xi, ji in zip(idx, x, J):
+                self.optima[keys[i]] = VectorOptimum(tuple(float(v) for v in xi), float(ji))
+            self.save()
+        return [self.optima[k] for k in keys]
+
+    def _search(self, events: list[PlannedEvent], start: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        x = start.copy()
+        J = self.cost(events, x)
+        m = len(events)
+        g = np.linspace(-1.0, 1.0, self.grid)
+        for _ in range(self.passes):
+            for c in range(self.n):
+                cand = np.repeat(x[:, None, :], self.grid, axis=1)
+                cand[:, :, c] = g[None, :]
+                Jg = self.cost([ev for ev in events for _ in g], cand.reshape(-1, self.n)).reshape(m, self.grid)
+                best = np.argmin(Jg, axis=1)
+                better = Jg[np.arange(m), best] < J
+                x[better, c] = g[best[better]]
+                J = np.where(better, Jg[np.arange(m), best], J)
+                # Golden section on the bracket around the best grid value.
+                a = g[np.maximum(best - 1, 0)]
+                b = g[np.minimum(best + 1, self.grid - 1)]
+                for _ in range(self.golden_rounds):
+                    p1, p2 = b - _INV_PHI * (b - a), a + _INV_PHI * (b - a)
+                    both = np.concatenate([p1, p2])
+                    trial = np.repeat(x, 2, axis=0).reshape(m, 2, self.n).transpose(1, 0, 2).copy()
+                    trial[:, :, c] = both.reshape(2, m)
+                    Jt = self.cost(events * 2, trial.reshape(-1, self.n)).reshape(2, m)
+                    left = Jt[0] < Jt[1]
+                    b = np.where(left, p2, b)
+                    a = np.where(left, a, p1)
+                    k = np.argmin(Jt, axis=0)
+                    jt = Jt[k, np.arange(m)]
+                    pt = np.where(k == 0, p1, p2)
+                    better = jt < J
+                    x[better, c] = pt[better]
+                    J = np.where(better, jt, J)
+        return x, J
