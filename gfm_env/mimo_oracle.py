@@ -107,7 +107,8 @@ class VectorCostTable:
             if data.get("key") != self.key:
                 raise ValueError("hash differs")
             self.evals = {k: float(v) for k, v in data["evals"].items()}
-            self.optima = {k: VectorOptimum(tuple(float(x) for x in a), float(j)) for k, (a, j) in data["optima"].items()}
+            self.optima = {k: VectorOptimum(tuple(float(x) for x in a), float(j))
+                           for k, (a, j) in data["optima"].items()}
         except (OSError, ValueError, KeyError, TypeError) as err:
             bad = self.path.with_name(self.path.name + ".corrupt")
             logger.warning("oracle cache %s is unreadable (%s); moved to %s and rebuilt", self.path, err, bad.name)

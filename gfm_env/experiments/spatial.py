@@ -142,8 +142,8 @@ class SpatialStudy:
 
     def stamp(self, kind: str, **extra: Any) -> dict[str, Any]:
         cfg = mode_config("common", self.budget.n_events)
-        return make_stamp(kind, budget=dataclasses.asdict(self.budget),
-                          event_lists=content_hash([[s, [event_hash(e) for e in p]] for s, p in sorted(self.plans.items())]),
+        lists = content_hash([[s, [event_hash(e) for e in p]] for s, p in sorted(self.plans.items())])
+        return make_stamp(kind, budget=dataclasses.asdict(self.budget), event_lists=lists,
                           scoring=content_hash(cfg.model, cfg.cost, cfg.t_end, cfg.penalty), **extra)
 
     def _fresh(self, path: Path, stamp: dict[str, Any], what: str) -> bool:
