@@ -173,3 +173,127 @@ def test_multivariable_esc_rejects_bad_parameters():
         CoordinateRelayESC(n_actions=2, dwell=0)
     with pytest.raises(ValueError, match="x0 must lie in"):
         CoordinateRelayESC(n_actions=2, x0=[0.0, 2.0])
+
+
+# -- the multi-dimensional oracle ----------------------------------------------------------
+@pytest.fixture(scope="module")
+def local_events():
+    from gfm_env.config import make_config
+    from gfm_env.env import event_plan
+    from gfm_env.oracle import CostTable
+
+    kwargs = {**gfm_env.ENV_IDS["gfm_env/DroopTuningLocal-v1"], "n_events": 4}
+    cfg = make_config(**kwargs)
+    plan = event_plan(cfg, 3000)
+    best = CostTable(cfg).optimum(plan)
+    lo, hi = cfg.mp_range
+    return kwargs, plan, best, np.array([2 * (o.mp - lo) / (hi - lo) - 1 for o in best])
+
+
+def test_zonal_oracle_starts_at_the_common_optimum_and_never_rises(local_events, tmp_path):
+    from gfm_env.config import make_config
+    from gfm_env.mimo_oracle import VectorCostTable
+
+    kwargs, plan, best, a0 = local_events
+    cfg = make_config(**{**kwargs, "zonal": True})
+    table = VectorCostTable(cfg, tmp_path, grid=5, golden_rounds=2, passes=1)
+    start = np.repeat(a0[:, None], 5, axis=1)
+    assert table.cost(plan, start).tolist() == [o.J for o in best]  # the common optimum, bit for bit
+    found = table.optimum(plan, start)
+    assert all(f.J <= o.J for f, o in zip(found, best))
+    # Every evaluation it made is at least its optimum (it keeps the best it saw).
+    for ev, f in zip(plan, found):
+        from gfm_env.oracle import event_hash
+
+        seen = [j for k, j in table.evals.items() if k.startswith(event_hash(ev) + "|")]
+        assert min(seen) == f.J
+    again = VectorCostTable(cfg, tmp_path, grid=5, golden_rounds=2, passes=1)
+    assert again.optimum(plan, start) == found and again.n_simulated == 0  # from the cache
+
+
+def test_mimo_oracle_cache_that_does_not_parse_is_set_aside(local_events, tmp_path):
+    from gfm_env.config import make_config
+    from gfm_env.mimo_oracle import VectorCostTable
+
+    kwargs, plan, _, a0 = local_events
+    cfg = make_config(**{**kwargs, "tune_mq": True})
+    table = VectorCostTable(cfg, tmp_path, grid=3, golden_rounds=0, passes=1)
+    table.cost(plan[:1], np.array([[a0[0], 0.0]]))
+    table.save()
+    table.path.write_text("{ not json")
+    fresh = VectorCostTable(cfg, tmp_path, grid=3, golden_rounds=0, passes=1)
+    assert fresh.evals == {} and table.path.with_name(table.path.name + ".corrupt").exists()
+
+
+def test_mimo_oracle_rejects_bad_arguments(local_events):
+    from gfm_env.config import make_config
+    from gfm_env.mimo_oracle import VectorCostTable
+    from gfm_env.oracle import CostTable
+
+    kwargs, plan, _, _ = local_events
+    cfg = make_config(**{**kwargs, "zonal": True})
+    with pytest.raises(ValueError, match="grid must be an integer >= 3"):
+        VectorCostTable(cfg, grid=2)
+    with pytest.raises(ValueError, match=r"actions must lie in \[-1, 1\]"):
+        VectorCostTable(cfg).cost(plan[:1], np.full((1, 5), 1.5))
+    with pytest.raises(ValueError, match="the scalar oracle needs a common gain"):
+        CostTable(cfg)
+
+
+# -- the study -----------------------------------------------------------------------------
+def test_spatial_cli_names_bad_flags(tmp_path):
+    import subprocess
+    import sys
+
+    for args, flag in ((["--lists", "0"], "--lists must be a positive integer, got 0"),
+                       (["--executor", "mpi"], "--executor must be one of local, ray")):
+        res = subprocess.run([sys.executable, "-m", "gfm_env.experiments.cli", "spatial", "--quick", "--out",
+                              str(tmp_path), *args], capture_output=True, text=True, timeout=300)
+        assert res.returncode == 2 and flag in res.stderr and "Traceback" not in res.stderr
+
+
+def test_spatial_budget_rejects_more_per_gfm_lists_than_lists():
+    from gfm_env.experiments.spatial import SpatialBudget
+
+    with pytest.raises(ValueError, match="per_gfm_lists must be at most lists=1"):
+        SpatialBudget(lists=1, n_events=6, per_gfm_lists=2, train_events=8, train_seeds=1, checkpoint_every=8)
+    with pytest.raises(ValueError, match=r"modes must be among"):
+        SpatialBudget(lists=1, n_events=6, per_gfm_lists=1, train_events=8, train_seeds=1, checkpoint_every=8,
+                      modes=("hexagonal",))
+
+
+@pytest.mark.slow
+def test_quick_spatial_study(tmp_path):
+    """``gfm-env spatial --quick``: every file stamped; the oracles never above the common
+    optimum; the captured share recomputed from the traces; a rerun redoes nothing."""
+    from gfm_env.experiments.spatial import QUICK, SpatialStudy, episode_table, write_readme
+    from gfm_env.provenance import status
+    from gfm_env.results import read_csv
+
+    study = SpatialStudy(tmp_path, QUICK)
+    study.run()
+    for name in ("spatial_oracle.csv", "spatial_traces.csv", "spatial_summary.csv", "spatial_learning_curve.csv"):
+        assert status(tmp_path / name) == "ok", name
+    assert (tmp_path / "spatial_network.png").stat().st_size > 0
+    oracle = read_csv(tmp_path / "spatial_oracle.csv")
+    assert {r["mode"] for r in oracle} == {"common", "zonal", "pq", "per_gfm"}
+    assert all(float(r["J_star"]) <= float(r["J_common"]) for r in oracle)
+    rows, totals = episode_table(tmp_path)
+    traces = read_csv(tmp_path / "spatial_traces.csv")
+    row = next(r for r in rows if r["mode"] == "zonal" and r["agent"] == "ppo" and r["train_events"] == -1)
+    J = sum(float(t["J"]) for t in traces if t["mode"] == "zonal" and t["agent"] == "ppo"
+            and int(t["train_seed"]) == row["train_seed"] and t["train_events"] == "-1")
+    t = totals["zonal"][row["list_seed"]]
+    assert row["captured"] == pytest.approx((t["common"] - J) / (t["common"] - t["star"]))
+    stamps = {p.name: p.read_text() for p in tmp_path.glob("*.stamp.json")}
+    oracle_mtime = (tmp_path / "spatial_oracle.csv").stat().st_mtime_ns
+    SpatialStudy(tmp_path, QUICK).run()
+    assert (tmp_path / "spatial_oracle.csv").stat().st_mtime_ns == oracle_mtime
+    assert {p.name: p.read_text() for p in tmp_path.glob("spatial_oracle.csv.stamp.json")} == \
+        {k: v for k, v in stamps.items() if k == "spatial_oracle.csv.stamp.json"}
+    readme = tmp_path / "README.md"
+    from gfm_env.experiments.spatial import README_BEGIN, README_END
+
+    readme.write_text(f"x\n{README_BEGIN}\n{README_END}\ny\n")
+    write_readme(tmp_path, readme)
+    assert "| zonal (5 gains) |" in readme.read_text()

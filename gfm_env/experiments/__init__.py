@@ -10,6 +10,8 @@ the ``gfm-env`` command (:mod:`gfm_env.experiments.cli`) and the thin files unde
 - :mod:`~gfm_env.experiments.benchmark`: every agent on the same seeded event lists, per-event
   oracle, multi-seed training, learning curves, the README's table.
 - :mod:`~gfm_env.experiments.statistics`: IQM, median, stratified bootstrap CIs, P(improvement).
+- :mod:`~gfm_env.experiments.spatial`: zonal, P+Q and per-GFM gains on localised events
+  (multi-dimensional oracles, multivariable ESC, RL).
 - :mod:`~gfm_env.experiments.tune`: Ray Tune (ASHA) search of the SB3 hyperparameters.
 - :mod:`~gfm_env.experiments.bench_sim`: simulator speed and accuracy.
 - :mod:`~gfm_env.experiments.bench_scale`: executor throughput, Ray overhead, a projection.

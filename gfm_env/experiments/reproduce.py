@@ -148,9 +148,23 @@ def write_report(out: Path) -> None:
               "## Agent benchmark", "", (out / "benchmark" / "benchmark.md").read_text(), "",
               "![benchmark](benchmark/benchmark_droop_cost.png)", "",
               "![learning curves](benchmark/learning_curve.png)", ""]
+    lines += ["## Spatial droop (paper's future work)", ""] + _spatial_section(out)
     tmp = out / "report.tmp"
     tmp.write_text("\n".join(lines))
     tmp.replace(out / "report.md")
+
+
+def _spatial_section(out: Path) -> list[str]:
+    """The spatial study's block when ``<out>/spatial`` holds an intact one, else how to make it
+    (it is not part of the reproduction: about 40 minutes here, ``gfm-env spatial --full``)."""
+    from gfm_env.provenance import status
+
+    folder = out / "spatial"
+    if status(folder / "spatial_summary.csv") != "ok" or not (folder / "spatial.md").exists():
+        return ["Not run here: `gfm-env spatial --full --out " + str(folder) + "` makes it (the README has the "
+                "numbers of the last full run).", ""]
+    return [(folder / "spatial.md").read_text(), "", "![areas and zonal optima](spatial/spatial_network.png)", "",
+            "![learning curves, MIMO modes](spatial/spatial_learning_curve.png)", ""]
 
 
 def reproduce(out: Path = Path("results"), quick: bool = False, force: bool = False,
