@@ -256,8 +256,10 @@ class DroopTuningEnv(gym.Env):
     ## Action Space
 
     ``Box(-1, 1, (1,), float32)``, mapped linearly onto ``mp_range`` (default 0.003-0.022
-    pu); with ``per_gfm=True`` ``Box(-1, 1, (35,))``, one gain per GFM (load-bus order).
-    Out-of-range actions are clipped (``info["action_clipped"]``); non-finite actions or a
+    pu); with ``per_gfm=True`` ``Box(-1, 1, (35,))``, one gain per GFM (load-bus order);
+    with ``zonal=True`` ``Box(-1, 1, (5,))``, one gain per area (:data:`gfm_env.areas.AREAS`),
+    shared by the area's GFMs; ``tune_mq=True`` appends one action, the Q-V droop mq of
+    every GFM over ``mq_range`` (default 0.01-0.1). Out-of-range actions are clipped (``info["action_clipped"]``); non-finite actions or a
     wrong shape raise ``ValueError``.
 
     ## Observation Space
@@ -269,7 +271,8 @@ class DroopTuningEnv(gym.Env):
     normalised terms (E_avg, R_mean, R_max, F_final over their references) in [0, 25];
     the fraction of the episode elapsed in [0, 1]; with ``observe_topology=True`` a
     one-hot of the topology the next event happens in (S1-S4), information an operator's
-    SCADA has but the paper's ESC does not use. After reset everything but the progress
+    SCADA has but the paper's ESC does not use; with ``observe_area=True`` a one-hot of the
+    area the next (localised) event happens in. After reset everything but the progress
     is 0 (no event yet).
 
     ## Rewards
@@ -309,8 +312,9 @@ class DroopTuningEnv(gym.Env):
 
     ``gym.make("gfm_env/DroopTuning-v0", **kwargs)`` with the fields of
     :class:`gfm_env.config.EnvConfig` (schedule, topology, case, disturbance, n_events,
-    mp_range, per_gfm, observe_topology, unstable_penalty, terminate_on_instability,
-    switch_probability, normalise, t_end, model, cost, sampler) and
+    mp_range, per_gfm, zonal, tune_mq, mq_range, event_area, observe_area,
+    observe_topology, unstable_penalty, terminate_on_instability, switch_probability,
+    normalise, t_end, model, cost, sampler) and
     ``render_mode="rgb_array"``. Arguments are checked at construction: a wrong type is a
     ``TypeError`` and a value out of range a ``ValueError``, each naming the argument.
     ``model`` takes a ``ModelConfig``, a preset name or a dict; ``cost`` and ``sampler``
@@ -320,7 +324,10 @@ class DroopTuningEnv(gym.Env):
 
     - v1: ``penalty="capped"`` (above): an unstable event always costs more than a
       stable one. Dynamics unchanged; the reward differs from v0 only for unstable events
-      and for stable events with a term above 25 times its reference.
+      and for stable events with a term above 25 times its reference. Later, new tasks
+      registered at v1 only: Local, Zonal and PQ (localised events; zonal gains; co-tuned
+      mq), with the arguments zonal, tune_mq, mq_range, event_area and observe_area, whose
+      defaults leave every earlier configuration unchanged.
     - v0: initial release. Since then, without a change of dynamics or reward for any
       configuration that ran before: strict argument checking at construction, the
       episode length set by ``n_events`` alone, and the ``normalise="event"`` fallback for
