@@ -154,7 +154,8 @@ class SpatialStudy:
         from gfm_env.mimo_oracle import VectorCostTable
 
         path, stamp = self.out / "spatial_oracle.csv", self.stamp("spatial-oracle")
-        if self._fresh(path, stamp, "the spatial oracle"):
+        static_path = self.out / "spatial_static.csv"
+        if self._fresh(path, stamp, "the spatial oracle") and self._fresh(static_path, stamp, "the static oracle"):
             return
         t0 = time.perf_counter()
         cache = self.out / "oracle_cache"
@@ -163,6 +164,9 @@ class SpatialStudy:
         seeds = sorted(self.plans)
         flat = [(s, t, e) for s in seeds for t, e in enumerate(self.plans[s])]
         best = common.optimum([e for *_, e in flat])
+        static = common.best_fixed_gains([self.plans[s] for s in seeds])
+        _write(static_path, [{"list_seed": s, "mp_fixed": o.mp, "J_total": o.J} for s, o in zip(seeds, static)],
+               stamp)
         rows = [{"mode": "common", "list_seed": s, "event": t, "area": e.area, "topology": e.topology,
                  "event_hash": event_hash(e), "J_star": o.J, "J_common": o.J, "action": json.dumps([o.mp])}
                 for (s, t, e), o in zip(flat, best)]
@@ -267,10 +271,14 @@ def _write(path: Path, rows: list[dict[str, Any]], stamp: dict[str, Any]) -> Non
 
 # -- the report -------------------------------------------------------------------------------
 def episode_table(out: Path) -> tuple[list[dict[str, Any]], dict[str, dict[int, dict[str, float]]]]:
-    """Per (mode, agent, seed, events, list): ΣJ, regret vs the mode's oracle, captured share;
-    and per mode and list the oracle totals."""
+    """Per (mode, agent, seed, events, list): ΣJ, regret vs the mode's oracle, captured share,
+    ``vs_fixed_common`` (the best fixed common gain's ΣJ on the list minus the agent's: > 0 is
+    better than any fixed common gain in hindsight); and per mode and list the oracle totals.
+    (The per-GFM mode's lists are only those its oracle covers, so every sum is over the same
+    events.)"""
     oracle = read_csv(verified(Path(out) / "spatial_oracle.csv"))
     traces = read_csv(verified(Path(out) / "spatial_traces.csv"))
+    static = {int(r["list_seed"]): float(r["J_total"]) for r in read_csv(verified(Path(out) / "spatial_static.csv"))}
     totals: dict[str, dict[int, dict[str, float]]] = {}
     per_event: dict[tuple[str, int, int], tuple[float, float]] = {}
     for r in oracle:
@@ -292,6 +300,7 @@ def episode_table(out: Path) -> tuple[list[dict[str, Any]], dict[str, dict[int, 
         rows.append({"mode": mode, "agent": agent, "train_seed": seed, "train_events": events, "list_seed": list_seed,
                      "sum_J": float(J.sum()), "regret": float(np.sum(J - star)),
                      "captured": float((common.sum() - J.sum()) / gap) if gap > 0 else float("nan"),
+                     "vs_fixed_common": float(static[list_seed] - J.sum()),
                      "unstable_events": float(np.sum([r["stable"] != "True" for r in ev]))})
     return rows, totals
 
@@ -310,9 +319,10 @@ def write_report(out: Path) -> None:
     for mode, lists in totals.items():
         if mode == "common":
             continue
-        per_list = np.array([[1 - t["star"] / t["common"] for _, t in sorted(lists.items())]])
+        # The oracle has no training seeds: its spread is over lists and events (resampled as runs).
+        per_list = np.array([[1 - t["star"] / t["common"]] for _, t in sorted(lists.items())])
         ev = [r for r in oracle if r["mode"] == mode]
-        per_ev = np.array([[1 - float(r["J_star"]) / float(r["J_common"]) for r in ev if float(r["J_common"]) > 0]])
+        per_ev = np.array([[1 - float(r["J_star"]) / float(r["J_common"])] for r in ev if float(r["J_common"]) > 0])
         for metric, m in (("oracle_reduction_per_list", per_list), ("oracle_reduction_per_event", per_ev)):
             est = interval_estimates({"oracle": m})["oracle"]
             summary.append({"mode": mode, "agent": "oracle", "metric": metric, **est})
@@ -323,15 +333,15 @@ def write_report(out: Path) -> None:
                 summary.append({"mode": mode, "agent": "oracle", "metric": metric, "iqm": share, "ci_low": share,
                                 "ci_high": share, "median": share, "n_runs": 1, "n_tasks": len(ev)})
         for area in dict.fromkeys(r["area"] for r in ev):
-            m = np.array([[1 - float(r["J_star"]) / float(r["J_common"]) for r in ev
-                           if r["area"] == area and float(r["J_common"]) > 0]])
+            m = np.array([[1 - float(r["J_star"]) / float(r["J_common"])] for r in ev
+                          if r["area"] == area and float(r["J_common"]) > 0])
             if m.size:
                 summary.append({"mode": mode, "agent": "oracle", "metric": f"oracle_reduction_per_event_{area}",
                                 **interval_estimates({"oracle": m})["oracle"]})
     final = [r for r in rows if r["train_events"] <= 0]
     for mode in dict.fromkeys(r["mode"] for r in final):
         for agent in dict.fromkeys(r["agent"] for r in final if r["mode"] == mode):
-            for metric in ("captured", "regret", "sum_J", "unstable_events"):
+            for metric in ("captured", "regret", "sum_J", "vs_fixed_common", "unstable_events"):
                 sel = [r for r in final if r["mode"] == mode and r["agent"] == agent]
                 seeds = sorted({r["train_seed"] for r in sel})
                 lists = sorted({r["list_seed"] for r in sel})
@@ -375,44 +385,52 @@ def read_sidecar_hash(path: Path) -> str:
 
 
 def spatial_markdown(out: Path) -> str:
-    """The README's and report.md's block, from ``spatial_summary.csv``."""
-    rows = read_csv(verified(Path(out) / "spatial_summary.csv"))
-    budget = read_sidecar_budget(Path(out) / "spatial_oracle.csv")
+    """The README's and report.md's block, from ``spatial_summary.csv`` and the oracle totals."""
+    out = Path(out)
+    rows = read_csv(verified(out / "spatial_summary.csv"))
+    budget = read_sidecar_budget(out / "spatial_oracle.csv")
+    _, totals = episode_table(out)
+    static = {int(r["list_seed"]): float(r["J_total"]) for r in read_csv(verified(out / "spatial_static.csv"))}
 
     def get(mode: str, agent: str, metric: str) -> dict[str, str] | None:
         return next((r for r in rows if r["mode"] == mode and r["agent"] == agent and r["metric"] == metric), None)
 
-    def fmt(r: dict[str, str] | None, pct: bool = False) -> str:
+    def fmt(r: dict[str, str] | None, pct: bool = False, digits: int = 1) -> str:
         if r is None:
             return "-"
-        k = 100.0 if pct else 1.0
-        unit = " %" if pct else ""
-        return f"{k * float(r['iqm']):.1f}{unit} [{k * float(r['ci_low']):.1f}, {k * float(r['ci_high']):.1f}]"
+        k, unit = (100.0, " %") if pct else (1.0, "")
+        return f"{k * float(r['iqm']):.{digits}f}{unit} [{k * float(r['ci_low']):.{digits}f}, " \
+               f"{k * float(r['ci_high']):.{digits}f}]"
 
     names = {"zonal": "zonal (5 gains)", "pq": "common mp + mq", "per_gfm": "per GFM (35 gains)"}
-    lines = [f"Localised events ({budget.get('lists')} lists x {budget.get('n_events')} events, per-GFM on "
-             f"{budget.get('per_gfm_lists')}; RL {budget.get('train_seeds')} seeds x {budget.get('train_events'):,} "
-             "events). J lowered by the mode's per-event oracle against the best common gain, and the share of "
-             "that lowering each tuner captures (IQM [95 % CI]; 1 = all of it, 0 = the best common gain, "
-             "< 0 = worse):", "",
-             "| mode | oracle: J lower by (per list) | per event | coordinate relay ESC | perturbation ESC | "
-             + " | ".join(a.upper() for a in budget.get("algos", [])) + " |",
-             "|---|---|---|---|---|" + "---|" * len(budget.get("algos", []))]
+    agents = [("coordinate_relay_esc", "coordinate relay ESC"), ("perturbation_esc", "perturbation ESC")] + \
+        [(a, a.upper()) for a in budget.get("algos", [])]
+    n_lists, n_events = budget.get("lists"), budget.get("n_events")
+    common = totals.get("common", {})
+    lines = [f"Localised events: {n_lists} lists x {n_events} events (the per-GFM mode on the first "
+             f"{budget.get('per_gfm_lists')}, its oracle being 35-dimensional); PPO and SAC "
+             f"{budget.get('train_seeds')} seeds x {budget.get('train_events'):,} training events per mode; the ESC "
+             "tuners online from each episode's first event. IQM [95 % CI]: over training seeds within lists for "
+             "the agents (a hand-written tuner is one run), over lists or events for the oracle.", "",
+             f"Best common gain, per list of {n_events} events: per-event oracle ΣJ "
+             f"{np.mean([t['common'] for t in common.values()]):.1f}, best fixed gain in hindsight "
+             f"{np.mean(list(static.values())):.1f}; the paper's relay ESC "
+             f"{fmt(get('common', 'relay_esc', 'sum_J'))}.", ""]
     for mode in budget.get("modes", []):
-        cells = [names.get(mode, mode), fmt(get(mode, "oracle", "oracle_reduction_per_list"), True),
-                 fmt(get(mode, "oracle", "oracle_reduction_per_event"), True),
-                 fmt(get(mode, "coordinate_relay_esc", "captured")), fmt(get(mode, "perturbation_esc", "captured"))]
-        cells += [fmt(get(mode, a, "captured")) for a in budget.get("algos", [])]
-        lines.append("| " + " | ".join(cells) + " |")
-    lines.append("")
-    relay = get("common", "relay_esc", "regret")
-    if relay is not None:
-        lines.append(f"Reference: the paper's scalar relay ESC on the common-gain env has a regret of {fmt(relay)} per "
-                     "episode against the best common gain of each event.")
+        lines.append(f"**{names.get(mode, mode)}**: the per-event oracle lowers J by "
+                     f"{fmt(get(mode, 'oracle', 'oracle_reduction_per_list'), True)} per list (ΣJ) and "
+                     f"{fmt(get(mode, 'oracle', 'oracle_reduction_per_event'), True)} per event, against each "
+                     "event's best common gain.")
+        lines += ["", "| tuner | ΣJ per episode | share of the oracle's gain captured | ΣJ below the best fixed "
+                  "common gain |", "|---|---|---|---|"]
+        for agent, label in agents:
+            lines.append(f"| {label} | {fmt(get(mode, agent, 'sum_J'))} | {fmt(get(mode, agent, 'captured'), digits=2)}"
+                         f" | {fmt(get(mode, agent, 'vs_fixed_common'))} |")
+        lines.append("")
     at_top = get("pq", "oracle", "mq_at_upper_bound")
     if at_top is not None:
         lines.append(f"P+Q: the oracle's mq sits at the top of its range ({MQ_RANGE[1]}) in "
-                     f"{100 * float(at_top['iqm']):.0f} % of the events, at the bottom ({MQ_RANGE[0]}) in "
+                     f"{100 * float(at_top['iqm']):.0f} % of the events and at the bottom ({MQ_RANGE[0]}) in "
                      f"{100 * float(get('pq', 'oracle', 'mq_at_lower_bound')['iqm']):.0f} %.")
     for mode in budget.get("modes", []):
         areas = [r for r in rows if r["mode"] == mode and r["metric"].startswith("oracle_reduction_per_event_")]
