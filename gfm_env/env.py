@@ -259,8 +259,8 @@ class DroopTuningEnv(gym.Env):
     pu); with ``per_gfm=True`` ``Box(-1, 1, (35,))``, one gain per GFM (load-bus order);
     with ``zonal=True`` ``Box(-1, 1, (5,))``, one gain per area (:data:`gfm_env.areas.AREAS`),
     shared by the area's GFMs; ``tune_mq=True`` appends one action, the Q-V droop mq of
-    every GFM over ``mq_range`` (default 0.01-0.1). Out-of-range actions are clipped (``info["action_clipped"]``); non-finite actions or a
-    wrong shape raise ``ValueError``.
+    every GFM over ``mq_range`` (default 0.01-0.1). Out-of-range actions are clipped
+    (``info["action_clipped"]``); non-finite actions or a wrong shape raise ``ValueError``.
 
     ## Observation Space
 

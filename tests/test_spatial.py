@@ -296,4 +296,4 @@ def test_quick_spatial_study(tmp_path):
 
     readme.write_text(f"x\n{README_BEGIN}\n{README_END}\ny\n")
     write_readme(tmp_path, readme)
-    assert "| zonal (5 gains) |" in readme.read_text()
+    assert "**zonal (5 gains)**" in readme.read_text() and "| SAC |" in readme.read_text()
