@@ -52,7 +52,7 @@ from gfm_env.config import MQ_RANGE, make_config
 from gfm_env.env import event_plan
 from gfm_env.executor import Executor, LocalExecutor
 from gfm_env.oracle import CostTable, event_hash
-from gfm_env.provenance import content_hash, make_stamp, up_to_date, verified, write_text
+from gfm_env.provenance import content_hash, make_stamp, read_sidecar, up_to_date, verified, write_text
 from gfm_env.results import read_csv
 
 logger = logging.getLogger(__name__)
@@ -211,8 +211,6 @@ class SpatialStudy:
 
         path = self.out / "spatial_traces.csv"
         finals = [(m, a, s, verified(p / "final.zip")) for m, a, s, p in self.run_dirs()]
-        from gfm_env.provenance import read_sidecar
-
         stamp = self.stamp("spatial-evaluate", models=[[m, a, s, read_sidecar(p)["sha256"]] for m, a, s, p in finals])
         if self._fresh(path, stamp, "the spatial evaluation"):
             return
@@ -378,10 +376,8 @@ def write_report(out: Path) -> None:
 
 
 def read_sidecar_hash(path: Path) -> str:
-    from gfm_env.provenance import read_sidecar
-
-    verified(path)
-    return read_sidecar(path)["sha256"]
+    """SHA-256 of an intact result file (raises naming it otherwise)."""
+    return read_sidecar(verified(path))["sha256"]
 
 
 def spatial_markdown(out: Path) -> str:
@@ -441,8 +437,7 @@ def spatial_markdown(out: Path) -> str:
 
 
 def read_sidecar_budget(path: Path) -> dict[str, Any]:
-    from gfm_env.provenance import read_sidecar
-
+    """The budget a result file's stamp records."""
     return (read_sidecar(path) or {}).get("stamp", {}).get("budget", {})
 
 
