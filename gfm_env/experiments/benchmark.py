@@ -261,6 +261,7 @@ class Benchmark:
             raise ValueError(f"jobs must be a positive integer, got {jobs!r}")
         self.out, self.budget, self.force = Path(out), budget, force
         self.executor = executor if executor is not None else LocalExecutor(jobs)
+        self._owns_executor = executor is None
         self.jobs = self.executor.workers
         self.budget_stamp = dataclasses.asdict(budget)
         self._lists: Lists | None = None
@@ -382,14 +383,19 @@ class Benchmark:
         write_report(self.out)
 
     def run(self) -> None:
+        """Every step; worker processes this benchmark started are stopped at the end."""
         t0 = time.perf_counter()
         self.out.mkdir(parents=True, exist_ok=True)
         steps = [("oracle", self.oracle), ("training", self.train), ("evaluation", self.evaluate),
                  ("report", self.report)]
-        for name, step in steps:
-            t = time.perf_counter()
-            step()
-            logger.info("%s: %.1f s", name, time.perf_counter() - t)
+        try:
+            for name, step in steps:
+                t = time.perf_counter()
+                step()
+                logger.info("%s: %.1f s", name, time.perf_counter() - t)
+        finally:
+            if self._owns_executor:
+                self.executor.close()
         wall = time.perf_counter() - t0
         run = {"wall_time_s": wall, "jobs": self.jobs, "executor": self.executor.name, "cpus": os.cpu_count()}
         write_text(self.out / "run.json", json.dumps(run, indent=2), self.stamp("run"))

@@ -127,6 +127,7 @@ class SpatialStudy:
     def __init__(self, out: Path, budget: SpatialBudget, executor: Executor | None = None, force: bool = False):
         self.out, self.budget, self.force = Path(out), budget, force
         self.executor = executor if executor is not None else LocalExecutor(2)
+        self._owns_executor = executor is None
         self._plans: dict[int, list] | None = None
 
     @property
@@ -249,13 +250,18 @@ class SpatialStudy:
         write_report(self.out)
 
     def run(self) -> None:
+        """Every step; worker processes this study started are stopped at the end."""
         t0 = time.perf_counter()
         self.out.mkdir(parents=True, exist_ok=True)
-        for name, step in (("oracle", self.oracle), ("training", self.train), ("evaluation", self.evaluate),
-                           ("report", self.report)):
-            t = time.perf_counter()
-            step()
-            logger.info("spatial %s: %.1f s", name, time.perf_counter() - t)
+        try:
+            for name, step in (("oracle", self.oracle), ("training", self.train), ("evaluation", self.evaluate),
+                               ("report", self.report)):
+                t = time.perf_counter()
+                step()
+                logger.info("spatial %s: %.1f s", name, time.perf_counter() - t)
+        finally:
+            if self._owns_executor:
+                self.executor.close()
         run = {"wall_time_s": time.perf_counter() - t0, "executor": self.executor.name,
                "workers": self.executor.workers}
         write_text(self.out / "spatial_run.json", json.dumps(run, indent=2), self.stamp("spatial-run"))
