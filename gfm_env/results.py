@@ -1,4 +1,5 @@
-"""Result files: CSV rows written atomically (an interrupted run never leaves half a file)."""
+"""Result files: CSV rows written atomically (an interrupted run never leaves half a file), and
+the generated blocks of a README."""
 
 from __future__ import annotations
 
@@ -25,3 +26,19 @@ def read_csv(path: Path) -> list[dict[str, str]]:
     """All rows of a CSV file as dicts of strings."""
     with open(path, newline="") as fh:
         return list(csv.DictReader(fh))
+
+
+def replace_block(path: Path, begin: str, end: str, body: str) -> None:
+    """Rewrite the text between the marker lines ``begin`` and ``end`` of ``path`` (a README's
+    generated block) with ``body``.
+
+    Raises:
+        ValueError: ``path`` lacks either marker.
+    """
+    path = Path(path)
+    text = path.read_text()
+    if begin not in text or end not in text:
+        raise ValueError(f"{path} has no generated block; add the lines\n{begin}\n{end}")
+    head, rest = text.split(begin, 1)
+    _, tail = rest.split(end, 1)
+    path.write_text(head + begin + "\n" + body + end + tail)

@@ -60,7 +60,7 @@ from gfm_env.executor import Executor, LocalExecutor
 from gfm_env.oracle import CostTable, event_hash
 from gfm_env.paper import MP_RANGE, N_EVENTS, REFERENCE_MP
 from gfm_env.provenance import content_hash, make_stamp, read_sidecar, seal, up_to_date, verified, write_text
-from gfm_env.results import read_csv, write_csv
+from gfm_env.results import read_csv, replace_block, write_csv
 
 logger = logging.getLogger(__name__)
 
@@ -646,12 +646,7 @@ def _curve_sentences(out: Path, label: dict[str, str]) -> list[str]:
 
 def write_readme(out: Path, readme: Path) -> None:
     """Replace the README's generated benchmark block with :func:`benchmark_markdown`."""
-    text = readme.read_text()
-    if README_BEGIN not in text or README_END not in text:
-        raise ValueError(f"{readme} has no generated block; add the lines\n{README_BEGIN}\n{README_END}")
-    head, rest = text.split(README_BEGIN, 1)
-    _, tail = rest.split(README_END, 1)
-    readme.write_text(head + README_BEGIN + "\n" + benchmark_markdown(out) + README_END + tail)
+    replace_block(readme, README_BEGIN, README_END, benchmark_markdown(out))
 
 
 def main(argv: list[str] | None = None) -> None:

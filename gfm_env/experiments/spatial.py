@@ -53,7 +53,7 @@ from gfm_env.env import event_plan
 from gfm_env.executor import Executor, LocalExecutor
 from gfm_env.oracle import CostTable, event_hash
 from gfm_env.provenance import content_hash, make_stamp, read_sidecar, up_to_date, verified, write_text
-from gfm_env.results import read_csv
+from gfm_env.results import read_csv, replace_block
 
 logger = logging.getLogger(__name__)
 
@@ -448,12 +448,8 @@ def read_sidecar_budget(path: Path) -> dict[str, Any]:
 
 
 def write_readme(out: Path, readme: Path) -> None:
-    text = readme.read_text()
-    if README_BEGIN not in text or README_END not in text:
-        raise ValueError(f"{readme} has no generated block; add the lines\n{README_BEGIN}\n{README_END}")
-    head, rest = text.split(README_BEGIN, 1)
-    _, tail = rest.split(README_END, 1)
-    readme.write_text(head + README_BEGIN + "\n" + spatial_markdown(out) + README_END + tail)
+    """Replace the README's generated spatial block with :func:`spatial_markdown`."""
+    replace_block(readme, README_BEGIN, README_END, spatial_markdown(out))
 
 
 def main(argv: list[str] | None = None) -> None:
