@@ -28,10 +28,8 @@ optima by event hash and start; a cache that does not parse is set aside and reb
 
 from __future__ import annotations
 
-import json
 import logging
 import math
-import os
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -42,7 +40,7 @@ from gfm_env.config import EnvConfig
 from gfm_env.env import PlannedEvent, gains_of
 from gfm_env.evaluate import charged_cost, score
 from gfm_env.executor import Executor, mapper
-from gfm_env.oracle import MAX_BATCH, event_hash
+from gfm_env.oracle import MAX_BATCH, event_hash, load_cache, save_cache
 from gfm_env.provenance import content_hash
 from gfm_env.simulator import get_system
 
@@ -101,29 +99,17 @@ class VectorCostTable:
 
     # -- persistence ---------------------------------------------------------------------
     def _load(self) -> None:
-        assert self.path is not None
-        try:
-            data = json.loads(self.path.read_text())
-            if data.get("key") != self.key:
-                raise ValueError("hash differs")
+        def parse(data: dict) -> None:
             self.evals = {k: float(v) for k, v in data["evals"].items()}
             self.optima = {k: VectorOptimum(tuple(float(x) for x in a), float(j))
                            for k, (a, j) in data["optima"].items()}
-        except (OSError, ValueError, KeyError, TypeError) as err:
-            bad = self.path.with_name(self.path.name + ".corrupt")
-            logger.warning("oracle cache %s is unreadable (%s); moved to %s and rebuilt", self.path, err, bad.name)
-            os.replace(self.path, bad)
+
+        if not load_cache(self.path, "key", self.key, parse):
             self.evals, self.optima = {}, {}
 
     def save(self) -> None:
-        if self.path is None:
-            return
-        self.path.parent.mkdir(parents=True, exist_ok=True)
-        data = {"key": self.key, "evals": self.evals,
-                "optima": {k: [list(o.action), o.J] for k, o in self.optima.items()}}
-        tmp = self.path.with_name(self.path.name + ".tmp")
-        tmp.write_text(json.dumps(data))
-        os.replace(tmp, self.path)
+        save_cache(self.path, {"key": self.key, "evals": self.evals,
+                               "optima": {k: [list(o.action), o.J] for k, o in self.optima.items()}})
 
     # -- evaluation ----------------------------------------------------------------------
     @staticmethod

@@ -97,29 +97,18 @@ class CostTable:
 
     # -- persistence ---------------------------------------------------------------------
     def _load(self) -> None:
-        assert self.path is not None
-        try:
-            data = json.loads(self.path.read_text())
-            if data.get("scoring_hash") != self.key:
-                raise ValueError("scoring hash differs")
+        def parse(data: dict) -> None:
             self.evals = {k: {float(m): float(j) for m, j in v} for k, v in data["evals"].items()}
             self.optima = {k: Optimum(float(m), float(j)) for k, (m, j) in data["optima"].items()}
-        except (OSError, ValueError, KeyError, TypeError) as err:
-            bad = self.path.with_name(self.path.name + ".corrupt")
-            logger.warning("oracle cache %s is unreadable (%s); moved to %s and rebuilt", self.path, err, bad.name)
-            os.replace(self.path, bad)
+
+        if not load_cache(self.path, "scoring_hash", self.key, parse):
             self.evals, self.optima = {}, {}
 
     def save(self) -> None:
-        if self.path is None:
-            return
-        self.path.parent.mkdir(parents=True, exist_ok=True)
-        data = {"scoring_hash": self.key, "grid_points": GRID_POINTS, "golden_iterations": GOLDEN_ITERATIONS,
-                "optima": {k: [o.mp, o.J] for k, o in self.optima.items()},
-                "evals": {k: sorted(v.items()) for k, v in self.evals.items()}}
-        tmp = self.path.with_name(self.path.name + ".tmp")
-        tmp.write_text(json.dumps(data))
-        os.replace(tmp, self.path)
+        save_cache(self.path, {"scoring_hash": self.key, "grid_points": GRID_POINTS,
+                               "golden_iterations": GOLDEN_ITERATIONS,
+                               "optima": {k: [o.mp, o.J] for k, o in self.optima.items()},
+                               "evals": {k: sorted(v.items()) for k, v in self.evals.items()}})
 
     # -- evaluation ----------------------------------------------------------------------
     def cost(self, requests: Iterable[tuple[PlannedEvent, float]]) -> np.ndarray:
@@ -187,6 +176,35 @@ class CostTable:
         golden_refine(g, totals, total)
         self.save()
         return [Optimum(*(float(v) for v in min(s.items(), key=lambda kv: (kv[1], kv[0])))) for s in seen]
+
+
+def load_cache(path: Path, key_field: str, key: str, parse: Callable[[dict], None]) -> bool:
+    """Read an oracle cache: ``parse`` the JSON of ``path`` if its ``key_field`` is ``key``.
+
+    A file that does not parse, has another key or fails ``parse`` is set aside (renamed
+    ``.corrupt``, with a warning naming it) and False returned, so the caller rebuilds.
+    """
+    try:
+        data = json.loads(Path(path).read_text())
+        if data.get(key_field) != key:
+            raise ValueError(f"{key_field} differs")
+        parse(data)
+        return True
+    except (OSError, ValueError, KeyError, TypeError) as err:
+        bad = path.with_name(path.name + ".corrupt")
+        logger.warning("oracle cache %s is unreadable (%s); moved to %s and rebuilt", path, err, bad.name)
+        os.replace(path, bad)
+        return False
+
+
+def save_cache(path: Path | None, data: dict) -> None:
+    """Write an oracle cache atomically (a temporary file, then a rename); None: in memory only."""
+    if path is None:
+        return
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text(json.dumps(data))
+    os.replace(tmp, path)
 
 
 def charged_chunk(task: tuple[EnvConfig, str, list, np.ndarray, list]) -> np.ndarray:
