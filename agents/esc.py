@@ -9,6 +9,7 @@ from __future__ import annotations
 import numpy as np
 
 from agents.base import Agent, Observation
+from agents.mimo import MultiPerturbationESC
 
 
 class RelayESC(Agent):
@@ -129,11 +130,12 @@ class AdaptiveRelayESC(RelayESC):
         return np.repeat(self.x[:, None], self.n_actions, axis=1)
 
 
-class PerturbationESC(Agent):
+class PerturbationESC(MultiPerturbationESC):
     """Classic perturbation-based (sinusoidal dither) extremum seeking, one event per sample.
 
     ``x_t = θ_t + a sin(ω t)``; the cost is high-pass filtered (minus its running mean),
     demodulated by the dither and integrated: ``θ_{t+1} = θ_t - k hp(J_t) sin(ω (t-1))``.
+    It is :class:`agents.mimo.MultiPerturbationESC` with one channel, applied to every action.
 
     Args:
         x0: Starting gain [pu] (default 90 % of the range, as :class:`RelayESC`).
@@ -145,34 +147,15 @@ class PerturbationESC(Agent):
 
     def __init__(self, x0: float | None = None, amplitude: float = 0.1, period: int = 4, gain: float = 0.02,
                  hp: float = 0.5, **kwargs):
-        super().__init__(**kwargs)
-        lo, hi = self.mp_range
-        self.x0 = lo + 0.9 * (hi - lo) if x0 is None else float(x0)
-        if not lo <= self.x0 <= hi:
-            raise ValueError(f"x0 must lie in mp_range {self.mp_range}, got {x0!r}")
         if period < 3:
             raise ValueError(f"period must be >= 3 events, got {period!r}")
-        self.a, self.w, self.k, self.hp = amplitude, 2 * np.pi / period, gain, hp
-        self.theta = np.zeros(0)
-        self.t = np.zeros(0)
-        self.J_mean = np.zeros(0)
-
-    def reset_rows(self, rows: np.ndarray) -> None:
-        if len(self.theta) != self.n:
-            self.theta, self.t, self.J_mean = np.zeros(self.n), np.zeros(self.n), np.zeros(self.n)
-        self.theta[rows] = self.to_action(self.x0)
-        self.t[rows] = 0.0
-        self.J_mean[rows] = np.nan
+        super().__init__(amplitude=amplitude, gain=gain, hp=hp, frequencies=np.array([2 * np.pi / period]),
+                         channels=1, **kwargs)
+        lo, hi = self.mp_range
+        mp0 = lo + 0.9 * (hi - lo) if x0 is None else float(x0)
+        if not lo <= mp0 <= hi:
+            raise ValueError(f"x0 must lie in mp_range {self.mp_range}, got {x0!r}")
+        self.x0 = np.array([self.to_action(mp0)])
 
     def act(self, obs: Observation, starts: np.ndarray) -> np.ndarray:
-        live = ~starts
-        J = obs.J
-        first = live & np.isnan(self.J_mean)
-        self.J_mean[first] = J[first]
-        hp = J - self.J_mean
-        self.theta[live] = np.clip(self.theta[live] - self.k * hp[live] * np.sin(self.w * (self.t[live] - 1)),
-                                   -1.0 + self.a, 1.0 - self.a)
-        self.J_mean[live] = self.hp * self.J_mean[live] + (1 - self.hp) * J[live]
-        x = self.theta + self.a * np.sin(self.w * self.t)
-        self.t += 1.0
-        return np.repeat(x[:, None], self.n_actions, axis=1)
+        return np.repeat(super().act(obs, starts), self.n_actions, axis=1)

@@ -78,13 +78,15 @@ class MultiPerturbationESC(Agent):
         hp: Running-mean factor of the high-pass filter (0 < hp < 1).
         frequencies: Dither frequencies [rad/event], one per channel (default
             :func:`dither_frequencies`).
-        n_actions: Channels.
+        channels: Dithered channels (default ``n_actions``); :class:`agents.esc.PerturbationESC`
+            dithers one and applies it to every action.
+        n_actions: The env's action size.
     """
 
     def __init__(self, x0: float | np.ndarray = 0.8, amplitude: float = 0.1, gain: float = 0.02, hp: float = 0.5,
-                 frequencies: np.ndarray | None = None, **kwargs):
+                 frequencies: np.ndarray | None = None, channels: int | None = None, **kwargs):
         super().__init__(**kwargs)
-        c = self.n_actions
+        c = self.channels = self.n_actions if channels is None else channels
         self.x0 = np.broadcast_to(np.asarray(x0, dtype=float), (c,)).copy()
         if np.any(np.abs(self.x0) > 1):
             raise ValueError(f"x0 must lie in [-1, 1] (action units), got {x0!r}")
@@ -99,7 +101,7 @@ class MultiPerturbationESC(Agent):
         self._alloc(0)
 
     def _alloc(self, n: int) -> None:
-        self.theta = np.zeros((n, self.n_actions))
+        self.theta = np.zeros((n, self.channels))
         self.t = np.zeros(n)
         self.J_mean = np.full(n, np.nan)
 
