@@ -68,7 +68,20 @@ def worker_init() -> None:
     torch.set_num_threads(1)
 
 
-class LocalExecutor:
+class _ClosedOnExit:
+    """``with executor:`` closes it at the end of the block."""
+
+    def close(self) -> None:
+        raise NotImplementedError
+
+    def __enter__(self: T) -> T:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
+class LocalExecutor(_ClosedOnExit):
     """Today's way: in this process (``jobs=1``) or in ``jobs`` spawned processes.
 
     The worker processes start on the first :meth:`map` that needs them and are kept
@@ -100,12 +113,6 @@ class LocalExecutor:
             self._pool.shutdown()
             self._pool = None
 
-    def __enter__(self) -> LocalExecutor:
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        self.close()
-
 
 def check_address(address: str, timeout: float = CONNECT_TIMEOUT) -> None:
     """Raise ValueError naming ``ray_address`` unless something listens at ``host:port``.
@@ -134,7 +141,7 @@ def _ray_call(fn: Callable[[T], R], task: T) -> R:
     return fn(task)
 
 
-class RayExecutor:
+class RayExecutor(_ClosedOnExit):
     """Ray tasks of one CPU each, retried when their worker dies.
 
     Args:
@@ -192,12 +199,6 @@ class RayExecutor:
         if self._owned and self._ray.is_initialized():
             self._ray.shutdown()
         self._owned = False
-
-    def __enter__(self) -> RayExecutor:
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        self.close()
 
 
 def make_executor(name: str = "local", *, jobs: int = 1, address: str | None = None,
