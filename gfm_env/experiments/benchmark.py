@@ -388,18 +388,30 @@ class Benchmark:
         self.out.mkdir(parents=True, exist_ok=True)
         steps = [("oracle", self.oracle), ("training", self.train), ("evaluation", self.evaluate),
                  ("report", self.report)]
-        try:
-            for name, step in steps:
-                t = time.perf_counter()
-                step()
-                logger.info("%s: %.1f s", name, time.perf_counter() - t)
-        finally:
-            if self._owns_executor:
-                self.executor.close()
+        step_s = run_steps(steps, self.executor if self._owns_executor else None, "benchmark")
         wall = time.perf_counter() - t0
-        run = {"wall_time_s": wall, "jobs": self.jobs, "executor": self.executor.name, "cpus": os.cpu_count()}
+        run = {"wall_time_s": wall, "step_s": step_s, "jobs": self.jobs, "executor": self.executor.name,
+               "cpus": os.cpu_count()}
         write_text(self.out / "run.json", json.dumps(run, indent=2), self.stamp("run"))
         logger.info("benchmark: %.1f s", wall)
+
+
+def run_steps(steps: Sequence[tuple[str, Callable[[], None]]], close: Executor | None, label: str
+              ) -> dict[str, float]:
+    """Run a job's steps in order, logging and returning the seconds of each; ``close`` (the
+    executor the job started itself, if any) is closed at the end, whatever happens. A step
+    whose stamped results were up to date takes well under a second."""
+    seconds = {}
+    try:
+        for name, step in steps:
+            t = time.perf_counter()
+            step()
+            seconds[name] = time.perf_counter() - t
+            logger.info("%s %s: %.1f s", label, name, seconds[name])
+    finally:
+        if close is not None:
+            close.close()
+    return seconds
 
 
 def distinct_lists(plans: dict[int, list[PlannedEvent]]) -> tuple[list[int], dict[int, int]]:

@@ -51,6 +51,7 @@ from gfm_env import executor as executors
 from gfm_env.config import MQ_RANGE, make_config
 from gfm_env.env import event_plan
 from gfm_env.executor import Executor, LocalExecutor
+from gfm_env.experiments.benchmark import _rollout_task, _train_task, run_steps, write_csv_stamped
 from gfm_env.oracle import CostTable, event_hash
 from gfm_env.provenance import content_hash, make_stamp, read_sidecar, up_to_date, verified, write_text
 from gfm_env.results import read_csv, replace_block
@@ -166,8 +167,8 @@ class SpatialStudy:
         flat = [(s, t, e) for s in seeds for t, e in enumerate(self.plans[s])]
         best = common.optimum([e for *_, e in flat])
         static = common.best_fixed_gains([self.plans[s] for s in seeds])
-        _write(static_path, [{"list_seed": s, "mp_fixed": o.mp, "J_total": o.J} for s, o in zip(seeds, static)],
-               stamp)
+        write_csv_stamped(static_path, [{"list_seed": s, "mp_fixed": o.mp, "J_total": o.J}
+                                        for s, o in zip(seeds, static)], stamp)
         rows = [{"mode": "common", "list_seed": s, "event": t, "area": e.area, "topology": e.topology,
                  "event_hash": event_hash(e), "J_star": o.J, "J_common": o.J, "action": json.dumps([o.mp])}
                 for (s, t, e), o in zip(flat, best)]
@@ -188,7 +189,7 @@ class SpatialStudy:
                              "event_hash": event_hash(e), "J_star": o.J, "J_common": J_common[(s, t)],
                              "action": json.dumps([round(v, 6) for v in o.action])})
             logger.info("spatial oracle %s: %d events, %d simulations", mode, len(sel), table.n_simulated)
-        _write(path, rows, stamp)
+        write_csv_stamped(path, rows, stamp)
         logger.info("spatial oracle: %.1f s", time.perf_counter() - t0)
 
     def run_dirs(self) -> list[tuple[str, str, int, Path]]:
@@ -196,8 +197,6 @@ class SpatialStudy:
                 for algo in self.budget.algos for seed in range(self.budget.train_seeds)]
 
     def train(self) -> None:
-        from gfm_env.experiments.benchmark import _train_task
-
         tasks = [(algo, seed, str(path), self.budget.train_events, MODES[mode]["env_id"], self.budget.checkpoint_every,
                   self.budget.hyperparams.get(algo, {}), self.force, MODES[mode]["kwargs"])
                  for mode, algo, seed, path in self.run_dirs()]
@@ -207,7 +206,6 @@ class SpatialStudy:
     def evaluate(self) -> None:
         from agents.esc import RelayESC
         from agents.mimo import CoordinateRelayESC, MultiPerturbationESC
-        from gfm_env.experiments.benchmark import _rollout_task
         from gfm_env.experiments.training import checkpoints
 
         path = self.out / "spatial_traces.csv"
@@ -244,7 +242,7 @@ class SpatialStudy:
                         rows.append({"mode": mode, "agent": agent, "train_seed": seed, "train_events": events,
                                      "list_seed": list_seed, "event": t, "J": tr.J[i, t],
                                      "stable": bool(tr.stable[i, t])})
-        _write(path, rows, stamp)
+        write_csv_stamped(path, rows, stamp)
 
     def report(self) -> None:
         write_report(self.out)
@@ -253,24 +251,12 @@ class SpatialStudy:
         """Every step; worker processes this study started are stopped at the end."""
         t0 = time.perf_counter()
         self.out.mkdir(parents=True, exist_ok=True)
-        try:
-            for name, step in (("oracle", self.oracle), ("training", self.train), ("evaluation", self.evaluate),
-                               ("report", self.report)):
-                t = time.perf_counter()
-                step()
-                logger.info("spatial %s: %.1f s", name, time.perf_counter() - t)
-        finally:
-            if self._owns_executor:
-                self.executor.close()
-        run = {"wall_time_s": time.perf_counter() - t0, "executor": self.executor.name,
+        steps = [("oracle", self.oracle), ("training", self.train), ("evaluation", self.evaluate),
+                 ("report", self.report)]
+        step_s = run_steps(steps, self.executor if self._owns_executor else None, "spatial")
+        run = {"wall_time_s": time.perf_counter() - t0, "step_s": step_s, "executor": self.executor.name,
                "workers": self.executor.workers}
         write_text(self.out / "spatial_run.json", json.dumps(run, indent=2), self.stamp("spatial-run"))
-
-
-def _write(path: Path, rows: list[dict[str, Any]], stamp: dict[str, Any]) -> None:
-    from gfm_env.experiments.benchmark import write_csv_stamped
-
-    write_csv_stamped(path, rows, stamp)
 
 
 # -- the report -------------------------------------------------------------------------------
@@ -310,7 +296,6 @@ def episode_table(out: Path) -> tuple[list[dict[str, Any]], dict[str, dict[int, 
 
 
 def write_report(out: Path) -> None:
-    from gfm_env.experiments.benchmark import write_csv_stamped
     from gfm_env.experiments.statistics import interval_estimates
     from gfm_env.figures import plot_learning_curves
 
