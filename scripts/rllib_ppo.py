@@ -36,9 +36,9 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--out", help="write the iterations' returns as JSON here")
     args = parser.parse_args(argv)
-    for flag in ("iterations", "num_envs", "n_events", "batch"):
-        if getattr(args, flag) < 1:
-            parser.error(f"--{flag.replace('_', '-')} must be a positive integer, got {getattr(args, flag)}")
+    from gfm_env.experiments.cli import require_positive
+
+    require_positive(parser, args, "iterations", "num_envs", "n_events", "batch")
 
     import gymnasium as gym
     import ray

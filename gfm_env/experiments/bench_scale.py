@@ -39,6 +39,7 @@ from typing import Any
 import numpy as np
 
 from gfm_env.executor import LocalExecutor, RayExecutor
+from gfm_env.experiments.cli import require_positive
 
 
 def _noop(task: Any) -> int:
@@ -113,9 +114,7 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--overhead-tasks", type=int, default=200, help="no-op tasks for the overhead")
     parser.add_argument("--out", type=Path, default=Path("results/bench_scale.json"))
     args = parser.parse_args(argv)
-    for flag in ("repeats", "overhead_tasks"):
-        if getattr(args, flag) < 1:
-            parser.error(f"--{flag.replace('_', '-')} must be a positive integer, got {getattr(args, flag)}")
+    require_positive(parser, args, "repeats", "overhead_tasks")
     from gfm_env.experiments.sweep import sweep_gains
 
     try:

@@ -57,6 +57,7 @@ from gfm_env.config import EnvConfig, make_config
 from gfm_env.env import DroopTuningVectorEnv, PlannedEvent, event_plan
 from gfm_env.evaluate import unstable_cost
 from gfm_env.executor import Executor, LocalExecutor
+from gfm_env.experiments.cli import require_positive
 from gfm_env.oracle import CostTable, event_hash
 from gfm_env.paper import MP_RANGE, N_EVENTS, REFERENCE_MP
 from gfm_env.provenance import content_hash, make_stamp, read_sidecar, seal, up_to_date, verified, write_text
@@ -679,10 +680,7 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--report", action="store_true", help="only the tables and figures, from the result files")
     parser.add_argument("--readme", type=Path, help="also rewrite the generated block of this README")
     args = parser.parse_args(argv)
-    for flag in ("train_events", "train_seeds", "eval_lists", "jobs"):
-        value = getattr(args, flag)
-        if value is not None and value <= 0:
-            parser.error(f"--{flag.replace('_', '-')} must be a positive integer, got {value}")
+    require_positive(parser, args, "train_events", "train_seeds", "eval_lists", "jobs")
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(message)s")
     if not args.report:
         budget = QUICK if args.quick else FULL

@@ -13,6 +13,16 @@ import logging
 import sys
 from pathlib import Path
 
+
+def require_positive(parser: argparse.ArgumentParser, args: argparse.Namespace, *flags: str) -> None:
+    """Exit through ``parser.error`` naming the first of ``flags`` (attribute names) that was
+    given and is not a positive integer; flags left at None are skipped."""
+    for flag in flags:
+        value = getattr(args, flag)
+        if value is not None and value < 1:
+            parser.error(f"--{flag.replace('_', '-')} must be a positive integer, got {value}")
+
+
 #: Subcommand -> module of gfm_env.experiments whose main(argv) runs it.
 JOBS = {"sweep": "sweep", "calibrate": "calibrate", "train": "training", "bench": "bench_sim",
         "benchmark": "benchmark", "tune": "tune", "scale": "bench_scale",

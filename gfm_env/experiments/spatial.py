@@ -52,6 +52,7 @@ from gfm_env.config import MQ_RANGE, make_config
 from gfm_env.env import event_plan
 from gfm_env.executor import Executor, LocalExecutor
 from gfm_env.experiments.benchmark import _rollout_task, _train_task, run_steps, write_csv_stamped
+from gfm_env.experiments.cli import require_positive
 from gfm_env.oracle import CostTable, event_hash
 from gfm_env.provenance import content_hash, make_stamp, read_sidecar, up_to_date, verified, write_text
 from gfm_env.results import read_csv, replace_block
@@ -452,10 +453,7 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--readme", type=Path, help="also rewrite the generated block of this README")
     executors.add_arguments(parser, jobs=2)
     args = parser.parse_args(argv)
-    for flag in ("train_events", "train_seeds", "lists"):
-        value = getattr(args, flag)
-        if value is not None and value <= 0:
-            parser.error(f"--{flag.replace('_', '-')} must be a positive integer, got {value}")
+    require_positive(parser, args, "train_events", "train_seeds", "lists")
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(message)s")
     if not args.report:
         budget = QUICK if args.quick else FULL

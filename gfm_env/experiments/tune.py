@@ -43,6 +43,7 @@ import numpy as np
 import yaml
 
 from gfm_env import executor as executors
+from gfm_env.experiments.cli import require_positive
 from gfm_env.provenance import make_stamp, seal, up_to_date, write_text
 from gfm_env.results import write_csv
 
@@ -232,10 +233,7 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--out", type=Path, default=Path("results/tune"))
     parser.add_argument("--force", action="store_true", help="redo a search whose results are present")
     args = parser.parse_args(argv)
-    for flag in ("trials", "train_events", "rungs", "val_lists", "val_events", "num_cpus"):
-        value = getattr(args, flag)
-        if value is not None and value < 1:
-            parser.error(f"--{flag.replace('_', '-')} must be a positive integer, got {value}")
+    require_positive(parser, args, "trials", "train_events", "rungs", "val_lists", "val_events", "num_cpus")
     if args.reduction_factor < 2:
         parser.error(f"--reduction-factor must be an integer >= 2, got {args.reduction_factor}")
     from gfm_env import ENV_IDS
