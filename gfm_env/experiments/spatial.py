@@ -173,21 +173,20 @@ class SpatialStudy:
         rows = [{"mode": "common", "list_seed": s, "event": t, "area": e.area, "topology": e.topology,
                  "event_hash": event_hash(e), "J_star": o.J, "J_common": o.J, "action": json.dumps([o.mp])}
                 for (s, t, e), o in zip(flat, best)]
-        a_common = {(s, t): to_action(o.mp, common_cfg.mp_range) for (s, t, _), o in zip(flat, best)}
+        common_best = {(s, t): o for (s, t, _), o in zip(flat, best)}
         for mode in self.budget.modes:
             cfg = mode_config(mode, self.budget.n_events)
             table = VectorCostTable(cfg, cache, executor=self.executor, **MODES[mode]["search"])
             sel = [(s, t, e) for s, t, e in flat if s in self.lists_of(mode)]
             start = np.zeros((len(sel), cfg.n_actions))
             for k, (s, t, _) in enumerate(sel):
-                start[k, :cfg.n_gains] = a_common[(s, t)]
+                start[k, :cfg.n_gains] = to_action(common_best[(s, t)].mp, common_cfg.mp_range)
             if cfg.tune_mq:
                 start[:, -1] = to_action(cfg.model.gfm.mq, cfg.mq_range)
             found = table.optimum([e for *_, e in sel], start)
-            J_common = {(s, t): o.J for (s, t, _), o in zip(flat, best)}
             for (s, t, e), o in zip(sel, found):
                 rows.append({"mode": mode, "list_seed": s, "event": t, "area": e.area, "topology": e.topology,
-                             "event_hash": event_hash(e), "J_star": o.J, "J_common": J_common[(s, t)],
+                             "event_hash": event_hash(e), "J_star": o.J, "J_common": common_best[(s, t)].J,
                              "action": json.dumps([round(v, 6) for v in o.action])})
             logger.info("spatial oracle %s: %d events, %d simulations", mode, len(sel), table.n_simulated)
         write_csv_stamped(path, rows, stamp)
