@@ -9,7 +9,9 @@ parameters out as the flat arrays the compiled functions read.
 
 Row state layout: SG ``delta`` (ns), SG ``domega`` (ns), then one block of ng values per
 name in :data:`GFM_STATES`. Adding a GFM state is one change here: its name in
-:data:`GFM_STATES`, its index, its equation in :func:`gfm_derivatives` and its
+:data:`GFM_STATES` (before ``xpm``, which stays last: the solver leaves that block out of
+its error norm when there is no P-measurement delay, so such models step exactly as they
+did before it existed), its index, its equation in :func:`gfm_derivatives` and its
 equilibrium value in :meth:`REGFMA1.init`. The limiters' switching logic (which modes
 hold, where they switch) is in :mod:`gfm_env.modes`.
 
@@ -70,8 +72,8 @@ drop_stale_compile_cache()
 
 SG_STATES = ("delta", "domega")
 #: State order of one REGFM_A1 unit (one block of ng values each in the row state).
-GFM_STATES = ("delta", "Pf", "Qf", "Vf", "xv", "xpmax", "xpmin", "xqmax", "xqmin")
-DELTA, PF, QF, VF, XV, XPMAX, XPMIN, XQMAX, XQMIN = (GFM_STATES.index(name) for name in GFM_STATES)
+GFM_STATES = ("delta", "Pf", "Qf", "Vf", "xv", "xpmax", "xpmin", "xqmax", "xqmin", "xpm")
+DELTA, PF, QF, VF, XV, XPMAX, XPMIN, XQMAX, XQMIN, XPM = (GFM_STATES.index(name) for name in GFM_STATES)
 
 # Limiter modes of a unit, rows of the (N_MODES, ng) ``modes`` array: the integrators
 # xv, xpmax, xpmin, xqmax, xqmin held at their bound, then the Pmax, Pmin, Qmax, Qmin PI
@@ -82,6 +84,7 @@ N_MODES = 9
 # Scalar REGFM_A1 parameters, by index into the vector :meth:`REGFMA1.pack` returns.
 MQ, TPF, TQF, TVF, KPV, KIV, EMAX, EMIN, PMAX, PMIN = range(10)
 KPPMAX, KIPMAX, QMAX, QMIN, KPQMAX, KIQMAX, PLIM, QLIM, ILIM = range(10, 19)
+PMT = 19  # the P-measurement delay [s], 0 for none
 # Rows of the per-unit parameter arrays.
 SG_M, SG_D, SG_E, SG_PM = range(4)
 G_S, G_PSET, G_QSET, G_VSET, G_ZR, G_ZX, G_IMAX = range(7)
@@ -143,7 +146,10 @@ class REGFMA1:
 
     Voltage source E∠δ behind Re + jXe at the terminal bus (WECC REGFM_A1, PNNL):
 
-    - filters: ``Pf' = (P - Pf)/TPf``, ``Qf' = (Q - Qf)/TQf``, ``Vf' = (|Vt| - Vf)/TVf``;
+    - P measurement (an option REGFM_A1 lacks, :attr:`REGFMA1Params.p_measurement_delay`):
+      a delay τ on the measured P, as its [0/1] Padé approximant 1/(1 + sτ):
+      ``xpm' = (P - xpm)/τ`` and the TPf filter fed with xpm; with τ = 0 it is fed with P;
+    - filters: ``Pf' = (xpm - Pf)/TPf``, ``Qf' = (Q - Qf)/TQf``, ``Vf' = (|Vt| - Vf)/TVf``;
     - P-f droop: ``Δω = mp (Pset - Pf) + ΔPmax + ΔPmin``, ``δ' = ω_b Δω``, with ΔPmax =
       min(0, kppmax (Pmax - Pf) + xpmax) and ΔPmin = max(0, kppmax (Pmin - Pf) + xpmin),
       PI integrators (kipmax) with anti-windup at 0;
@@ -214,17 +220,18 @@ class REGFMA1:
                 )
         dev = cls(p=p, S=np.asarray(S, float), Pset=P0, Qset=Q0, Vset=np.abs(V))
         x0 = np.zeros((len(GFM_STATES), len(S)))  # the limiter integrators start at 0
-        x0[DELTA], x0[PF], x0[QF], x0[VF], x0[XV] = np.angle(E), P0, Q0, np.abs(V), np.abs(E)
+        x0[DELTA], x0[PF], x0[QF], x0[VF], x0[XV], x0[XPM] = np.angle(E), P0, Q0, np.abs(V), np.abs(E), P0
         return dev, x0
 
     def pack(self) -> tuple[np.ndarray, np.ndarray]:
         """Per-unit parameters (7, n) (rows G_S ... G_IMAX, system base) and the scalar
-        parameter vector (indices MQ ... ILIM)."""
+        parameter vector (indices MQ ... PMT)."""
         p, Z = self.p, self.Z
         gp = np.ascontiguousarray(np.stack([self.S, self.Pset, self.Qset, self.Vset, Z.real, Z.imag, self.Imax_sys]))
         sc = np.array([p.mq, p.TPf, p.TQf, p.TVf, p.kpv, p.kiv, p.Emax, p.Emin, p.Pmax, p.Pmin,
                        p.kppmax, p.kipmax, p.Qmax, p.Qmin, p.kpqmax, p.kiqmax,
-                       float(p.p_limiter), float(p.q_limiter), float(p.current_limiter)])
+                       float(p.p_limiter), float(p.q_limiter), float(p.current_limiter),
+                       p.p_measurement_delay])
         return gp, sc
 
 
@@ -327,7 +334,13 @@ def gfm_derivatives(x: np.ndarray, ns: int, mp: np.ndarray, gp: np.ndarray, sc: 
         Qf = gfm_state(x, QF, j, ns, ng)
         Vf = gfm_state(x, VF, j, ns, ng)
         dx[base + DELTA * ng + j] = OMEGA_B * gfm_omega(x, j, ns, ng, mp, gp, sc, modes)
-        dx[base + PF * ng + j] = (P[j] - Pf) / sc[TPF]
+        if sc[PMT] > 0.0:  # the delayed measurement
+            xpm = gfm_state(x, XPM, j, ns, ng)
+            dx[base + XPM * ng + j] = (P[j] - xpm) / sc[PMT]
+            dx[base + PF * ng + j] = (xpm - Pf) / sc[TPF]
+        else:
+            dx[base + XPM * ng + j] = 0.0
+            dx[base + PF * ng + j] = (P[j] - Pf) / sc[TPF]
         dx[base + QF * ng + j] = (Q[j] - Qf) / sc[TQF]
         dx[base + VF * ng + j] = (Vt[j] - Vf) / sc[TVF]
         dx[base + XV * ng + j] = 0.0 if modes[HOLD_XV, j] else sc[KIV] * (vref[j] - Vf)

@@ -18,8 +18,8 @@ from gfm_env.devices import ModelConfig
 from gfm_env.executor import Executor, mapper
 from gfm_env.metrics import TERMS, CostSpec, total_cost, trajectory_terms
 from gfm_env.observation import OBS_CAP
-from gfm_env.paper import REFERENCE_MP, TOPOLOGIES
-from gfm_env.scenarios import Disturbance, default_disturbance
+from gfm_env.paper import FIG5_LATE, FIG5_LOAD, FIG5_T_END, REFERENCE_MP, TOPOLOGIES
+from gfm_env.scenarios import Disturbance, default_disturbance, fig5_disturbance
 from gfm_env.simulator import System, Trajectory, get_system, simulate
 
 
@@ -48,8 +48,15 @@ def reference_terms(topology: str, config: ModelConfig, disturbance: Disturbance
     """Raw terms of the baseline run (mp = ``mp_ref``) of one event in one topology (cached).
 
     Raises:
-        ValueError: A reference term is zero (the event does not excite that term).
+        ValueError: The disturbance is empty, or a reference term is zero (the event does
+            not excite that term).
     """
+    if not disturbance.loads and not disturbance.trips:
+        # Without an event the baseline holds its equilibrium to the integration tolerance
+        # (at mp_ref = 0.0235, linearly unstable in the default model, round-off grows),
+        # so its terms are noise, not a reference.
+        raise ValueError(f"disturbance {disturbance.name!r} changes no load and trips no line: it has no "
+                         f"reference terms to normalise by")
     traj = simulate(get_system(topology, config), disturbance, mp_ref, t_end=t_end, dt_out=dt_out)
     raw = trajectory_terms(traj, spec)
     ref = {k: float(raw[k][0]) for k in TERMS}
@@ -160,14 +167,39 @@ def sweep_rows(gains: np.ndarray, config: ModelConfig | None = None, spec: CostS
 
 
 def topology_rows(task: tuple) -> list[dict[str, object]]:
-    """The sweep rows of one topology: ``(topology, gains, config, spec, disturbance, t_end)``."""
+    """The sweep rows of one topology: ``(topology, gains, config, spec, disturbance, t_end)``.
+
+    Each row also carries the topology's critical gain (``mp_critical``, where the
+    linearised system loses stability, :func:`gfm_env.linear.critical_gain`) and whether
+    its gain lies below it (``small_signal_stable``)."""
+    from gfm_env.linear import critical_gain
+
     topology, gains, config, spec, disturbance, t_end = task
-    sc = score(get_system(topology, config), disturbance, gains, spec=spec, t_end=t_end)
+    system = get_system(topology, config)
+    sc = score(system, disturbance, gains, spec=spec, t_end=t_end)
+    mp_critical = critical_gain(system, step=0.001, tol=1e-5)
     rows = []
     for i, mp in enumerate(gains):
-        row = {"scenario": topology, "mp": float(mp), "J": float(sc.J[i])}
+        row = {"scenario": topology, "mp": float(mp), "J": float(sc.J[i]), "mp_critical": mp_critical,
+               "small_signal_stable": bool(mp < mp_critical)}
         row.update({k: float(v[i]) for k, v in sc.raw.items()})
         row.update({f"{k}_norm": float(v[i]) for k, v in sc.normalised.items()})
         row["stable"] = bool(sc.stable[i])
         rows.append(row)
     return rows
+
+
+#: What counts as reproducing Fig. 5, on :func:`fig5_response`'s peak-to-peak [Hz]: at
+#: most the first at the damped gain (0.0125), at least the second at 0.0235.
+FIG5_DAMPED_PP_HZ, FIG5_OSCILLATING_PP_HZ = 1e-3, 0.3
+
+
+def fig5_response(system: System, gains: Sequence[float] | np.ndarray) -> tuple[Trajectory, np.ndarray]:
+    """The paper's Fig. 5 event (trip 26-28 with a sustained +20 % load step) at each gain,
+    over :data:`~gfm_env.paper.FIG5_T_END` s, and the peak-to-peak GFM frequency over
+    :data:`~gfm_env.paper.FIG5_LATE` s to the end [Hz] (B,): the largest over the 35 GFMs,
+    NaN for a diverged run."""
+    traj = simulate(system, fig5_disturbance(size=FIG5_LOAD), np.asarray(gains, float), t_end=FIG5_T_END)
+    late = 60.0 * traj.dw_gfm[:, traj.t >= FIG5_LATE - 1e-9]
+    pp = (late.max(axis=1) - late.min(axis=1)).max(axis=1)
+    return traj, np.where(traj.stable, pp, np.nan)

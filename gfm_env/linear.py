@@ -56,3 +56,42 @@ def modes(system: System, mp: float | np.ndarray, gfm_only: bool = False, **kwar
     order = np.argsort(zeta)
     return {"eig": osc[order], "freq_hz": osc.imag[order] / (2 * np.pi), "damping": zeta[order],
             "gfm_share": share[order]}
+
+
+def spectral_abscissa(system: System, mp: float | np.ndarray, **kwargs: object) -> float:
+    """Largest real part of the eigenvalues at equilibrium [1/s], the angle-reference
+    eigenvalue (|λ| < 1e-4: every angle shifted together) left out; < 0 means stable."""
+    lam = np.linalg.eigvals(jacobian(system, mp, **kwargs))
+    return float(lam.real[np.abs(lam) > 1e-4].max())
+
+
+def critical_gain(system: System, lo: float = 0.001, hi: float = 0.05, step: float = 0.0005,
+                  tol: float = 1e-6) -> float:
+    """The smallest common droop gain at which the linearised system loses stability [pu].
+
+    Scans ``lo``..``hi`` at ``step`` for the first gain with a positive spectral abscissa
+    (:func:`spectral_abscissa`), then bisects that bracket to ``tol``.
+
+    Returns:
+        The critical gain, or ``inf`` if the system is stable over the whole scan.
+
+    Raises:
+        ValueError: ``lo``, ``hi``, ``step`` or ``tol`` out of range, or unstable at ``lo``.
+    """
+    if not (np.isfinite(lo) and np.isfinite(hi) and 0 < lo < hi):
+        raise ValueError(f"lo and hi must be finite with 0 < lo < hi, got lo={lo!r}, hi={hi!r}")
+    if not (0 < step <= hi - lo and 0 < tol < step):
+        raise ValueError(f"step must be in (0, hi - lo] and tol in (0, step), got step={step!r}, tol={tol!r}")
+    if spectral_abscissa(system, lo) >= 0:
+        raise ValueError(f"the system is already unstable at lo={lo}; lower lo")
+    a = lo
+    for b in np.arange(lo + step, hi + step / 2, step):
+        if spectral_abscissa(system, b) >= 0:
+            break
+        a = b
+    else:
+        return float("inf")
+    while b - a > tol:
+        m = 0.5 * (a + b)
+        a, b = (m, b) if spectral_abscissa(system, m) < 0 else (a, m)
+    return float(0.5 * (a + b))

@@ -59,3 +59,9 @@ ESC_BANDS: Final = MappingProxyType({(1, "S1"): "0.010-0.012", (1, "S2"): "0.012
 
 #: The well-damped gain of Fig. 5 [pu].
 FIG5_DAMPED_MP: Final = 0.0125
+
+#: Fig. 5 as judged here: the line 26-28 trip with this load step (fraction of every
+#: load, sustained), run for ``FIG5_T_END`` s, the oscillation read over the last 5 s [-, s].
+FIG5_LOAD: Final = 0.2
+FIG5_T_END: Final = 20.0
+FIG5_LATE: Final = 15.0

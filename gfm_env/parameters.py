@@ -14,6 +14,14 @@ from dataclasses import dataclass, field, fields, replace
 
 import numpy as np
 
+from gfm_env.case68 import F_NOM_HZ
+
+#: Longest P-measurement delay and averaging window accepted: up to 3 cycles (25 ms), where
+#: the [0/1] Padé approximant of the delay (:mod:`gfm_env.devices`) is still within 20 % in
+#: magnitude of the moving average it stands for at the inverter modes (<= 8 Hz).
+MAX_P_DELAY = 0.025
+MAX_P_AVG_CYCLES = 3
+
 
 def _check_positive(name: str, value: float, allow_zero: bool = False) -> None:
     ok = np.all(np.isfinite(value)) and (np.all(value >= 0) if allow_zero else np.all(value > 0))
@@ -26,10 +34,14 @@ def _check_positive(name: str, value: float, allow_zero: bool = False) -> None:
 class REGFMA1Params:
     """REGFM_A1 droop grid-forming inverter parameters (inverter MVA base).
 
-    Defaults: the REGFM_A1 values of the calibration study (``docs/calibration.md``);
-    typical values across PowerWorld, PSS/E and PSTess ``gfma.m`` are in brackets where
-    they differ. TPf = 0.05 s and Xe = 0.08 follow the design notes' finding that a slower
-    P measurement and a stiffer coupling bring the inverter loop's damping down at large mp.
+    Defaults: the REGFM_A1 values of the calibration study (``docs/calibration.md``, the
+    v2 recalibration); typical values across PowerWorld, PSS/E and PSTess ``gfma.m`` are in
+    brackets where they differ. TPf = 0.06 s and Xe = 0.07 follow the design notes' finding
+    that a slower P measurement and a stiffer coupling bring the inverter loop's damping
+    down at large mp. The P measurement is a one-cycle moving average (``p_avg_cycles=1``,
+    a full-cycle DFT, 8.33 ms of delay), which the WECC REGFM_A1 specification and its
+    reference implementations do not have: with it mp = 0.0235 oscillates after the paper's
+    Fig. 5 event while 0.0125 stays damped. ``p_avg_cycles=None`` is REGFM_A1 as specified.
 
     Attributes:
         mp: P-f droop gain [pu freq / pu power]; one value or one per GFM.
@@ -55,15 +67,20 @@ class REGFMA1Params:
         p_limiter: Pmax/Pmin PI limiters on.
         q_limiter: Qmax/Qmin PI limiters on.
         current_limiter: Imax on (a limited GFM becomes a current source).
+        p_delay: A delay on the measured P ahead of the TPf filter [s], in (0, 0.025]; None
+            (REGFM_A1 as specified) for none.
+        p_avg_cycles: The measured P as a moving average over this many cycles of the
+            nominal 60 Hz (a full-cycle DFT for 1), in [1, 3]: a delay of N/(2 f0), the
+            window's group delay (8.33 ms for one cycle). Exclusive with ``p_delay``.
     """
 
     mp: float | tuple[float, ...] = 0.011
     mq: float = 0.05
-    TPf: float = 0.05
+    TPf: float = 0.06
     TQf: float = 0.01
     TVf: float = 0.01
     Re: float = 0.0
-    Xe: float = 0.08
+    Xe: float = 0.07
     kpv: float = 0.0
     kiv: float = 10.0
     Emax: float = 1.15
@@ -80,6 +97,8 @@ class REGFMA1Params:
     p_limiter: bool = True
     q_limiter: bool = True
     current_limiter: bool = True
+    p_delay: float | None = None
+    p_avg_cycles: int | None = 1
 
     def __post_init__(self) -> None:
         _check_positive("mp", np.asarray(self.mp, dtype=float))
@@ -87,13 +106,31 @@ class REGFMA1Params:
             _check_positive(name, getattr(self, name))
         for name in ("mq", "Re", "kpv", "kiv", "kppmax", "kipmax", "kpqmax", "kiqmax"):
             _check_positive(name, getattr(self, name), allow_zero=True)
+        if self.p_delay is not None and not (np.isfinite(self.p_delay) and 0.0 < self.p_delay <= MAX_P_DELAY):
+            raise ValueError(f"p_delay must be a finite delay in (0, {MAX_P_DELAY}] s (or None), got {self.p_delay!r}")
+        if self.p_avg_cycles is not None:
+            if isinstance(self.p_avg_cycles, bool) or not isinstance(self.p_avg_cycles, (int, np.integer)) \
+                    or not 1 <= self.p_avg_cycles <= MAX_P_AVG_CYCLES:
+                raise ValueError(f"p_avg_cycles must be an integer number of cycles in [1, {MAX_P_AVG_CYCLES}] "
+                                 f"(or None), got {self.p_avg_cycles!r}")
+            if self.p_delay is not None:
+                raise ValueError("give p_delay or p_avg_cycles, not both: an N-cycle average is a delay of N/(2 f0)")
         for lo, hi in (("Pmin", "Pmax"), ("Qmin", "Qmax"), ("Emin", "Emax")):
             if not getattr(self, lo) < getattr(self, hi):
                 raise ValueError(f"{lo}={getattr(self, lo)} must be below {hi}={getattr(self, hi)}")
 
+    @property
+    def p_measurement_delay(self) -> float:
+        """The delay on the measured P [s], from ``p_delay`` or ``p_avg_cycles``; 0 for none."""
+        if self.p_avg_cycles is not None:
+            return self.p_avg_cycles / (2.0 * F_NOM_HZ)
+        return 0.0 if self.p_delay is None else float(self.p_delay)
+
     def unlimited(self, tau: float | None = None) -> REGFMA1Params:
-        """The paper's equations (2a)-(2d): limiters off, optionally TPf = TQf = TVf = tau."""
-        out = replace(self, p_limiter=False, q_limiter=False, current_limiter=False, Emin=-1e3, Emax=1e3)
+        """The paper's equations (2a)-(2d): limiters off, no P-measurement delay, optionally
+        TPf = TQf = TVf = tau."""
+        out = replace(self, p_limiter=False, q_limiter=False, current_limiter=False, Emin=-1e3, Emax=1e3,
+                      p_delay=None, p_avg_cycles=None)
         return out if tau is None else replace(out, TPf=tau, TQf=tau, TVf=tau)
 
 
@@ -135,7 +172,7 @@ class ModelConfig:
 
     gfm: REGFMA1Params = field(default_factory=REGFMA1Params)
     sizing: GFMSizing = field(default_factory=GFMSizing)
-    inertia_scale: float = 0.3
+    inertia_scale: float = 0.37
     damping_scale: float = 1.0
 
     def __post_init__(self) -> None:
@@ -151,7 +188,7 @@ class ModelConfig:
         return replace(cfg, gfm=replace(cfg.gfm, **gfm_changes)) if gfm_changes else cfg
 
 
-PRESETS = ("default", "bare", "limited")
+PRESETS = ("default", "v1", "bare", "limited")
 
 
 def preset(name: str) -> ModelConfig:
@@ -159,6 +196,9 @@ def preset(name: str) -> ModelConfig:
 
     - ``"default"``: the calibrated configuration (:class:`REGFMA1Params`,
       :class:`GFMSizing` and ``inertia_scale`` defaults).
+    - ``"v1"``: the default model of the v0 and v1 env ids (until the v2 recalibration):
+      no P-measurement delay, TPf 0.05 s, Xe 0.08, ``inertia_scale`` 0.3; results published with
+      those ids reproduce with it.
     - ``"bare"``: a plain reading of the paper's equations (2a)-(2d): limiters off,
       τ = 0.01 s, Xe 0.15, kiv 5.86, GFMs rated at their bus load dispatching 30 % of it,
       H halved (DESIGN.md section 2, "what a plain reading gives").
@@ -167,6 +207,8 @@ def preset(name: str) -> ModelConfig:
     """
     if name == "default":
         return ModelConfig()
+    if name == "v1":
+        return ModelConfig(gfm=REGFMA1Params(TPf=0.05, Xe=0.08, p_avg_cycles=None), inertia_scale=0.3)
     if name == "limited":
         return ModelConfig(sizing=GFMSizing(rating_factor=0.3, dispatch=0.7))
     if name == "bare":

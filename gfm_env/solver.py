@@ -37,7 +37,7 @@ from numba import njit, prange
 if "NUMBA_THREADING_LAYER" not in os.environ:
     numba.config.THREADING_LAYER = "forksafe"
 
-from gfm_env.devices import DELTA, N_MODES, SG_M, gfm_omega  # noqa: E402
+from gfm_env.devices import DELTA, GFM_STATES, N_MODES, PMT, SG_M, XPM, gfm_omega  # noqa: E402
 from gfm_env.integrate import _B, _E, _P  # noqa: E402
 from gfm_env.interface import N_NET, rhs, update_limit_set  # noqa: E402
 from gfm_env.modes import project, switch_fraction, update_modes  # noqa: E402
@@ -57,6 +57,7 @@ ANGLE_LIMIT = 2.0 * np.pi
 H_EVENT = 1e-4
 #: Step attempts per event before the row is stopped as hung.
 MAX_TRIES = 2_000_000
+assert XPM == len(GFM_STATES) - 1, "the delay state must be the last block (see n_err in integrate_row)"
 
 
 @njit(cache=True)
@@ -145,6 +146,9 @@ def integrate_row(x0: np.ndarray, Ys: np.ndarray, seg_idx: np.ndarray, seg_end: 
     t = 0.0
     h = fixed_step if fixed_step > 0 else 1e-3
     h_min = 1e-7
+    # The error norm's size: without a P-measurement delay its ng states (the last block)
+    # are constant and left out, so such a model steps exactly as before the block existed.
+    n_err = n if sc[PMT] > 0.0 else n - ng
     k_out = 0
     t_fail = np.inf
     for s in range(n_seg):
@@ -189,7 +193,7 @@ def integrate_row(x0: np.ndarray, Ys: np.ndarray, seg_idx: np.ndarray, seg_end: 
                         e += _E[j] * K[j, q]
                     sc_q = atol + rtol * max(abs(y[q]), abs(ynew[q]))
                     err += (h * e / sc_q) ** 2
-                err = math.sqrt(err / n)
+                err = math.sqrt(err / n_err)
                 if not math.isfinite(err):
                     err = 1e10
                 if err > 1.0 and h > h_min:

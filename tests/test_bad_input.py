@@ -57,7 +57,7 @@ from gfm_env.simulator import get_system, simulate
         (lambda: cost_terms(np.ones(2), 0.01), "at least 3 samples"),
         (lambda: cost_terms(np.ones(10), 0.01, final_fraction=0.0), "final_fraction"),
         (lambda: standard_metrics(np.ones(10), 0.01, rocof_window=1.0), "rocof_window"),
-        (lambda: reference_terms("S1", ModelConfig(), Disturbance(), CostSpec()), "is not > 0"),
+        (lambda: reference_terms("S1", ModelConfig(), Disturbance(), CostSpec()), "has no reference terms"),
         (lambda: score(get_system("S1"), None, np.array([0.01, 0.02]), refs=[{}]), "refs must hold one dict"),
         # the observation layout
         (lambda: ObservationLayout.infer(9), "fits no DroopTuning layout"),

@@ -3,9 +3,10 @@ the paper's shape is caught."""
 
 import numpy as np
 
-from gfm_env.evaluate import score
-from gfm_env.linear import modes
+from gfm_env.evaluate import fig5_response, score
+from gfm_env.linear import critical_gain, modes
 from gfm_env.paper import FIG5_DAMPED_MP, REFERENCE_MP
+from gfm_env.parameters import ModelConfig, preset
 from gfm_env.scenarios import fig5_disturbance
 from gfm_env.simulator import System, get_system, simulate
 
@@ -37,3 +38,43 @@ def test_large_gain_is_less_damped():
     rel = np.abs(tr.dw_gfm - tr.dw_coi[..., None])
     late = (tr.t >= 2.0) & (tr.t < 10.0)
     assert rel[1, late].max() > 1.5 * rel[0, late].max()
+
+
+def test_fig5_oscillates_at_the_heuristic_gain_only_with_the_measurement_delay():
+    """Paper Fig. 5 (issue 10's criterion (a)): after trip 26-28 with +20 % load, 20 s,
+    peak-to-peak GFM frequency over 15-20 s. Measured: 2.8e-4 Hz at 0.0125, 1.05 Hz at
+    0.0235; without the one-cycle average both stay below 1e-3 Hz, as in the v1 model."""
+    gains = [FIG5_DAMPED_MP, REFERENCE_MP]
+    _, pp = fig5_response(get_system("S1"), gains)
+    assert pp[0] <= 1e-3 and pp[1] >= 0.3
+    for cfg in (ModelConfig().replace(p_avg_cycles=None), preset("v1")):
+        _, pp = fig5_response(System("S1", cfg), gains)
+        assert np.all(pp <= 1e-3)
+
+
+def test_critical_gain_lies_between_the_two_fig5_gains():
+    """The linearised S1 loses stability at 0.0219 (just above the action range) with the
+    delay; the v1 model stays stable up to 0.05 at least."""
+    mp_c = critical_gain(get_system("S1"), step=0.001, tol=1e-5)
+    assert FIG5_DAMPED_MP < mp_c < REFERENCE_MP
+    assert critical_gain(System("S1", preset("v1")), step=0.005) == float("inf")
+
+
+def test_calibration_grid_runs_every_combination_and_refuses_unknown_knobs(tmp_path, capsys):
+    import pytest
+
+    from gfm_env.experiments.calibrate import main, parse_grid
+
+    variants = parse_grid(["inertia_scale=0.35,0.37", "p_avg_cycles=1,none"])
+    assert [v.model for v in variants] == [
+        {"inertia_scale": 0.35, "p_avg_cycles": 1}, {"inertia_scale": 0.35, "p_avg_cycles": None},
+        {"inertia_scale": 0.37, "p_avg_cycles": 1}, {"inertia_scale": 0.37, "p_avg_cycles": None}]
+    for bad, match in ((["Xf=0.1"], "--grid"), (["Xe"], "not KNOB="), (["p_avg_cycles=0"], "p_avg_cycles")):
+        with pytest.raises(SystemExit) as exc:
+            main(["--grid", *bad, "--out", str(tmp_path / "c.csv")])
+        assert exc.value.code == 2 and match in capsys.readouterr().err
+    main(["--grid", "p_avg_cycles=1,none", "--step", "0.019", "--out", str(tmp_path / "c.csv")])
+    from gfm_env.results import read_csv
+
+    rows = read_csv(tmp_path / "c.csv")
+    assert [r["fig5_met"] for r in rows] == ["True", "False"]  # the delay is what makes Fig. 5

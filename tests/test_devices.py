@@ -57,6 +57,17 @@ def test_pmax_limiter_adds_loop_gain_above_pmax():
         ({"TPf": -0.01}, "TPf"),
         ({"Pmin": 1.2}, "Pmin"),
         ({"Imax": 0.0}, "Imax"),
+        ({"p_delay": 0.0, "p_avg_cycles": None}, r"p_delay must be a finite delay in \(0, 0.025\]"),
+        ({"p_delay": -0.01, "p_avg_cycles": None}, "p_delay"),
+        ({"p_delay": float("nan"), "p_avg_cycles": None}, "p_delay"),
+        ({"p_delay": float("inf"), "p_avg_cycles": None}, "p_delay"),
+        ({"p_delay": 0.1, "p_avg_cycles": None}, "p_delay"),
+        ({"p_avg_cycles": 0}, r"p_avg_cycles must be an integer number of cycles in \[1, 3\]"),
+        ({"p_avg_cycles": -2}, "p_avg_cycles"),
+        ({"p_avg_cycles": 1.5}, "p_avg_cycles"),
+        ({"p_avg_cycles": True}, "p_avg_cycles"),
+        ({"p_avg_cycles": 4}, "p_avg_cycles"),
+        ({"p_avg_cycles": 1, "p_delay": 0.005}, "not both"),
     ],
 )
 def test_bad_gfm_parameters(kwargs, match):
@@ -82,3 +93,27 @@ def test_config_replace_routes_fields():
     cfg = ModelConfig().replace(Xe=0.1, inertia_scale=0.5)
     assert cfg.gfm.Xe == 0.1 and cfg.inertia_scale == 0.5
     assert preset("bare").gfm.p_limiter is False
+
+
+@pytest.mark.parametrize("cycles, delay", [(1, 1 / 120), (2, 1 / 60), (None, 0.004)])
+def test_p_measurement_delay_is_a_first_order_lag_ahead_of_tpf(cycles, delay):
+    """The delay's [0/1] Padé approximant 1/(1 + sτ): xpm' = (P - xpm)/τ, and the TPf
+    filter fed with xpm, read off the Jacobian at equilibrium."""
+    from gfm_env.devices import GFM_STATES, PF, XPM
+    from gfm_env.linear import jacobian
+
+    cfg = ModelConfig().replace(p_avg_cycles=cycles, p_delay=None if cycles else delay)
+    assert cfg.gfm.p_measurement_delay == pytest.approx(delay)
+    system = System("S1", cfg)
+    A = jacobian(system, 0.011)
+    ng, base = system.n_gfm, 2 * system.n_sg
+    xpm = base + XPM * ng + np.arange(ng)
+    pf = base + PF * ng + np.arange(ng)
+    assert np.allclose(np.diag(A[np.ix_(xpm, xpm)]), -1 / delay, rtol=1e-6)
+    assert np.allclose(np.diag(A[np.ix_(pf, xpm)]), 1 / cfg.gfm.TPf, rtol=1e-6)
+    assert np.array_equal(system.x0[xpm], system.gfm.Pset)  # starts at the measured P0 (inverter base)
+    # Without the delay xpm is inert and the filter reads P directly.
+    bare = System("S1", cfg.replace(p_avg_cycles=None, p_delay=None))
+    A0 = jacobian(bare, 0.011)
+    assert np.all(A0[xpm] == 0) and np.all(A0[np.ix_(pf, xpm)] == 0)
+    assert len(GFM_STATES) == 10

@@ -4,6 +4,7 @@ import numpy as np
 import pytest
 
 from gfm_env.evaluate import score
+from gfm_env.parameters import preset
 from gfm_env.scenarios import Disturbance, LineTrip, LoadChange, default_disturbance
 from gfm_env.simulator import OMEGA_LIMIT, System, get_system, simulate
 
@@ -17,10 +18,20 @@ def test_stationary_start(topology, mp):
     assert np.max(np.abs(dx)) < 1e-9
 
 
-def test_no_disturbance_stays_put():
-    system = get_system("S1")
+@pytest.mark.parametrize("model", ["default", "v1"])
+def test_no_disturbance_stays_put(model):
+    """Without a disturbance nothing moves beyond the integration tolerance, and the drift
+    falls to round-off as the tolerance tightens. The default model's P-measurement delay
+    (a mode near -120/s) holds the explicit step at its stability boundary, where the
+    step-size controller lets round-off grow to the tolerance: 4.8e-8 pu at the default
+    atol 1e-8 (v1 model: 3.5e-13), 9e-13 at rtol 1e-10, atol 1e-12."""
+    system = get_system("S1", preset(model))
     tr = simulate(system, Disturbance(), 0.011, t_end=5.0)
-    assert np.max(np.abs(tr.dw_gfm)) < 1e-10 and np.max(np.abs(tr.dw_sg)) < 1e-10
+    assert np.max(np.abs(tr.dw_gfm)) < 1e-7 and np.max(np.abs(tr.dw_sg)) < 1e-7
+    tight = simulate(system, Disturbance(), 0.011, t_end=5.0, rtol=1e-10, atol=1e-12)
+    assert np.max(np.abs(tight.dw_gfm)) < 1e-11 and np.max(np.abs(tight.dw_sg)) < 1e-11
+    if model == "v1":  # no stiff delay: the equilibrium holds to round-off at default tolerances
+        assert np.max(np.abs(tr.dw_gfm)) < 1e-10
 
 
 def test_engines_agree_and_batch_rows_equal_single_runs():
