@@ -7,11 +7,15 @@ Importing the package registers the environments (idempotently):
 - ``gfm_env/DroopTuningRandom-v0``: random topologies and random events.
 - ``gfm_env/DroopTuningMIMO-v0``: one droop gain per GFM (35 actions), S1, paper event.
 
-Each task also has a ``-v1`` id, the current version: the same dynamics, with an unstable
-event always charged more than any stable one (``penalty="capped"``); the v0 ids keep
-the original constant penalty, so results made with them stay reproducible.
+Each task also has ``-v1`` and ``-v2`` ids. v1: the same dynamics, with an unstable event
+always charged more than any stable one (``penalty="capped"``). v2, the current version:
+v1's penalty on the recalibrated model (``ModelConfig()``: a one-cycle moving-average P
+measurement, so the paper's Fig. 5 oscillation appears at mp = 0.0235;
+docs/calibration.md). The v0 and v1 ids run the model they were published with
+(``preset("v1")``), v0 with the original constant penalty, so results made with them stay
+reproducible.
 
-Spatial droop (registered at the current version only): random topologies and random
+Spatial droop (registered from v1 on): random topologies and random
 events confined to one area of the system, the area drawn before each event
 (``event_area="random"``; ``observe_area=True`` shows it to contextual policies):
 
@@ -41,7 +45,9 @@ _TASKS = {
     "DroopTuningPQ": {"schedule": "random", "disturbance": "random", "event_area": "random", "tune_mq": True},
 }
 #: What each version changes (see the Version History of :class:`gfm_env.env.DroopTuningEnv`).
-VERSIONS = {0: {}, 1: {"penalty": "capped"}}
+VERSIONS = {0: {"model": "v1"}, 1: {"penalty": "capped", "model": "v1"}, 2: {"penalty": "capped"}}
+#: The newest version: what the README, the benchmark and the reproduction use.
+LATEST = max(VERSIONS)
 #: The first version of a task added after v0 (it has no older ids).
 _SINCE = {"DroopTuningLocal": 1, "DroopTuningZonal": 1, "DroopTuningPQ": 1}
 #: Every registered id and its keyword arguments.

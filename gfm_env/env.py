@@ -310,7 +310,7 @@ class DroopTuningEnv(gym.Env):
 
     ## Arguments
 
-    ``gym.make("gfm_env/DroopTuning-v0", **kwargs)`` with the fields of
+    ``gym.make("gfm_env/DroopTuning-v2", **kwargs)`` with the fields of
     :class:`gfm_env.config.EnvConfig` (schedule, topology, case, disturbance, n_events,
     mp_range, per_gfm, zonal, tune_mq, mq_range, event_area, observe_area,
     observe_topology, unstable_penalty, terminate_on_instability, switch_probability,
@@ -322,6 +322,12 @@ class DroopTuningEnv(gym.Env):
 
     ## Version History
 
+    - v2: the recalibrated model, ``ModelConfig()`` (docs/calibration.md): the measured
+      P is a one-cycle moving average (``p_avg_cycles=1``, an 8.33-ms delay), TPf 0.06 s,
+      Xe 0.07 and SG inertia x 0.37 (v1: no delay, TPf 0.05 s, Xe 0.08, x 0.3, now
+      ``preset("v1")``). mp = 0.0235 now oscillates after the paper's Fig. 5 event, the
+      inverter loop loses stability near 0.022, and the cost optima move nearer the
+      paper's. Penalty as v1. Every task, the spatial ones included.
     - v1: ``penalty="capped"`` (above): an unstable event always costs more than a
       stable one. Dynamics unchanged; the reward differs from v0 only for unstable events
       and for stable events with a term above 25 times its reference. Later, new tasks

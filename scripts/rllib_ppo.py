@@ -28,7 +28,7 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--env", default="gfm_env/DroopTuningRandom-v1")
+    parser.add_argument("--env", default="gfm_env/DroopTuningRandom-v2")
     parser.add_argument("--iterations", type=int, default=5, help="PPO training iterations")
     parser.add_argument("--num-envs", type=int, default=8, help="lanes of the one vector env")
     parser.add_argument("--n-events", type=int, default=60, help="events per episode")

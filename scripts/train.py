@@ -2,7 +2,7 @@
 
 Usage (the same as ``gfm-env train``)::
 
-    python scripts/train.py --algo ppo --timesteps 20000 [--env gfm_env/DroopTuningRandom-v1] [--seed 0]
+    python scripts/train.py --algo ppo --timesteps 20000 [--env gfm_env/DroopTuningRandom-v2] [--seed 0]
 
 Writes ``results/rl/<algo>_<env>_s<seed>/`` (checkpoints, best model, monitor.csv, final.zip);
 rerunning the same command resumes an interrupted run from its newest intact checkpoint and

@@ -21,8 +21,9 @@ from gfm_env.paper import J_REFERENCE, MP_RANGE
 def test_checkers_pass_without_warnings(env_id):
     with warnings.catch_warnings():
         warnings.simplefilter("error")
-        if env_id.endswith("-v0"):  # Gymnasium points users of an older version to the current one
-            with pytest.warns(DeprecationWarning, match="out of date. You should consider upgrading to version `v1`"):
+        if not env_id.endswith(f"-v{gfm_env.LATEST}"):  # Gymnasium points users of an older version on
+            with pytest.warns(DeprecationWarning, match=f"out of date. You should consider upgrading to version "
+                                                        f"`v{gfm_env.LATEST}`"):
                 env = gym.make(env_id, render_mode="rgb_array")
         else:
             env = gym.make(env_id, render_mode="rgb_array")
@@ -30,6 +31,43 @@ def test_checkers_pass_without_warnings(env_id):
         sb3_check_env(env.unwrapped)
     # n_events is the one source of the episode length: no TimeLimit is registered.
     assert env.spec.max_episode_steps is None
+
+
+def test_versions_pin_their_model():
+    """v0 and v1 run the model they were published with (preset "v1"), v2 the default; an
+    explicit ``model`` still wins."""
+    from gfm_env.parameters import ModelConfig, preset
+
+    for task in ("DroopTuning", "DroopTuningRandom", "DroopTuningZonal"):
+        for v in (0, 1, 2):
+            env_id = f"gfm_env/{task}-v{v}"
+            if env_id not in gym.registry:
+                continue
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore", DeprecationWarning)
+                model = gym.make(env_id).unwrapped.config.model
+            assert model == (ModelConfig() if v == 2 else preset("v1")), env_id
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", DeprecationWarning)
+        assert gym.make("gfm_env/DroopTuning-v1", model="default").unwrapped.config.model == ModelConfig()
+
+
+def test_v0_and_v1_rewards_are_those_published_before_v2():
+    """Rewards of fixed-action rollouts (seed 3, actions -0.9 to 0.6) of four v0/v1 ids,
+    recorded with the commit before the v2 recalibration (23f35d9) in
+    tests/data/v1_rewards.json: the same numbers, bit for bit, after it."""
+    import json
+    from pathlib import Path
+
+    recorded = json.loads((Path(__file__).parent / "data" / "v1_rewards.json").read_text())
+    for env_id, rewards in recorded.items():
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", DeprecationWarning)
+            env = gym.make(env_id)
+        env.reset(seed=3)
+        got = [float(env.step(np.full(env.action_space.shape, -0.9 + 0.3 * k, dtype=np.float32))[1])
+               for k in range(len(rewards))]
+        assert got == rewards, env_id
 
 
 def test_registration_is_idempotent():

@@ -18,3 +18,10 @@ gfm_env/DroopTuningMIMO-v1: *a2c
 gfm_env/DroopTuningLocal-v1: *a2c
 gfm_env/DroopTuningZonal-v1: *a2c
 gfm_env/DroopTuningPQ-v1: *a2c
+gfm_env/DroopTuning-v2: *a2c
+gfm_env/DroopTuningSwitching-v2: *a2c
+gfm_env/DroopTuningRandom-v2: *a2c
+gfm_env/DroopTuningMIMO-v2: *a2c
+gfm_env/DroopTuningLocal-v2: *a2c
+gfm_env/DroopTuningZonal-v2: *a2c
+gfm_env/DroopTuningPQ-v2: *a2c

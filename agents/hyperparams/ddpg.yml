@@ -24,3 +24,10 @@ gfm_env/DroopTuningMIMO-v1: *ddpg
 gfm_env/DroopTuningLocal-v1: *ddpg
 gfm_env/DroopTuningZonal-v1: *ddpg
 gfm_env/DroopTuningPQ-v1: *ddpg
+gfm_env/DroopTuning-v2: *ddpg
+gfm_env/DroopTuningSwitching-v2: *ddpg
+gfm_env/DroopTuningRandom-v2: *ddpg
+gfm_env/DroopTuningMIMO-v2: *ddpg
+gfm_env/DroopTuningLocal-v2: *ddpg
+gfm_env/DroopTuningZonal-v2: *ddpg
+gfm_env/DroopTuningPQ-v2: *ddpg

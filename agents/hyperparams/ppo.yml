@@ -22,3 +22,10 @@ gfm_env/DroopTuningMIMO-v1: *ppo
 gfm_env/DroopTuningLocal-v1: *ppo
 gfm_env/DroopTuningZonal-v1: *ppo
 gfm_env/DroopTuningPQ-v1: *ppo
+gfm_env/DroopTuning-v2: *ppo
+gfm_env/DroopTuningSwitching-v2: *ppo
+gfm_env/DroopTuningRandom-v2: *ppo
+gfm_env/DroopTuningMIMO-v2: *ppo
+gfm_env/DroopTuningLocal-v2: *ppo
+gfm_env/DroopTuningZonal-v2: *ppo
+gfm_env/DroopTuningPQ-v2: *ppo

@@ -22,3 +22,10 @@ gfm_env/DroopTuningMIMO-v1: *sac
 gfm_env/DroopTuningLocal-v1: *sac
 gfm_env/DroopTuningZonal-v1: *sac
 gfm_env/DroopTuningPQ-v1: *sac
+gfm_env/DroopTuning-v2: *sac
+gfm_env/DroopTuningSwitching-v2: *sac
+gfm_env/DroopTuningRandom-v2: *sac
+gfm_env/DroopTuningMIMO-v2: *sac
+gfm_env/DroopTuningLocal-v2: *sac
+gfm_env/DroopTuningZonal-v2: *sac
+gfm_env/DroopTuningPQ-v2: *sac

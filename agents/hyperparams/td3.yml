@@ -24,3 +24,10 @@ gfm_env/DroopTuningMIMO-v1: *td3
 gfm_env/DroopTuningLocal-v1: *td3
 gfm_env/DroopTuningZonal-v1: *td3
 gfm_env/DroopTuningPQ-v1: *td3
+gfm_env/DroopTuning-v2: *td3
+gfm_env/DroopTuningSwitching-v2: *td3
+gfm_env/DroopTuningRandom-v2: *td3
+gfm_env/DroopTuningMIMO-v2: *td3
+gfm_env/DroopTuningLocal-v2: *td3
+gfm_env/DroopTuningZonal-v2: *td3
+gfm_env/DroopTuningPQ-v2: *td3

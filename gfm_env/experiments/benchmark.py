@@ -109,7 +109,7 @@ class BenchmarkBudget:
     checkpoint_every: int = 2_500
     algos: tuple[str, ...] = ("ppo", "sac", "td3", "a2c")
     scenarios: tuple[str, ...] = tuple(SCENARIOS)
-    env_id: str = "gfm_env/DroopTuningRandom-v1"
+    env_id: str = "gfm_env/DroopTuningRandom-v2"
     hyperparams: dict[str, dict[str, Any]] = field(default_factory=dict)
 
     def __post_init__(self) -> None:

@@ -12,7 +12,7 @@ rerunning resumes only a run made with the same settings and never retrains a fi
 
 Command line (``gfm-env train`` or ``python scripts/train.py``)::
 
-    gfm-env train --algo ppo [--timesteps 20000] [--env gfm_env/DroopTuningRandom-v1] [--seed 0]
+    gfm-env train --algo ppo [--timesteps 20000] [--env gfm_env/DroopTuningRandom-v2] [--seed 0]
 """
 
 from __future__ import annotations
@@ -46,7 +46,7 @@ ALGOS: dict[str, type[BaseAlgorithm]] = {"ppo": PPO, "sac": SAC, "td3": TD3, "a2
 HYPERPARAMS = resources.files("agents") / "hyperparams"
 #: Zoo keys that configure the run rather than the algorithm.
 RUN_KEYS = ("n_timesteps", "n_envs", "policy", "noise_type", "noise_std")
-DEFAULT_ENV = "gfm_env/DroopTuningRandom-v1"
+DEFAULT_ENV = "gfm_env/DroopTuningRandom-v2"
 INFO_KEYWORDS = ("J", "mp", "E_avg_norm", "R_mean_norm", "R_max_norm", "F_final_norm", "stable")
 
 

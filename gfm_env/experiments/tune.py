@@ -27,7 +27,7 @@ configuration, rungs reached and costs), each with a provenance stamp, and Ray's
 trial folders under ``ray_results/``. Command line::
 
     gfm-env tune --algo ppo --trials 16 [--train-events 4000] [--rungs 4] [--ray-address HOST:PORT]
-    python -m rl_zoo3.train --algo ppo --env gfm_env/DroopTuningRandom-v1 -conf results/tune/ppo.yml \\
+    python -m rl_zoo3.train --algo ppo --env gfm_env/DroopTuningRandom-v2 -conf results/tune/ppo.yml \\
         --gym-packages gfm_env        # the zoo reads the result unchanged
 """
 
@@ -141,7 +141,7 @@ def trial(config: dict[str, Any], *, algo: str, env_id: str, fixed: dict[str, An
     env.close()
 
 
-def run_tune(algo: str, trials: int, out: Path, env_id: str = "gfm_env/DroopTuningRandom-v1",
+def run_tune(algo: str, trials: int, out: Path, env_id: str = "gfm_env/DroopTuningRandom-v2",
              train_events: int = 4_000, rungs: int = 4, seed: int = 0, val_lists: int = 4, val_events: int = 30,
              reduction_factor: int = 2, address: str | None = None, num_cpus: int | None = None,
              fixed: dict[str, Any] | None = None, force: bool = False) -> Path:
@@ -220,7 +220,7 @@ def _plain(value: Any) -> Any:
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(prog="gfm-env tune", description=__doc__.splitlines()[0])
     parser.add_argument("--algo", default="ppo", choices=sorted(SPACES))
-    parser.add_argument("--env", default="gfm_env/DroopTuningRandom-v1", help="registered env id")
+    parser.add_argument("--env", default="gfm_env/DroopTuningRandom-v2", help="registered env id")
     parser.add_argument("--trials", type=int, default=16, help="configurations sampled")
     parser.add_argument("--train-events", type=int, default=4_000, help="events of a trial that runs to the end")
     parser.add_argument("--rungs", type=int, default=4, help="slices of a trial (ASHA's rungs)")
