@@ -19,7 +19,8 @@ PAPER_OPTIMA = OPTIMA
 
 
 def plot_sweep(csv_path: Path, png_path: Path) -> None:
-    """J vs mp, one curve per scenario, our minimum and the paper's optimum marked."""
+    """J vs mp, one curve per scenario, our minimum and the paper's optimum marked, and the
+    gains beyond the critical gain (linearly unstable) shaded."""
     rows = read_csv(csv_path)
     scenarios = sorted({r["scenario"] for r in rows})
     fig, axes = plt.subplots(1, len(scenarios), figsize=(3.2 * len(scenarios), 3.2), sharey=True)
@@ -36,7 +37,11 @@ def plot_sweep(csv_path: Path, png_path: Path) -> None:
         j_min, m_min = min(inside)
         ax.axvline(m_min, color="C0", ls=":", lw=1)
         ax.axvline(PAPER_OPTIMA.get(sc, float("nan")), color="C1", ls="--", lw=1, label="paper optimum")
-        ax.set_title(f"{sc}: min at {m_min:.4f}")
+        critical = {float(r["mp_critical"]) for r in rows if r["scenario"] == sc and r.get("mp_critical")}
+        c = critical.pop() if critical else float("inf")
+        if c < mp[-1]:
+            ax.axvspan(c, mp[-1], color="C3", alpha=0.12, lw=0, label="linearly unstable")
+        ax.set_title(f"{sc}: min at {m_min:.4f}" + (f", critical {c:.4f}" if np.isfinite(c) else ""), fontsize=9)
         ax.set_xlabel("droop gain mp [pu]")
         ax.grid(alpha=0.3)
     axes[0].set_ylabel("cost J")

@@ -4,11 +4,18 @@ For each variant (model knobs, event, window, cost signal) it sweeps the droop g
 S1-S4 and records the optimum per topology, the cost level, whether the optimum is
 interior, and how the paper's Fig. 5 event (line 26-28 trip + large load step) behaves at
 mp = 0.0125 and 0.0235 (peak-to-peak GFM frequency over the last 5 s of 20 s, and the
-damping of the least damped GFM mode at equilibrium). Writes
+damping of the least damped GFM mode at equilibrium), and the critical gain per topology
+(:func:`gfm_env.linear.critical_gain`). Writes
 ``results/calibration.csv``. Command line (``gfm-env calibrate`` or ``python scripts/calibrate.py``)::
 
-    gfm-env calibrate [--step 0.001] [--base default|limited] [--only NAME ...]
-                      [--executor local|ray] [--jobs N] [--ray-address HOST:PORT]
+    gfm-env calibrate [--step 0.001] [--base default|limited|v1] [--only NAME ...]
+                      [--grid KNOB=V1,V2 ...] [--executor local|ray] [--jobs N] [--ray-address HOST:PORT]
+
+``--grid`` replaces the list of variants by every combination of the given model knobs
+(fields of ModelConfig, REGFMA1Params or GFMSizing; ``none`` for None), e.g.
+``--grid inertia_scale=0.33,0.35,0.37 Xe=0.065,0.07 TPf=0.05,0.06``. Each row also says how
+far the optima lie from the paper's (``optima_abs_dev``, summed over S1-S4) and whether the
+Fig. 5 response is reproduced (``fig5_met``, :data:`gfm_env.evaluate.FIG5_OSCILLATING_PP_HZ`).
 
 Each variant is one task (:func:`study_task`), so the variants run in parallel on any
 executor (:mod:`gfm_env.executor`) with the same rows.
@@ -24,7 +31,7 @@ from pathlib import Path
 import numpy as np
 
 from gfm_env import executor as executors
-from gfm_env.paper import FIG5_DAMPED_MP, MP_RANGE, REFERENCE_MP, TOPOLOGIES
+from gfm_env.paper import FIG5_DAMPED_MP, MP_RANGE, OPTIMA, REFERENCE_MP, TOPOLOGIES
 
 
 @dataclass(frozen=True)
@@ -44,12 +51,22 @@ class Variant:
 
 VARIANTS = [
     Variant("base"),
+    Variant("v1 model (preset)", preset="v1"),
+    Variant("no P delay (REGFM_A1 as specified)", model={"p_avg_cycles": None}),
+    Variant("P average 2 cycles", model={"p_avg_cycles": 2}),
+    Variant("P delay 5 ms", model={"p_avg_cycles": None, "p_delay": 0.005}),
+    Variant("P delay 10 ms", model={"p_avg_cycles": None, "p_delay": 0.010}),
+    Variant("TPf 0.05", model={"TPf": 0.05}),
+    Variant("Xe 0.065", model={"Xe": 0.065}),
+    Variant("Xe 0.075", model={"Xe": 0.075}),
+    Variant("H x 0.35", model={"inertia_scale": 0.35}),
     Variant("bare preset (paper eqs 2a-2d)", preset="bare"),
     Variant("bare, sustained step", preset="bare", t_off=None),
     Variant("sustained step", t_off=None),
     Variant("pulse off at 7 s, 20-s window", t_off=7.0, t_end=20.0),
     Variant("20-s window", t_end=20.0),
     Variant("H x 0.2", model={"inertia_scale": 0.2}),
+    Variant("H x 0.3", model={"inertia_scale": 0.3}),
     Variant("H x 0.4", model={"inertia_scale": 0.4}),
     Variant("H x 0.5", model={"inertia_scale": 0.5}),
     Variant("D x 0", model={"damping_scale": 0.0}),
@@ -89,11 +106,10 @@ def build(v: Variant, base: str = "default"):
 
 
 def study(v: Variant, gains: np.ndarray, base: str = "default") -> dict:
-    from gfm_env.evaluate import score
-    from gfm_env.linear import modes
+    from gfm_env.evaluate import FIG5_DAMPED_PP_HZ, FIG5_OSCILLATING_PP_HZ, fig5_response, score
+    from gfm_env.linear import critical_gain, modes
     from gfm_env.metrics import CostSpec
-    from gfm_env.scenarios import fig5_disturbance
-    from gfm_env.simulator import System, get_system, simulate
+    from gfm_env.simulator import System, get_system
 
     cfg, event = build(v, base)
     spec = CostSpec(signal=v.signal)
@@ -114,12 +130,13 @@ def study(v: Variant, gains: np.ndarray, base: str = "default") -> dict:
         loc = [i for i in range(1, len(J) - 1) if J[i] < J[i - 1] and J[i] < J[i + 1]]
         row[f"{topology}_n_local_min"] = len(loc)
         row[f"{topology}_Jrange"] = f"{J.min():.1f}-{J[np.isfinite(J)].max():.1f}"
-    fig5 = simulate(get_system("S1", cfg), fig5_disturbance(size=0.2), np.array([FIG5_DAMPED_MP, REFERENCE_MP]),
-                    t_end=20.0)
-    w = 60 * fig5.dw_gfm[:, -500:]
-    pp = np.nanmax(w.max(axis=1) - w.min(axis=1), axis=1)
+        row[f"{topology}_mp_critical"] = critical_gain(get_system(topology, cfg), step=0.001, tol=1e-5)
+    fig5, pp = fig5_response(get_system("S1", cfg), [FIG5_DAMPED_MP, REFERENCE_MP])
     row[f"fig5_pp_hz_{FIG5_DAMPED_MP}"], row[f"fig5_pp_hz_{REFERENCE_MP}"] = float(pp[0]), float(pp[1])
     row["fig5_stable"] = "/".join(str(bool(s)) for s in fig5.stable)
+    row["fig5_met"] = bool(pp[0] <= FIG5_DAMPED_PP_HZ and pp[1] >= FIG5_OSCILLATING_PP_HZ)
+    if all(isinstance(row.get(f"{t}_opt"), float) for t in OPTIMA):
+        row["optima_abs_dev"] = float(sum(abs(row[f"{t}_opt"] - OPTIMA[t]) for t in OPTIMA))
     system = System("S1", cfg)
     for mp in (FIG5_DAMPED_MP, REFERENCE_MP):
         m = modes(system, mp, gfm_only=True)
@@ -137,11 +154,33 @@ def study_task(task: tuple[Variant, np.ndarray, str]) -> dict:
         return {"variant": v.name, "error": str(err)}
 
 
+def parse_grid(items: list[str]) -> list[Variant]:
+    """Variants for every combination of ``KNOB=V1,V2,...`` items (``none`` is None; a
+    value without a point or exponent is an int)."""
+    import itertools
+
+    def value(text: str) -> float | int | None:
+        if text.lower() == "none":
+            return None
+        return int(text) if text.lstrip("-").isdigit() else float(text)
+
+    knobs = {}
+    for item in items:
+        name, sep, values = item.partition("=")
+        if not sep or not name or not values:
+            raise ValueError(f"grid item {item!r} is not KNOB=V1,V2,...")
+        knobs[name] = [value(v) for v in values.split(",")]
+    return [Variant(" ".join(f"{k}={v}" for k, v in zip(knobs, combo)), model=dict(zip(knobs, combo)))
+            for combo in itertools.product(*knobs.values())]
+
+
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(prog="gfm-env calibrate", description=__doc__.splitlines()[0])
     parser.add_argument("--step", type=float, default=0.001, help="gain step [pu]")
     parser.add_argument("--only", nargs="*", help="run only the variants with these names")
-    parser.add_argument("--base", default="default", help="preset the variants modify: default or limited")
+    parser.add_argument("--base", default="default", help="preset the variants modify: default, limited or v1")
+    parser.add_argument("--grid", nargs="+", metavar="KNOB=V1,V2", help="every combination of these model knobs "
+                        "instead of the list of variants")
     parser.add_argument("--out", type=Path, default=Path("results/calibration.csv"))
     executors.add_arguments(parser)
     args = parser.parse_args(argv)
@@ -151,7 +190,12 @@ def main(argv: list[str] | None = None) -> None:
         gains = sweep_gains(args.step)
     except ValueError as err:
         parser.error(f"--step: {err}")
-    variants = [v for v in VARIANTS if not args.only or v.name in args.only]
+    try:
+        variants = parse_grid(args.grid) if args.grid else [v for v in VARIANTS if not args.only or v.name in args.only]
+        for v in variants:
+            build(v, args.base)  # an unknown knob or a bad value fails here, before any work
+    except (TypeError, ValueError) as err:
+        parser.error(f"--grid: {err}" if args.grid else str(err))
     t0 = time.perf_counter()
     with executors.from_args(parser, args) as executor:
         rows = executor.map(study_task, [(v, gains, args.base) for v in variants])
@@ -167,4 +211,6 @@ def main(argv: list[str] | None = None) -> None:
                         ("S1", "S2", "S3", "S4"))
         print(f"{r['variant'][:34]:34} {opts}  Jmin S1 {r.get('S1_Jmin', float('nan')):6.2f}  "
               f"fig5 p-p {r[f'fig5_pp_hz_{FIG5_DAMPED_MP}']:.3f}/{r[f'fig5_pp_hz_{REFERENCE_MP}']:.3f} Hz  "
-              f"zeta {r[f'zeta_gfm_{FIG5_DAMPED_MP}']:.2f}/{r[f'zeta_gfm_{REFERENCE_MP}']:.2f}")
+              f"zeta {r[f'zeta_gfm_{FIG5_DAMPED_MP}']:.2f}/{r[f'zeta_gfm_{REFERENCE_MP}']:.2f}  "
+              f"critical S1 {r.get('S1_mp_critical', float('nan')):.4f}  "
+              f"dev {r.get('optima_abs_dev', float('nan')):.4f}  fig5 {'met' if r['fig5_met'] else 'not met'}")

@@ -18,12 +18,13 @@ from pathlib import Path
 
 import numpy as np
 
+from gfm_env.evaluate import FIG5_DAMPED_PP_HZ, FIG5_OSCILLATING_PP_HZ
 from gfm_env.executor import Executor
 from gfm_env.experiments.benchmark import FULL as BENCH_FULL
 from gfm_env.experiments.benchmark import QUICK as BENCH_QUICK
 from gfm_env.experiments.benchmark import Benchmark, BenchmarkBudget
 from gfm_env.experiments.sweep import QUICK_STEP, STEP
-from gfm_env.paper import COST_LEVELS, ESC_BANDS, MP_RANGE, OPTIMA, REFERENCE_MP
+from gfm_env.paper import COST_LEVELS, ESC_BANDS, FIG5_DAMPED_MP, FIG5_LATE, FIG5_T_END, MP_RANGE, OPTIMA, REFERENCE_MP
 from gfm_env.provenance import make_stamp, seal, up_to_date
 from gfm_env.results import read_csv, write_csv
 
@@ -71,18 +72,25 @@ def run_esc_tracking(out: Path) -> None:
     write_csv(out / "esc_tracking.csv", rows)
 
 
-def run_fig5(out: Path) -> None:
-    """Fig. 5 data: frequencies after tripping 26-28 with +20 % load (sustained), at the
-    gain relay ESC settles on in S1 and at 0.0235 (``fig5.csv``)."""
-    from gfm_env.scenarios import fig5_disturbance
-    from gfm_env.simulator import get_system, simulate
-
+def fig5_gains(out: Path) -> tuple[float, ...]:
+    """The gains of Fig. 5: the one relay ESC settles on in S1 (mean of its last 10 events
+    in case 1), the paper's damped 0.0125, and 0.0235."""
     tracking = [r for r in read_csv(out / "esc_tracking.csv") if r["case"] == "1" and r["topology"] == "S1"]
     mp_esc = float(np.round(np.mean([float(r["mp"]) for r in tracking[-10:]]), 4))
-    traj = simulate(get_system("S1"), fig5_disturbance(size=0.2), np.array([mp_esc, REFERENCE_MP]), t_end=10.0)
+    return tuple(dict.fromkeys((mp_esc, FIG5_DAMPED_MP, REFERENCE_MP)))
+
+
+def run_fig5(out: Path) -> None:
+    """Fig. 5 data: frequencies after tripping 26-28 with +20 % load (sustained) over 20 s,
+    at :func:`fig5_gains` (``fig5.csv``)."""
+    from gfm_env.evaluate import fig5_response
+    from gfm_env.simulator import get_system
+
+    gains = fig5_gains(out)
+    traj, _ = fig5_response(get_system("S1"), gains)
     rows = []
     for k, t in enumerate(traj.t):
-        for b, mp in enumerate((mp_esc, REFERENCE_MP)):
+        for b, mp in enumerate(gains):
             f = 60 * traj.dw_gfm[b, k]
             rows.append({"mp": mp, "t": float(t), "coi_hz": float(60 * traj.dw_coi[b, k]), "gfm_min_hz": float(f.min()),
                          "gfm_max_hz": float(f.max()), "gfm_mean_hz": float(f.mean()), "stable": bool(traj.stable[b])})
@@ -111,7 +119,6 @@ def draw(out: Path) -> None:
     write_report(out)
 
 
-FIG5_NOTE = f"not reproduced: the inverter loop stays damped at {REFERENCE_MP} (ζ 0.20); see docs/calibration.md"
 
 
 def write_report(out: Path) -> None:
@@ -119,17 +126,27 @@ def write_report(out: Path) -> None:
     best = _optima(out)
     sweep = read_csv(out / "sweep.csv")
     lines = ["# gfm_env reproduction report", "",
-             "Model: `ModelConfig()` defaults (docs/calibration.md); event: +10 % load pulse 0-5 s, 10-s window; "
+             "Model: `ModelConfig()` defaults, the v2 env ids (docs/calibration.md); event: +10 % load pulse 0-5 s, "
+             "10-s window; "
              f"cost on the SG centre-of-inertia frequency, references at mp = {REFERENCE_MP}.", "",
              "![Fig. 3](fig3_cost_vs_droop.png)", "", "| quantity | paper | ours | note |", "|---|---|---|---|"]
     for t in OPTIMA:
-        J = [float(r["J"]) for r in sweep if r["scenario"] == t and float(r["mp"]) <= MP_RANGE[1]]
-        note = "matches within 0.001" if abs(best[t] - OPTIMA[t]) <= 0.001 else (
-            "differs: the optimum is set mainly by the unstated SG inertia scaling, and the cost is flat near "
-            "its minimum (docs/calibration.md)")
+        curve = {float(r["mp"]): float(r["J"]) for r in sweep if r["scenario"] == t and float(r["mp"]) <= MP_RANGE[1]}
+        J = list(curve.values())
+        at_paper = curve[min(curve, key=lambda m: abs(m - OPTIMA[t]))]
+        gap = abs(best[t] - OPTIMA[t])
+        note = "matches within 0.001" if gap <= 0.001 + 1e-9 else (
+            f"differs by {gap:.4f}; at the paper's gain J is {100 * (at_paper / min(J) - 1):.1f} % above our "
+            "minimum (the bottom is flat; docs/calibration.md)")
         lines.append(f"| optimum {t} | ≈ {OPTIMA[t]} | {best[t]:.4f} | {note} |")
         lines.append(f"| J over {MP_RANGE[0]}-{MP_RANGE[1]}, {t} | {COST_LEVELS[t]} | {min(J):.1f}-{max(J):.1f} | "
                      f"ours is normalised at mp = {REFERENCE_MP} (J = 42 there); the paper's baseline is unstated |")
+        critical = {r.get("mp_critical") for r in sweep if r["scenario"] == t} - {None, ""}
+        if critical:
+            mp_c = float(critical.pop())
+            lines.append(f"| critical gain {t} (linearised) | not stated (0.0235 oscillates in Fig. 5, 0.0125 does not) | {mp_c:.4f} | "
+                         f"{'gains above it are unstable; ' if mp_c < REFERENCE_MP else ''}"
+                         "`gfm_env.linear.critical_gain` |")
     order = best["S1"] <= best["S2"] <= best["S3"] and best["S1"] < best["S3"]
     lines.append(f"| optimum order | S1 < S2 < S3 | {'S1 <= S2 <= S3' if order else 'not ordered'} | |")
     tracking = read_csv(out / "esc_tracking.csv")
@@ -138,12 +155,15 @@ def write_report(out: Path) -> None:
         lines.append(f"| ESC band, case {case}, {topo} | {band} | {min(mp):.4f}-{max(mp):.4f} | relay step K = "
                      f"{0.1 * (MP_RANGE[1] - MP_RANGE[0]):.4f} pu (10 % of the range) |")
     fig5 = read_csv(out / "fig5.csv")
-    for mp in sorted({r["mp"] for r in fig5}):
-        late = [r for r in fig5 if r["mp"] == mp and float(r["t"]) >= 8.0]
+    for mp in sorted({r["mp"] for r in fig5}, key=float):
+        late = [r for r in fig5 if r["mp"] == mp and float(r["t"]) >= FIG5_LATE - 1e-9]
         pp = max(float(r["gfm_max_hz"]) for r in late) - min(float(r["gfm_min_hz"]) for r in late)
-        lines.append(f"| Fig. 5, mp = {mp}: GFM frequency spread over 8-10 s | "
-                     f"{'sustained oscillation' if float(mp) == REFERENCE_MP else 'damped'} | {pp:.4f} Hz | "
-                     f"{FIG5_NOTE if float(mp) == REFERENCE_MP else ''} |")
+        oscillating = float(mp) >= REFERENCE_MP
+        met = pp >= FIG5_OSCILLATING_PP_HZ if oscillating else pp <= FIG5_DAMPED_PP_HZ
+        want = f">= {FIG5_OSCILLATING_PP_HZ}" if oscillating else f"<= {FIG5_DAMPED_PP_HZ:g}"
+        lines.append(f"| Fig. 5, mp = {mp}: GFM frequency peak-to-peak over {FIG5_LATE:g}-{FIG5_T_END:g} s | "
+                     f"{'severe, sustained oscillation' if oscillating else 'damped'} | {pp:.3g} Hz | "
+                     f"{'met' if met else 'not met'} (asked {want} Hz) |")
     lines += ["", "![Fig. 4](fig4_esc_tracking.png)", "", "![Fig. 5](fig5_frequency_response.png)", "",
               "## Agent benchmark", "", (out / "benchmark" / "benchmark.md").read_text(), "",
               "![benchmark](benchmark/benchmark_droop_cost.png)", "",

@@ -5,7 +5,7 @@ Pipeline (``gfm-env spatial``; every step sealed with a provenance stamp and ski
 rerun when its stamp matches):
 
 1. **Event lists**: ``lists`` episodes of ``n_events`` localised random events (the
-   ``DroopTuningLocal-v1`` rules: random topology, each event confined to an area drawn
+   ``DroopTuningLocal-v2`` rules: random topology, each event confined to an area drawn
    before it), seeded from :data:`LIST_SEED0`, unseen by training (seeds from 0).
 2. **Oracles** per event: the best common gain (:class:`gfm_env.oracle.CostTable`), and
    from it, by batched coordinate search (:class:`gfm_env.mimo_oracle.VectorCostTable`),
@@ -14,7 +14,7 @@ rerun when its stamp matches):
    grid 5, 3 golden rounds, one pass). Each search starts at the common optimum, so it is
    never worse than it.
 3. **Training**: PPO and SAC, ``train_seeds`` seeds each, ``train_events`` events, on each
-   mode's env (``DroopTuningZonal-v1``, ``DroopTuningPQ-v1``, ``DroopTuningMIMO-v1`` with
+   mode's env (``DroopTuningZonal-v2``, ``DroopTuningPQ-v2``, ``DroopTuningMIMO-v2`` with
    localised events), checkpoints every ``checkpoint_every`` events.
 4. **Evaluation**: in each mode, the multivariable ESC tuners (:mod:`agents.mimo`) and
    every final policy and checkpoint on every list; the scalar relay ESC on the common env.
@@ -59,12 +59,12 @@ from gfm_env.results import read_csv, replace_block
 
 logger = logging.getLogger(__name__)
 
-COMMON_ID = "gfm_env/DroopTuningLocal-v1"
+COMMON_ID = "gfm_env/DroopTuningLocal-v2"
 #: Modes: env id and its arguments on top of the id's, the oracle search settings.
 MODES: dict[str, dict[str, Any]] = {
-    "zonal": {"env_id": "gfm_env/DroopTuningZonal-v1", "kwargs": {}, "search": {}},
-    "pq": {"env_id": "gfm_env/DroopTuningPQ-v1", "kwargs": {}, "search": {}},
-    "per_gfm": {"env_id": "gfm_env/DroopTuningMIMO-v1",
+    "zonal": {"env_id": "gfm_env/DroopTuningZonal-v2", "kwargs": {}, "search": {}},
+    "pq": {"env_id": "gfm_env/DroopTuningPQ-v2", "kwargs": {}, "search": {}},
+    "per_gfm": {"env_id": "gfm_env/DroopTuningMIMO-v2",
                 "kwargs": {"schedule": "random", "disturbance": "random", "event_area": "random"},
                 "search": {"grid": 5, "golden_rounds": 3, "passes": 1}},
 }
@@ -113,7 +113,7 @@ def mode_config(mode: str, n_events: int) -> Any:
 
 
 def env_overrides(mode: str) -> dict[str, Any]:
-    """The vector-env arguments of a mode on top of the benchmark's random scenario and v1 rules."""
+    """The vector-env arguments of a mode on top of the benchmark's random scenario and v2 rules."""
     cfg = mode_config(mode, 1)
     return {"event_area": cfg.event_area, "per_gfm": cfg.per_gfm, "zonal": cfg.zonal, "tune_mq": cfg.tune_mq}
 
