@@ -144,8 +144,8 @@ def write_report(out: Path) -> None:
         critical = {r.get("mp_critical") for r in sweep if r["scenario"] == t} - {None, ""}
         if critical:
             mp_c = float(critical.pop())
-            lines.append(f"| critical gain {t} (linearised) | not stated (0.0235 oscillates in Fig. 5, 0.0125 does not) | {mp_c:.4f} | "
-                         f"{'gains above it are unstable; ' if mp_c < REFERENCE_MP else ''}"
+            lines.append(f"| critical gain {t} (linearised) | not stated (0.0235 oscillates in Fig. 5, 0.0125 does "
+                         f"not) | {mp_c:.4f} | {'gains above it are unstable; ' if mp_c < REFERENCE_MP else ''}"
                          "`gfm_env.linear.critical_gain` |")
     order = best["S1"] <= best["S2"] <= best["S3"] and best["S1"] < best["S3"]
     lines.append(f"| optimum order | S1 < S2 < S3 | {'S1 <= S2 <= S3' if order else 'not ordered'} | |")
