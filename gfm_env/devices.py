@@ -84,7 +84,7 @@ N_MODES = 9
 # Scalar REGFM_A1 parameters, by index into the vector :meth:`REGFMA1.pack` returns.
 MQ, TPF, TQF, TVF, KPV, KIV, EMAX, EMIN, PMAX, PMIN = range(10)
 KPPMAX, KIPMAX, QMAX, QMIN, KPQMAX, KIQMAX, PLIM, QLIM, ILIM = range(10, 19)
-PMT = 19  # the P-measurement delay [s], 0 for none
+PMD, PMT = 19, 20  # the P-measurement delay's feed-through d and time constant Tz [s] (0: no delay)
 # Rows of the per-unit parameter arrays.
 SG_M, SG_D, SG_E, SG_PM = range(4)
 G_S, G_PSET, G_QSET, G_VSET, G_ZR, G_ZX, G_IMAX = range(7)
@@ -147,9 +147,10 @@ class REGFMA1:
     Voltage source E∠δ behind Re + jXe at the terminal bus (WECC REGFM_A1, PNNL):
 
     - P measurement (an option REGFM_A1 lacks, :attr:`REGFMA1Params.p_measurement_delay`):
-      a delay τ on the measured P, as its [0/1] Padé approximant 1/(1 + sτ):
-      ``xpm' = (P - xpm)/τ`` and the TPf filter fed with xpm; with τ = 0 it is fed with P;
-    - filters: ``Pf' = (xpm - Pf)/TPf``, ``Qf' = (Q - Qf)/TQf``, ``Vf' = (|Vt| - Vf)/TVf``;
+      a delay τ on the measured P as a Padé approximant d + (1 - d)/(1 + s Tz)
+      (:func:`pade_delay`): ``xpm' = (P - xpm)/Tz`` and the TPf filter fed with
+      ``Pm = d P + (1 - d) xpm``; with τ = 0, Pm = P;
+    - filters: ``Pf' = (Pm - Pf)/TPf``, ``Qf' = (Q - Qf)/TQf``, ``Vf' = (|Vt| - Vf)/TVf``;
     - P-f droop: ``Δω = mp (Pset - Pf) + ΔPmax + ΔPmin``, ``δ' = ω_b Δω``, with ΔPmax =
       min(0, kppmax (Pmax - Pf) + xpmax) and ΔPmin = max(0, kppmax (Pmin - Pf) + xpmin),
       PI integrators (kipmax) with anti-windup at 0;
@@ -231,8 +232,18 @@ class REGFMA1:
         sc = np.array([p.mq, p.TPf, p.TQf, p.TVf, p.kpv, p.kiv, p.Emax, p.Emin, p.Pmax, p.Pmin,
                        p.kppmax, p.kipmax, p.Qmax, p.Qmin, p.kpqmax, p.kiqmax,
                        float(p.p_limiter), float(p.q_limiter), float(p.current_limiter),
-                       p.p_measurement_delay])
+                       *pade_delay(p.p_measurement_delay, p.p_pade_order)])
         return gp, sc
+
+
+def pade_delay(tau: float, order: int = 0) -> tuple[float, float]:
+    """(d, Tz) of the delay e^(-sτ) as d + (1 - d)/(1 + s Tz): its [0/1] Padé approximant
+    1/(1 + sτ) (d = 0, Tz = τ) or its [1/1] one (1 - sτ/2)/(1 + sτ/2) (d = -1, Tz = τ/2);
+    (1, 0), a pass-through, for τ = 0. The [1/1] form's pole at -2/τ halves the explicit
+    step (docs/calibration.md), so [0/1] is the default."""
+    if tau <= 0.0:
+        return (1.0, 0.0)
+    return (0.0, tau) if order == 0 else (-1.0, tau / 2.0)
 
 
 # -- the equations, per unit of one row ----------------------------------------------------
@@ -337,7 +348,7 @@ def gfm_derivatives(x: np.ndarray, ns: int, mp: np.ndarray, gp: np.ndarray, sc: 
         if sc[PMT] > 0.0:  # the delayed measurement
             xpm = gfm_state(x, XPM, j, ns, ng)
             dx[base + XPM * ng + j] = (P[j] - xpm) / sc[PMT]
-            dx[base + PF * ng + j] = (xpm - Pf) / sc[TPF]
+            dx[base + PF * ng + j] = (sc[PMD] * P[j] + (1.0 - sc[PMD]) * xpm - Pf) / sc[TPF]
         else:
             dx[base + XPM * ng + j] = 0.0
             dx[base + PF * ng + j] = (P[j] - Pf) / sc[TPF]

@@ -72,6 +72,9 @@ class REGFMA1Params:
         p_avg_cycles: The measured P as a moving average over this many cycles of the
             nominal 60 Hz (a full-cycle DFT for 1), in [1, 3]: a delay of N/(2 f0), the
             window's group delay (8.33 ms for one cycle). Exclusive with ``p_delay``.
+        p_pade_order: How the delay is approximated: 0, its [0/1] Padé approximant (a lag
+            1/(1 + sτ), one state); 1, its [1/1] one (an all-pass, one state, twice the
+            derivative calls: docs/calibration.md).
     """
 
     mp: float | tuple[float, ...] = 0.011
@@ -99,6 +102,7 @@ class REGFMA1Params:
     current_limiter: bool = True
     p_delay: float | None = None
     p_avg_cycles: int | None = 1
+    p_pade_order: int = 0
 
     def __post_init__(self) -> None:
         _check_positive("mp", np.asarray(self.mp, dtype=float))
@@ -108,6 +112,8 @@ class REGFMA1Params:
             _check_positive(name, getattr(self, name), allow_zero=True)
         if self.p_delay is not None and not (np.isfinite(self.p_delay) and 0.0 < self.p_delay <= MAX_P_DELAY):
             raise ValueError(f"p_delay must be a finite delay in (0, {MAX_P_DELAY}] s (or None), got {self.p_delay!r}")
+        if self.p_pade_order not in (0, 1) or isinstance(self.p_pade_order, bool):
+            raise ValueError(f"p_pade_order must be 0 ([0/1]) or 1 ([1/1]), got {self.p_pade_order!r}")
         if self.p_avg_cycles is not None:
             if isinstance(self.p_avg_cycles, bool) or not isinstance(self.p_avg_cycles, (int, np.integer)) \
                     or not 1 <= self.p_avg_cycles <= MAX_P_AVG_CYCLES:

@@ -68,6 +68,7 @@ def test_pmax_limiter_adds_loop_gain_above_pmax():
         ({"p_avg_cycles": True}, "p_avg_cycles"),
         ({"p_avg_cycles": 4}, "p_avg_cycles"),
         ({"p_avg_cycles": 1, "p_delay": 0.005}, "not both"),
+        ({"p_pade_order": 2}, r"p_pade_order must be 0 \(\[0/1\]\) or 1"),
     ],
 )
 def test_bad_gfm_parameters(kwargs, match):
@@ -95,22 +96,24 @@ def test_config_replace_routes_fields():
     assert preset("bare").gfm.p_limiter is False
 
 
-@pytest.mark.parametrize("cycles, delay", [(1, 1 / 120), (2, 1 / 60), (None, 0.004)])
-def test_p_measurement_delay_is_a_first_order_lag_ahead_of_tpf(cycles, delay):
-    """The delay's [0/1] Padé approximant 1/(1 + sτ): xpm' = (P - xpm)/τ, and the TPf
-    filter fed with xpm, read off the Jacobian at equilibrium."""
+@pytest.mark.parametrize("cycles, delay, order", [(1, 1 / 120, 0), (2, 1 / 60, 0), (None, 0.004, 0), (1, 1 / 120, 1)])
+def test_p_measurement_delay_is_a_pade_block_ahead_of_tpf(cycles, delay, order):
+    """The delay's Padé approximant d + (1 - d)/(1 + s Tz), read off the Jacobian at
+    equilibrium: [0/1] is xpm' = (P - xpm)/τ with the TPf filter fed with xpm; [1/1] has
+    Tz = τ/2 and feeds the filter with 2 xpm - P."""
     from gfm_env.devices import GFM_STATES, PF, XPM
     from gfm_env.linear import jacobian
 
-    cfg = ModelConfig().replace(p_avg_cycles=cycles, p_delay=None if cycles else delay)
+    cfg = ModelConfig().replace(p_avg_cycles=cycles, p_delay=None if cycles else delay, p_pade_order=order)
+    tz, gain = (delay, 1.0) if order == 0 else (delay / 2, 2.0)
     assert cfg.gfm.p_measurement_delay == pytest.approx(delay)
     system = System("S1", cfg)
     A = jacobian(system, 0.011)
     ng, base = system.n_gfm, 2 * system.n_sg
     xpm = base + XPM * ng + np.arange(ng)
     pf = base + PF * ng + np.arange(ng)
-    assert np.allclose(np.diag(A[np.ix_(xpm, xpm)]), -1 / delay, rtol=1e-6)
-    assert np.allclose(np.diag(A[np.ix_(pf, xpm)]), 1 / cfg.gfm.TPf, rtol=1e-6)
+    assert np.allclose(np.diag(A[np.ix_(xpm, xpm)]), -1 / tz, rtol=1e-6)
+    assert np.allclose(np.diag(A[np.ix_(pf, xpm)]), gain / cfg.gfm.TPf, rtol=1e-6)
     assert np.array_equal(system.x0[xpm], system.gfm.Pset)  # starts at the measured P0 (inverter base)
     # Without the delay xpm is inert and the filter reads P directly.
     bare = System("S1", cfg.replace(p_avg_cycles=None, p_delay=None))

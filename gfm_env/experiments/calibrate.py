@@ -203,13 +203,14 @@ def main(argv: list[str] | None = None) -> None:
 
     write_csv(args.out, rows)
     print(f"{len(rows)} variants in {time.perf_counter() - t0:.0f} s -> {args.out}")
+    w = max(len(r["variant"]) for r in rows)
     for r in rows:
         if "error" in r:
-            print(f"{r['variant'][:34]:34} infeasible: {r['error']}")
+            print(f"{r['variant']:{w}} infeasible: {r['error']}")
             continue
         opts = " ".join(f"{t}:{r.get(t + '_opt', '')!s:>6}{'' if r.get(t + '_interior') else '*'}" for t in
                         ("S1", "S2", "S3", "S4"))
-        print(f"{r['variant'][:34]:34} {opts}  Jmin S1 {r.get('S1_Jmin', float('nan')):6.2f}  "
+        print(f"{r['variant']:{w}} {opts}  Jmin S1 {r.get('S1_Jmin', float('nan')):6.2f}  "
               f"fig5 p-p {r[f'fig5_pp_hz_{FIG5_DAMPED_MP}']:.3f}/{r[f'fig5_pp_hz_{REFERENCE_MP}']:.3f} Hz  "
               f"zeta {r[f'zeta_gfm_{FIG5_DAMPED_MP}']:.2f}/{r[f'zeta_gfm_{REFERENCE_MP}']:.2f}  "
               f"critical S1 {r.get('S1_mp_critical', float('nan')):.4f}  "
