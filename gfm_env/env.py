@@ -324,7 +324,7 @@ class DroopTuningEnv(gym.Env):
 
     - v2: the recalibrated model, ``ModelConfig()`` (docs/calibration.md): the measured
       P is a one-cycle moving average (``p_avg_cycles=1``, an 8.33-ms delay), TPf 0.06 s,
-      Xe 0.07 and SG inertia x 0.37 (v1: no delay, TPf 0.05 s, Xe 0.08, x 0.3, now
+      Xe 0.071 and SG inertia x 0.37 (v1: no delay, TPf 0.05 s, Xe 0.08, x 0.3, now
       ``preset("v1")``). mp = 0.0235 now oscillates after the paper's Fig. 5 event, the
       inverter loop loses stability near 0.022, and the cost optima move nearer the
       paper's. Penalty as v1. Every task, the spatial ones included.

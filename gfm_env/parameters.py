@@ -36,7 +36,7 @@ class REGFMA1Params:
 
     Defaults: the REGFM_A1 values of the calibration study (``docs/calibration.md``, the
     v2 recalibration); typical values across PowerWorld, PSS/E and PSTess ``gfma.m`` are in
-    brackets where they differ. TPf = 0.06 s and Xe = 0.07 follow the design notes' finding
+    brackets where they differ. TPf = 0.06 s and Xe = 0.071 follow the design notes' finding
     that a slower P measurement and a stiffer coupling bring the inverter loop's damping
     down at large mp. The P measurement is a one-cycle moving average (``p_avg_cycles=1``,
     a full-cycle DFT, 8.33 ms of delay), which the WECC REGFM_A1 specification and its
@@ -83,7 +83,7 @@ class REGFMA1Params:
     TQf: float = 0.01
     TVf: float = 0.01
     Re: float = 0.0
-    Xe: float = 0.07
+    Xe: float = 0.071
     kpv: float = 0.0
     kiv: float = 10.0
     Emax: float = 1.15

@@ -42,7 +42,7 @@ def test_large_gain_is_less_damped():
 
 def test_fig5_oscillates_at_the_heuristic_gain_only_with_the_measurement_delay():
     """Paper Fig. 5 (issue 10's criterion (a)): after trip 26-28 with +20 % load, 20 s,
-    peak-to-peak GFM frequency over 15-20 s. Measured: 2.8e-4 Hz at 0.0125, 1.05 Hz at
+    peak-to-peak GFM frequency over 15-20 s. Measured: 2.8e-4 Hz at 0.0125, 0.98 Hz at
     0.0235; without the one-cycle average both stay below 1e-3 Hz, as in the v1 model."""
     gains = [FIG5_DAMPED_MP, REFERENCE_MP]
     _, pp = fig5_response(get_system("S1"), gains)
@@ -53,7 +53,7 @@ def test_fig5_oscillates_at_the_heuristic_gain_only_with_the_measurement_delay()
 
 
 def test_critical_gain_lies_between_the_two_fig5_gains():
-    """The linearised S1 loses stability at 0.0219 (just above the action range) with the
+    """The linearised S1 loses stability at 0.0222 (just above the action range) with the
     delay; the v1 model stays stable up to 0.05 at least."""
     mp_c = critical_gain(get_system("S1"), step=0.001, tol=1e-5)
     assert FIG5_DAMPED_MP < mp_c < REFERENCE_MP

@@ -47,8 +47,8 @@ def test_unconfined_sampler_draws_as_before():
 
 
 def test_zonal_gains_equal_to_a_common_gain_give_the_common_env_bit_for_bit():
-    common = gym.make("gfm_env/DroopTuningLocal-v1")
-    zonal = gym.make("gfm_env/DroopTuningZonal-v1")
+    common = gym.make("gfm_env/DroopTuningLocal-v2")
+    zonal = gym.make("gfm_env/DroopTuningZonal-v2")
     common.reset(seed=5)
     zonal.reset(seed=5)
     for a in (0.3, -0.6, 0.9):
@@ -58,7 +58,7 @@ def test_zonal_gains_equal_to_a_common_gain_give_the_common_env_bit_for_bit():
 
 
 def test_zonal_action_sets_each_area_s_gfms():
-    env = gym.make("gfm_env/DroopTuningZonal-v1")
+    env = gym.make("gfm_env/DroopTuningZonal-v2")
     env.reset(seed=0)
     a = np.linspace(-1, 1, 5).astype(np.float32)
     *_, info = env.step(a)
@@ -69,7 +69,7 @@ def test_zonal_action_sets_each_area_s_gfms():
 
 
 def test_pq_action_sets_mq_and_mq_changes_the_cost():
-    env = gym.make("gfm_env/DroopTuningPQ-v1", schedule="fixed", event_area="NETS")
+    env = gym.make("gfm_env/DroopTuningPQ-v2", schedule="fixed", event_area="NETS")
     costs = []
     for a_q in (-1.0, 1.0):
         env.reset(seed=1)
@@ -80,8 +80,8 @@ def test_pq_action_sets_mq_and_mq_changes_the_cost():
 
 
 def test_pq_at_the_default_mq_equals_the_common_env():
-    local = gym.make("gfm_env/DroopTuningLocal-v1")
-    pq = gym.make("gfm_env/DroopTuningPQ-v1")
+    local = gym.make("gfm_env/DroopTuningLocal-v2")
+    pq = gym.make("gfm_env/DroopTuningPQ-v2")
     lo, hi = MQ_RANGE
     a_q = 2 * (0.05 - lo) / (hi - lo) - 1  # the model's mq
     local.reset(seed=2)
@@ -93,7 +93,7 @@ def test_pq_at_the_default_mq_equals_the_common_env():
 
 
 def test_observed_area_is_the_next_event_s():
-    env = gym.make("gfm_env/DroopTuningLocal-v1", observe_area=True)
+    env = gym.make("gfm_env/DroopTuningLocal-v2", observe_area=True)
     layout = ObservationLayout(1, observe_area=True)
     obs, _ = env.reset(seed=4)
     for _ in range(6):
@@ -103,14 +103,14 @@ def test_observed_area_is_the_next_event_s():
 
 
 def test_vector_env_equals_single_envs_in_the_zonal_mode():
-    venv = gym.make_vec("gfm_env/DroopTuningZonal-v1", num_envs=3, vectorization_mode="vector_entry_point",
+    venv = gym.make_vec("gfm_env/DroopTuningZonal-v2", num_envs=3, vectorization_mode="vector_entry_point",
                         observe_area=True)
     venv.reset(seed=10)
     rng = np.random.default_rng(0)
     actions = [rng.uniform(-1, 1, (3, 5)).astype(np.float32) for _ in range(3)]
     vec = np.array([venv.step(a)[1] for a in actions])
     for i in range(3):
-        env = gym.make("gfm_env/DroopTuningZonal-v1", observe_area=True)
+        env = gym.make("gfm_env/DroopTuningZonal-v2", observe_area=True)
         env.reset(seed=10 + i)
         assert [env.step(a[i])[1] for a in actions] == vec[:, i].tolist()
 
@@ -125,10 +125,10 @@ def test_vector_env_equals_single_envs_in_the_zonal_mode():
 ])
 def test_bad_spatial_arguments_are_named(kwargs, match):
     with pytest.raises(ValueError, match=match):
-        gym.make("gfm_env/DroopTuningLocal-v1", **kwargs)
+        gym.make("gfm_env/DroopTuningLocal-v2", **kwargs)
 
 
-@pytest.mark.parametrize("env_id, n", [("gfm_env/DroopTuningZonal-v1", 5), ("gfm_env/DroopTuningPQ-v1", 2)])
+@pytest.mark.parametrize("env_id, n", [("gfm_env/DroopTuningZonal-v2", 5), ("gfm_env/DroopTuningPQ-v2", 2)])
 def test_action_of_the_wrong_dimension_is_named(env_id, n):
     env = gym.make(env_id)
     env.reset(seed=0)
@@ -182,7 +182,7 @@ def local_events():
     from gfm_env.env import event_plan
     from gfm_env.oracle import CostTable
 
-    kwargs = {**gfm_env.ENV_IDS["gfm_env/DroopTuningLocal-v1"], "n_events": 4}
+    kwargs = {**gfm_env.ENV_IDS["gfm_env/DroopTuningLocal-v2"], "n_events": 4}
     cfg = make_config(**kwargs)
     plan = event_plan(cfg, 3000)
     best = CostTable(cfg).optimum(plan)
@@ -198,9 +198,16 @@ def test_zonal_oracle_starts_at_the_common_optimum_and_never_rises(local_events,
     cfg = make_config(**{**kwargs, "zonal": True})
     table = VectorCostTable(cfg, tmp_path, grid=5, golden_rounds=2, passes=1)
     start = np.repeat(a0[:, None], 5, axis=1)
-    assert table.cost(plan, start).tolist() == [o.J for o in best]  # the common optimum, bit for bit
+    # The common optimum, bit for bit where the gain survives the action round trip
+    # mp -> a0 -> mp exactly; where that is 1 ulp off, J follows to ~1e-16.
+    from gfm_env.env import gains_of
+
+    exact = gains_of(cfg, start)[0][:, 0] == np.array([o.mp for o in best])
+    J0, J_best = table.cost(plan, start), np.array([o.J for o in best])
+    assert exact.any() and np.array_equal(J0[exact], J_best[exact])
+    assert np.allclose(J0, J_best, rtol=1e-12, atol=0)
     found = table.optimum(plan, start)
-    assert all(f.J <= o.J for f, o in zip(found, best))
+    assert all(f.J <= j0 for f, j0 in zip(found, J0))
     # Every evaluation it made is at least its optimum (it keeps the best it saw).
     for ev, f in zip(plan, found):
         from gfm_env.oracle import event_hash
