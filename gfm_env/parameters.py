@@ -120,7 +120,8 @@ class REGFMA1Params:
                 raise ValueError(f"p_avg_cycles must be an integer number of cycles in [1, {MAX_P_AVG_CYCLES}] "
                                  f"(or None), got {self.p_avg_cycles!r}")
             if self.p_delay is not None:
-                raise ValueError("give p_delay or p_avg_cycles, not both: an N-cycle average is a delay of N/(2 f0)")
+                raise ValueError("give p_delay or p_avg_cycles, not both: an N-cycle average is a delay of N/(2 f0) "
+                                 "(the default has p_avg_cycles=1; pass p_avg_cycles=None with p_delay)")
         for lo, hi in (("Pmin", "Pmax"), ("Qmin", "Qmax"), ("Emin", "Emax")):
             if not getattr(self, lo) < getattr(self, hi):
                 raise ValueError(f"{lo}={getattr(self, lo)} must be below {hi}={getattr(self, hi)}")

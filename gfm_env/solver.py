@@ -57,7 +57,8 @@ ANGLE_LIMIT = 2.0 * np.pi
 H_EVENT = 1e-4
 #: Step attempts per event before the row is stopped as hung.
 MAX_TRIES = 2_000_000
-assert XPM == len(GFM_STATES) - 1, "the delay state must be the last block (see n_err in integrate_row)"
+if XPM != len(GFM_STATES) - 1:  # n_err in integrate_row leaves the last block out when there is no delay
+    raise ImportError("gfm_env.devices: the P-measurement delay state xpm must stay the last GFM state block")
 
 
 @njit(cache=True)

@@ -17,12 +17,13 @@ from gfm_env.simulator import get_system, simulate
 DATA = Path(__file__).parent / "data" / "reference_trajectory.npz"
 MP = 0.011
 #: Largest frequency error at default tolerances [pu]. Measured on the default (v2) model:
-#: 6e-8 to 1.3e-7 on the smooth events, 1.3e-7 on the Pmax + Imax event (1.8e-6 before
+#: 6e-8 to 1.2e-7 on the smooth events, 2.6e-7 on the Pmax + Imax event (1.8e-6 before
 #: current-limit switches were located).
 TOLERANCE = {"load_step": 2e-7, "line_trip": 2e-7, "pulse": 2e-7, "pmax_imax": 4e-7}
 #: Error at rtol 1e-8: convergence onto the reference, down to where the switches are
 #: located (within H_EVENT = 0.1 ms): 5e-10 to 9e-10 on the smooth events; with switches
-#: the location sets the floor, 7.3e-7 measured (it does not shrink with the tolerance).
+#: the location sets the floor: 1.6e-7 measured, and 7.3e-7 with Xe 0.07 (it does not
+#: shrink with the tolerance, so the bound is the issue's 1e-6).
 TIGHT = {"load_step": 1e-8, "line_trip": 1e-8, "pulse": 1e-8, "pmax_imax": 1e-6}
 
 

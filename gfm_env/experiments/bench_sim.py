@@ -56,13 +56,15 @@ def rss_bytes() -> int:
 def memory_growth(steps: int, warmup: int = 500, num_envs: int = 16) -> dict[str, float]:
     """RSS before and after ``steps`` random-mode env steps (events), after ``warmup`` steps.
 
-    Steps a ``DroopTuningRandom-v0`` vector env of ``num_envs`` with constant actions.
+    Steps a ``DroopTuningRandom`` vector env (the newest version) of ``num_envs`` with
+    constant actions.
     """
     import gymnasium as gym
 
-    import gfm_env  # noqa: F401
+    import gfm_env
 
-    venv = gym.make_vec("gfm_env/DroopTuningRandom-v0", num_envs=num_envs, vectorization_mode="vector_entry_point")
+    venv = gym.make_vec(f"gfm_env/DroopTuningRandom-v{gfm_env.LATEST}", num_envs=num_envs,
+                        vectorization_mode="vector_entry_point")
     venv.reset(seed=0)
     actions = np.zeros((num_envs, 1), dtype=np.float32)
     for _ in range(max(1, warmup // num_envs)):
@@ -163,14 +165,14 @@ def main(argv: list[str] | None = None) -> None:
 
     # Env overheads: a vector_entry_point step of 64 envs vs the batched simulation it runs,
     # and one env step vs one simulate call (same gains, same event).
-    venv = gym.make_vec("gfm_env/DroopTuning-v0", num_envs=64, vectorization_mode="vector_entry_point")
+    venv = gym.make_vec(f"gfm_env/DroopTuning-v{gfm_env.LATEST}", num_envs=64, vectorization_mode="vector_entry_point")
     venv.reset(seed=0)
     actions = np.linspace(-1, 1, 64, dtype=np.float32)[:, None]
     gains = MP_RANGE[0] + 0.5 * (actions[:, 0] + 1) * (MP_RANGE[1] - MP_RANGE[0])
     venv.step(actions)  # references cached
     vec_s, _ = _timed(lambda: venv.step(actions), 2)
     sim64_s, _ = _timed(lambda: simulate(system, event, gains), 2)
-    env = gym.make("gfm_env/DroopTuning-v0")
+    env = gym.make(f"gfm_env/DroopTuning-v{gfm_env.LATEST}")  # the model simulate() runs
     env.reset(seed=0)
     mid = np.zeros(1, dtype=np.float32)
     env_s, _ = _timed(lambda: env.step(mid), args.repeats)
