@@ -8,7 +8,8 @@ Method: cyclic coordinate search, batched across events. It starts from each eve
 best *common* gain (every gain channel at the scalar optimum, a Q-V droop channel at the
 model's ``mq``), so the result is never worse than the best common gain (for the zonal and
 per-GFM modes the start is the common env's optimum, bit for bit where its gain survives
-the gain -> action -> gain round trip exactly, else within ~1e-16). Each pass visits every
+the gain -> action -> gain round trip exactly; the env's action-to-gain map cannot reach
+every gain, so elsewhere it is 1 ulp off and J within ~1e-16). Each pass visits every
 channel in turn: a grid of ``grid`` values along it (others held), then
 ``golden_rounds`` of golden-section search on the bracket around the best grid value;
 the channel keeps the best value seen, the current one included, so J never rises.

@@ -284,7 +284,9 @@ def test_quick_spatial_study(tmp_path):
     assert (tmp_path / "spatial_network.png").stat().st_size > 0
     oracle = read_csv(tmp_path / "spatial_oracle.csv")
     assert {r["mode"] for r in oracle} == {"common", "zonal", "pq", "per_gfm"}
-    assert all(float(r["J_star"]) <= float(r["J_common"]) for r in oracle)
+    # Never above the common optimum, up to the action lattice: the env maps an action a to
+    # lo + 0.5 (a + 1) (hi - lo), which cannot hit every gain, so a start 1 ulp off costs ~1e-16 more.
+    assert all(float(r["J_star"]) <= float(r["J_common"]) * (1 + 1e-12) for r in oracle)
     rows, totals = episode_table(tmp_path)
     traces = read_csv(tmp_path / "spatial_traces.csv")
     row = next(r for r in rows if r["mode"] == "zonal" and r["agent"] == "ppo" and r["train_events"] == -1)
