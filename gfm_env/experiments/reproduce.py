@@ -119,8 +119,6 @@ def draw(out: Path) -> None:
     write_report(out)
 
 
-
-
 def write_report(out: Path) -> None:
     """``report.md``: the figures and each paper number beside ours."""
     best = _optima(out)
