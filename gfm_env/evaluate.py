@@ -14,6 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from gfm_env.case68 import F_NOM_HZ
 from gfm_env.devices import ModelConfig
 from gfm_env.executor import Executor, mapper
 from gfm_env.metrics import TERMS, CostSpec, total_cost, trajectory_terms
@@ -177,7 +178,7 @@ def topology_rows(task: tuple) -> list[dict[str, object]]:
     topology, gains, config, spec, disturbance, t_end = task
     system = get_system(topology, config)
     sc = score(system, disturbance, gains, spec=spec, t_end=t_end)
-    mp_critical = critical_gain(system, step=0.001, tol=1e-5)
+    mp_critical = critical_gain(system)
     rows = []
     for i, mp in enumerate(gains):
         row = {"scenario": topology, "mp": float(mp), "J": float(sc.J[i]), "mp_critical": mp_critical,
@@ -200,6 +201,6 @@ def fig5_response(system: System, gains: Sequence[float] | np.ndarray) -> tuple[
     :data:`~gfm_env.paper.FIG5_LATE` s to the end [Hz] (B,): the largest over the 35 GFMs,
     NaN for a diverged run."""
     traj = simulate(system, fig5_disturbance(size=FIG5_LOAD), np.asarray(gains, float), t_end=FIG5_T_END)
-    late = 60.0 * traj.dw_gfm[:, traj.t >= FIG5_LATE - 1e-9]
+    late = F_NOM_HZ * traj.dw_gfm[:, traj.t >= FIG5_LATE - 1e-9]
     pp = (late.max(axis=1) - late.min(axis=1)).max(axis=1)
     return traj, np.where(traj.stable, pp, np.nan)

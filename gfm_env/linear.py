@@ -65,8 +65,8 @@ def spectral_abscissa(system: System, mp: float | np.ndarray, **kwargs: object) 
     return float(lam.real[np.abs(lam) > 1e-4].max())
 
 
-def critical_gain(system: System, lo: float = 0.001, hi: float = 0.05, step: float = 0.0005,
-                  tol: float = 1e-6) -> float:
+def critical_gain(system: System, lo: float = 0.001, hi: float = 0.05, step: float = 0.001,
+                  tol: float = 1e-5) -> float:
     """The smallest common droop gain at which the linearised system loses stability [pu].
 
     Scans ``lo``..``hi`` at ``step`` for the first gain with a positive spectral abscissa

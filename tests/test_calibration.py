@@ -55,7 +55,7 @@ def test_fig5_oscillates_at_the_heuristic_gain_only_with_the_measurement_delay()
 def test_critical_gain_lies_between_the_two_fig5_gains():
     """The linearised S1 loses stability at 0.0222 (just above the action range) with the
     delay; the v1 model stays stable up to 0.05 at least."""
-    mp_c = critical_gain(get_system("S1"), step=0.001, tol=1e-5)
+    mp_c = critical_gain(get_system("S1"))
     assert FIG5_DAMPED_MP < mp_c < REFERENCE_MP
     assert critical_gain(System("S1", preset("v1")), step=0.005) == float("inf")
 

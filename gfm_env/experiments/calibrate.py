@@ -130,7 +130,7 @@ def study(v: Variant, gains: np.ndarray, base: str = "default") -> dict:
         loc = [i for i in range(1, len(J) - 1) if J[i] < J[i - 1] and J[i] < J[i + 1]]
         row[f"{topology}_n_local_min"] = len(loc)
         row[f"{topology}_Jrange"] = f"{J.min():.1f}-{J[np.isfinite(J)].max():.1f}"
-        row[f"{topology}_mp_critical"] = critical_gain(get_system(topology, cfg), step=0.001, tol=1e-5)
+        row[f"{topology}_mp_critical"] = critical_gain(get_system(topology, cfg))
     fig5, pp = fig5_response(get_system("S1", cfg), [FIG5_DAMPED_MP, REFERENCE_MP])
     row[f"fig5_pp_hz_{FIG5_DAMPED_MP}"], row[f"fig5_pp_hz_{REFERENCE_MP}"] = float(pp[0]), float(pp[1])
     row["fig5_stable"] = "/".join(str(bool(s)) for s in fig5.stable)
