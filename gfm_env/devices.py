@@ -299,6 +299,11 @@ def gfm_vref(x: np.ndarray, j: int, ns: int, ng: int, gp: np.ndarray, sc: np.nda
     return v
 
 
+#: The GFM state blocks :func:`gfm_omega` reads (the solver interpolates only these, and
+#: the SG speeds, for a frequency-only record).
+OMEGA_STATES = (PF, XPMAX, XPMIN)
+
+
 @njit(cache=True, fastmath=FASTMATH, inline="always")
 def gfm_omega(x: np.ndarray, j: int, ns: int, ng: int, mp: np.ndarray, gp: np.ndarray, sc: np.ndarray,
               modes: np.ndarray) -> float:

@@ -59,29 +59,49 @@ def _solve_with_sources(Yc: np.ndarray, E: np.ndarray, I: np.ndarray, ns: int, n
 
     Each limited unit is represented by the virtual EMF that drives exactly its current,
     so the other units' currents and all voltages follow from the same reduced matrix;
-    ``E`` and ``I`` are updated in place.
+    ``E`` and ``I`` are updated in place. The virtual EMFs solve the k x k system of the
+    k limited units' rows (Gaussian elimination with partial pivoting, written out so the
+    result does not depend on a LAPACK build or on how it was compiled).
     """
     n = ns + ng
-    M = np.zeros((ng, ng), dtype=np.complex128)
-    b = np.zeros(ng, dtype=np.complex128)
-    for j in range(ng):
-        if limited[j]:
-            acc = I_lim[j]
-            for s in range(ns):
-                acc -= Yc[ns + j, s] * E[s]
-            b[j] = acc
-            for k in range(ng):
-                M[j, k] = Yc[ns + j, ns + k]
-        else:
-            M[j, j] = 1.0
-            b[j] = E[ns + j]
-    Eg = np.linalg.solve(M, b)
-    for j in range(ng):
-        E[ns + j] = Eg[j]
+    units = np.nonzero(limited)[0]
+    k = units.shape[0]
+    M = np.empty((k, k), dtype=np.complex128)
+    b = np.empty(k, dtype=np.complex128)
+    for r in range(k):
+        row = ns + units[r]
+        acc = I_lim[units[r]]
+        for m in range(n):  # the known EMFs: SGs and unlimited GFMs
+            if m < ns or not limited[m - ns]:
+                acc -= Yc[row, m] * E[m]
+        b[r] = acc
+        for c in range(k):
+            M[r, c] = Yc[row, ns + units[c]]
+    for c in range(k):  # forward elimination, largest pivot first
+        p = c
+        for r in range(c + 1, k):
+            if abs(M[r, c]) > abs(M[p, c]):
+                p = r
+        if p != c:
+            for q in range(k):
+                M[c, q], M[p, q] = M[p, q], M[c, q]
+            b[c], b[p] = b[p], b[c]
+        for r in range(c + 1, k):
+            f = M[r, c] / M[c, c]
+            for q in range(c, k):
+                M[r, q] -= f * M[c, q]
+            b[r] -= f * b[c]
+    for c in range(k - 1, -1, -1):  # back substitution
+        acc = b[c]
+        for q in range(c + 1, k):
+            acc -= M[c, q] * b[q]
+        b[c] = acc / M[c, c]
+    for r in range(k):
+        E[ns + units[r]] = b[r]
     for a in range(n):
         acc = 0j
-        for k in range(n):
-            acc += Yc[a, k] * E[k]
+        for m in range(n):
+            acc += Yc[a, m] * E[m]
         I[a] = acc
 
 
@@ -125,6 +145,18 @@ def limit_set(Yc: np.ndarray, E: np.ndarray, I: np.ndarray, ns: int, ng: int, gp
             return
 
 
+@njit(cache=True)
+def _limit_in_place(Yc: np.ndarray, Er: np.ndarray, Ei: np.ndarray, Ir: np.ndarray, Ii: np.ndarray, ns: int, ng: int,
+                    gp: np.ndarray, limited: np.ndarray) -> None:
+    """:func:`limit_current` on the real and imaginary parts of :func:`rhs`'s source voltages
+    and currents."""
+    E = Er + 1j * Ei
+    I = Ir + 1j * Ii
+    limit_current(Yc, E, I, ns, ng, gp, limited)
+    for a in range(ns + ng):
+        Er[a], Ei[a], Ir[a], Ii[a] = E[a].real, E[a].imag, I[a].real, I[a].imag
+
+
 @njit(cache=True, fastmath=FASTMATH)
 def rhs(x: np.ndarray, Yr: np.ndarray, Yi: np.ndarray, Yc: np.ndarray, mp: np.ndarray, sgp: np.ndarray,
         gp: np.ndarray, sc: np.ndarray, modes: np.ndarray, limited: np.ndarray, dx: np.ndarray, net: np.ndarray,
@@ -152,11 +184,7 @@ def rhs(x: np.ndarray, Yr: np.ndarray, Yi: np.ndarray, Yc: np.ndarray, mp: np.nd
     matvec(Yr, Yi, Er, Ei, Ir, Ii)
     over = sc[ILIM] > 0.0 and limited.any()
     if over:  # complex copies only when a unit is limited (rare): the hot path stays allocation-free
-        E = Er + 1j * Ei
-        I = Ir + 1j * Ii
-        limit_current(Yc, E, I, ns, ng, gp, limited)
-        for a in range(n):
-            Er[a], Ei[a], Ir[a], Ii[a] = E[a].real, E[a].imag, I[a].real, I[a].imag
+        _limit_in_place(Yc, Er, Ei, Ir, Ii, ns, ng, gp, limited)
     sg_derivatives(x, sgp, Er, Ei, Ir, Ii, dx)
     for j in range(ng):
         k = ns + j

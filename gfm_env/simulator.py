@@ -22,7 +22,7 @@ from gfm_env.case68 import F_NOM_HZ
 from gfm_env.devices import MQ
 from gfm_env.integrate import SolverState, SolverStats, dopri5_segment
 from gfm_env.scenarios import Disturbance, default_disturbance
-from gfm_env.solver import ANGLE_LIMIT, OMEGA_LIMIT, integrate_batch
+from gfm_env.solver import ANGLE_LIMIT, OMEGA_LIMIT, ensure_compiled, integrate_batch
 from gfm_env.system import System, get_system
 
 __all__ = ["simulate", "Trajectory", "System", "get_system", "OMEGA_LIMIT", "ANGLE_LIMIT"]
@@ -238,6 +238,7 @@ def _run_numba(system: System, events: tuple[Disturbance, ...], mp: np.ndarray, 
                ) -> tuple[dict[str, np.ndarray], np.ndarray, np.ndarray, SolverStats]:
     """Per-row compiled integration (rows in parallel, each on its own breakpoints; ``mq``
     per row replaces the configuration's in each row's scalar parameters)."""
+    ensure_compiled()
     B, n_t = len(mp), len(t_out)
     seg = _Segments(system, events, float(t_out[-1]))
     o_sg = np.empty((B, n_t, system.n_sg))

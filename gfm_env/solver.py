@@ -22,13 +22,20 @@ not safe against two threads launching kernels at once; :func:`integrate_batch` 
 the GIL for its whole run (no ``nogil``), so Python threads take turns.
 
 Compiled functions are cached on disk (``cache=True``, in ``__pycache__`` next to the
-modules), so only the first call on a machine pays the compile.
+modules), so only the first call on a machine pays the compile. Every process runs the
+engine as loaded from that cache (:func:`ensure_compiled`): the machine code numba builds
+in the process that compiles differs in round-off from the one it loads from the cache.
 """
 
 from __future__ import annotations
 
+import logging
 import math
 import os
+import subprocess
+import sys
+
+from pathlib import Path
 
 import numba
 import numpy as np
@@ -37,7 +44,7 @@ from numba import njit, prange
 if "NUMBA_THREADING_LAYER" not in os.environ:
     numba.config.THREADING_LAYER = "forksafe"
 
-from gfm_env.devices import DELTA, GFM_STATES, N_MODES, PMT, SG_M, XPM, gfm_omega  # noqa: E402
+from gfm_env.devices import DELTA, GFM_STATES, N_MODES, OMEGA_STATES, PMT, SG_M, XPM, gfm_omega  # noqa: E402
 from gfm_env.integrate import _B, _E, _P  # noqa: E402
 from gfm_env.interface import N_NET, rhs, update_limit_set  # noqa: E402
 from gfm_env.modes import project, switch_fraction, update_modes  # noqa: E402
@@ -61,14 +68,67 @@ if XPM != len(GFM_STATES) - 1:  # n_err in integrate_row leaves the last block o
     raise ImportError("gfm_env.devices: the P-measurement delay state xpm must stay the last GFM state block")
 
 
+logger = logging.getLogger(__name__)
+#: Set in the subprocess that compiles the engine for :func:`ensure_compiled`.
+_COMPILING = "GFM_ENV_COMPILING"
+_cached = False
+
+
+def ensure_compiled() -> None:
+    """Have the engine (:func:`integrate_batch`) compiled into numba's on-disk cache before
+    this process first runs it, so that it runs the cached machine code.
+
+    The process that compiles a cached function links its callees as fresh LLVM code and
+    optimises them together; every later process links them from the cache. The two
+    builds differ in round-off on current-limited events (by about 1e-13 pu, and by some
+    derivative calls), so the first process on a machine would get other numbers than
+    every process after it. When the cache has no engine, a subprocess compiles it (about
+    30 s, once per machine) and this process then loads it like any other. Where the cache
+    cannot be written, this process compiles the engine itself, as does every process there.
+    """
+    global _cached
+    if _cached or os.environ.get(_COMPILING):
+        return
+    _cached = True
+    cache = integrate_batch._cache
+    index = Path(cache._cache_file._index_path) if hasattr(cache, "_cache_file") else None
+    if index is None or index.exists():
+        return
+    logger.info("compiling the simulation engine into numba's cache (once per machine, about 30 s)")
+    code = ("from gfm_env.scenarios import default_disturbance; from gfm_env.simulator import get_system, simulate; "
+            "simulate(get_system('S1'), default_disturbance(), 0.011, t_end=0.1)")
+    try:
+        subprocess.run([sys.executable, "-c", code], env={**os.environ, _COMPILING: "1"}, check=True,
+                       capture_output=True, timeout=900)
+    except (OSError, subprocess.SubprocessError) as exc:
+        logger.warning("compiling the engine in a subprocess failed (%s); compiling it in this process", exc)
+
+
 @njit(cache=True)
-def _dense(y: np.ndarray, K: np.ndarray, h: float, theta: float, out: np.ndarray) -> None:
-    """State at t + θh from the step's 4th-order interpolant."""
-    for q in range(y.shape[0]):
+def _dense(y: np.ndarray, K: np.ndarray, h: float, theta: float, weight: np.ndarray, out: np.ndarray, lo: int,
+           hi: int) -> None:
+    """States ``lo:hi`` at t + θh from the step's 4th-order interpolant (``weight``: its
+    polynomials at θ, from :func:`_dense_sample`)."""
+    for q in range(lo, hi):
         acc = 0.0
         for j in range(7):
-            acc += K[j, q] * theta * (_P[j, 0] + theta * (_P[j, 1] + theta * (_P[j, 2] + theta * _P[j, 3])))
+            acc += K[j, q] * theta * weight[j]
         out[q] = y[q] + h * acc
+
+
+@njit(cache=True)
+def _dense_sample(y: np.ndarray, K: np.ndarray, h: float, theta: float, weight: np.ndarray, out: np.ndarray,
+                  ns: int, ng: int, full: bool) -> None:
+    """The states a sample needs at t + θh: all of them for a full record, else the SG
+    speeds and the blocks the GFM frequencies are read from (``OMEGA_STATES``)."""
+    for j in range(7):
+        weight[j] = _P[j, 0] + theta * (_P[j, 1] + theta * (_P[j, 2] + theta * _P[j, 3]))
+    if full:
+        _dense(y, K, h, theta, weight, out, 0, y.shape[0])
+        return
+    _dense(y, K, h, theta, weight, out, ns, 2 * ns)
+    for block in OMEGA_STATES:
+        _dense(y, K, h, theta, weight, out, 2 * ns + block * ng, 2 * ns + (block + 1) * ng)
 
 
 @njit(cache=True)
@@ -136,6 +196,7 @@ def integrate_row(x0: np.ndarray, Ys: np.ndarray, seg_idx: np.ndarray, seg_end: 
     K = np.empty((7, n))
     ytmp = np.empty(n)
     ynew = np.empty(n)
+    weight = np.empty(7)
     scratch = np.empty(n)
     net = np.empty((N_NET, ng))
     work = np.empty((5, ns + ng))
@@ -221,7 +282,7 @@ def integrate_row(x0: np.ndarray, Ys: np.ndarray, seg_idx: np.ndarray, seg_end: 
                 _fill_nan(k_out, o_sg, o_g, o_net, full)
                 return t + h
             while k_out < n_t and t_out[k_out] <= t + h + 1e-12:
-                _dense(y, K, h, (t_out[k_out] - t) / h, ytmp)
+                _dense_sample(y, K, h, (t_out[k_out] - t) / h, weight, ytmp, ns, ng, full)
                 _record(k_out, ytmp, Yr, Yi, Yc, mp, sgp, gp, sc, full, o_sg, o_g, o_net, frozen, limited, scratch,
                         net, work)
                 k_out += 1

@@ -152,3 +152,29 @@ def test_bad_disturbance_fields():
         LineTrip("26-28", t=-1.0)
     with pytest.raises(ValueError, match="'from-to'"):
         get_system("S1").validate(Disturbance(trips=(LineTrip("2628"),)))
+
+
+@pytest.mark.slow
+def test_first_process_on_a_machine_gets_the_numbers_of_every_later_one(tmp_path):
+    """A copy of the package with no compile cache: the process that finds it empty (and
+    has the engine compiled, :func:`gfm_env.solver.ensure_compiled`) and the next one,
+    which loads the cache, give the same bits on an event that reaches Imax. Before the
+    engine was always run from the cache, the first differed by ~1e-13 pu and 36 calls."""
+    import shutil
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    import gfm_env
+
+    shutil.copytree(Path(gfm_env.__file__).parent, tmp_path / "gfm_env",
+                    ignore=shutil.ignore_patterns("__pycache__"))
+    code = ("import hashlib; from gfm_env.reference import reference_events; "
+            "from gfm_env.simulator import get_system, simulate; "
+            "tr = simulate(get_system('S1'), reference_events()['pmax_imax'], 0.011); "
+            "print(tr.stats.n_fev, hashlib.sha256(tr.dw_gfm.tobytes() + tr.dw_sg.tobytes()).hexdigest())")
+    runs = [subprocess.run([sys.executable, "-c", code], cwd=tmp_path, capture_output=True, text=True, check=True,
+                           env={"PATH": "", "OPENBLAS_NUM_THREADS": "1", "PYTHONPATH": str(tmp_path)}).stdout
+            for _ in range(2)]
+    assert (tmp_path / "gfm_env" / "__pycache__").exists()
+    assert runs[0] == runs[1] and runs[0].strip()
