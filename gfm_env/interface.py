@@ -199,6 +199,21 @@ def rhs(x: np.ndarray, Yr: np.ndarray, Yi: np.ndarray, Yc: np.ndarray, mp: np.nd
 
 
 @njit(cache=True)
+def over_limit_after_rhs(work: np.ndarray, ns: int, gp: np.ndarray) -> bool:
+    """True if a GFM current of the last :func:`rhs` call (its scratch ``work``) exceeds Imax.
+
+    Called after an :func:`rhs` with an empty current-limit set, whose currents are then the
+    unlimited ones: False means the set at that state is empty, what :func:`update_limit_set`
+    would find without solving the network again (the solver's test at each step's end).
+    """
+    Ir, Ii = work[2], work[3]
+    for j in range(gp.shape[1]):
+        if Ir[ns + j] ** 2 + Ii[ns + j] ** 2 > gp[G_IMAX, j] ** 2:
+            return True
+    return False
+
+
+@njit(cache=True)
 def update_limit_set(x: np.ndarray, Yr: np.ndarray, Yi: np.ndarray, Yc: np.ndarray, sgp: np.ndarray, gp: np.ndarray,
                      sc: np.ndarray, modes: np.ndarray, limited: np.ndarray, work: np.ndarray) -> bool:
     """Set ``limited`` to the current-limit set at state ``x`` (:func:`limit_set`); True if it changed."""

@@ -46,7 +46,7 @@ if "NUMBA_THREADING_LAYER" not in os.environ:
 
 from gfm_env.devices import DELTA, GFM_STATES, N_MODES, OMEGA_STATES, PMT, SG_M, XPM, gfm_omega  # noqa: E402
 from gfm_env.integrate import _B, _E, _P  # noqa: E402
-from gfm_env.interface import N_NET, rhs, update_limit_set  # noqa: E402
+from gfm_env.interface import N_NET, over_limit_after_rhs, rhs, update_limit_set  # noqa: E402
 from gfm_env.modes import project, switch_fraction, update_modes  # noqa: E402
 
 _A = np.zeros((6, 6))
@@ -102,6 +102,25 @@ def ensure_compiled() -> None:
                        capture_output=True, timeout=900)
     except (OSError, subprocess.SubprocessError) as exc:
         logger.warning("compiling the engine in a subprocess failed (%s); compiling it in this process", exc)
+
+
+@njit(cache=True)
+def _slope(K: np.ndarray, w: np.ndarray, m: int, out: np.ndarray) -> None:
+    """``out = Σ_{j<m} w_j K_j``, stage by stage so the loop over states vectorises; each
+    state's sum is still taken in the order j."""
+    out[:] = 0.0
+    for j in range(m):
+        wj = w[j]
+        for q in range(out.shape[0]):
+            out[q] += wj * K[j, q]
+
+
+@njit(cache=True)
+def _combine(y: np.ndarray, K: np.ndarray, w: np.ndarray, m: int, h: float, out: np.ndarray) -> None:
+    """``out = y + h Σ_{j<m} w_j K_j``: a stage's state, or the step's end."""
+    _slope(K, w, m, out)
+    for q in range(out.shape[0]):
+        out[q] = y[q] + h * out[q]
 
 
 @njit(cache=True)
@@ -234,27 +253,17 @@ def integrate_row(x0: np.ndarray, Ys: np.ndarray, seg_idx: np.ndarray, seg_end: 
                 break
             h = min(h, t_end - t)
             for st in range(1, 6):
-                for q in range(n):
-                    acc = 0.0
-                    for j in range(st):
-                        acc += _A[st, j] * K[j, q]
-                    ytmp[q] = y[q] + h * acc
+                _combine(y, K, _A[st], st, h, ytmp)
                 rhs(ytmp, Yr, Yi, Yc, mp, sgp, gp, sc, frozen, limited, K[st], net, work)
-            for q in range(n):
-                acc = 0.0
-                for j in range(6):
-                    acc += _B[j] * K[j, q]
-                ynew[q] = y[q] + h * acc
+            _combine(y, K, _B, 6, h, ynew)
             rhs(ynew, Yr, Yi, Yc, mp, sgp, gp, sc, frozen, limited, K[6], net, work)
             counters[2] += 6
             err = 0.0
             if fixed_step <= 0:
+                _slope(K, _E, 7, scratch)  # the error estimate, over h
                 for q in range(n):
-                    e = 0.0
-                    for j in range(7):
-                        e += _E[j] * K[j, q]
                     sc_q = atol + rtol * max(abs(y[q]), abs(ynew[q]))
-                    err += (h * e / sc_q) ** 2
+                    err += (h * scratch[q] / sc_q) ** 2
                 err = math.sqrt(err / n_err)
                 if not math.isfinite(err):
                     err = 1e10
@@ -264,7 +273,10 @@ def integrate_row(x0: np.ndarray, Ys: np.ndarray, seg_idx: np.ndarray, seg_end: 
                     continue
             # The current-limit set at the step's end (kept for the next step if it is accepted).
             trial[:] = limited
-            limit_switch = update_limit_set(ynew, Yr, Yi, Yc, sgp, gp, sc, frozen, trial, work)
+            if limited.any() or over_limit_after_rhs(work, ns, gp):  # else rhs(ynew) showed the set stays empty
+                limit_switch = update_limit_set(ynew, Yr, Yi, Yc, sgp, gp, sc, frozen, trial, work)
+            else:
+                limit_switch = False
             if h > H_EVENT:
                 # A limiter switches inside the step: redo the step up to just past the
                 # switch (linear estimate of the switching time).
