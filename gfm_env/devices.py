@@ -77,7 +77,9 @@ DELTA, PF, QF, VF, XV, XPMAX, XPMIN, XQMAX, XQMIN, XPM = (GFM_STATES.index(name)
 
 # Limiter modes of a unit, rows of the (N_MODES, ng) ``modes`` array: the integrators
 # xv, xpmax, xpmin, xqmax, xqmin held at their bound, then the Pmax, Pmin, Qmax, Qmin PI
-# branches acting (their min/max passes the value through).
+# branches acting (their min/max passes the value through). A mode is 1.0 (set) or 0.0,
+# and is tested as ``modes[m, j] > 0.0``: numba compiles a float's truth value inside
+# these loops about 15 times slower (1.0 against 0.06 us for the 35 voltage references).
 HOLD_XV, HOLD_XPMAX, HOLD_XPMIN, HOLD_XQMAX, HOLD_XQMIN, ON_PMAX, ON_PMIN, ON_QMAX, ON_QMIN = range(9)
 N_MODES = 9
 
@@ -273,30 +275,55 @@ def sg_derivatives(x: np.ndarray, sgp: np.ndarray, Er: np.ndarray, Ei: np.ndarra
         dx[ns + i] = (sgp[SG_PM, i] - Pe - sgp[SG_D, i] * dw) / sgp[SG_M, i]
 
 
+# Helpers with branches take scalars only: inlined into a loop over units, one that takes
+# arrays costs numba a reference count per array and iteration, and the loop does not
+# vectorise (gfm_vref as one such function: 0.83 us for the 35 units, against 0.07 us).
+@njit(cache=True, fastmath=FASTMATH, inline="always")
+def max_branch_arg(kp: float, bound: float, value: float, integrator: float) -> float:
+    """Signed argument of a max-limiter PI branch (Pmax, Qmax): > 0 when the branch acts
+    (its min(., 0) passes ``kp (bound - value) + integrator`` through)."""
+    return -(kp * (bound - value) + min(integrator, 0.0))
+
+
+@njit(cache=True, fastmath=FASTMATH, inline="always")
+def min_branch_arg(kp: float, bound: float, value: float, integrator: float) -> float:
+    """Signed argument of a min-limiter PI branch (Pmin, Qmin): > 0 when the branch acts
+    (its max(., 0) passes ``kp (bound - value) + integrator`` through)."""
+    return kp * (bound - value) + max(integrator, 0.0)
+
+
+@njit(cache=True, fastmath=FASTMATH, inline="always")
+def limited_droop(value: float, on_max: bool, on_min: bool, arg_max: float, arg_min: float) -> float:
+    """A droop output with its acting limiter branches: less the max branch, plus the min one."""
+    if on_max:
+        value -= arg_max
+    if on_min:
+        value += arg_min
+    return value
+
+
 @njit(cache=True, fastmath=FASTMATH, inline="always")
 def limiter_arg(x: np.ndarray, mode: int, j: int, ns: int, ng: int, sc: np.ndarray) -> float:
-    """Signed argument of PI-limiter branch ``mode`` (ON_PMAX, ON_PMIN, ON_QMAX, ON_QMIN):
-    > 0 when the branch acts (its min(., 0) / max(., 0) passes the value through)."""
+    """Signed argument of PI-limiter branch ``mode`` (ON_PMAX, ON_PMIN, ON_QMAX, ON_QMIN) of
+    GFM ``j``: > 0 when the branch acts."""
     Pf = gfm_state(x, PF, j, ns, ng)
     Qf = gfm_state(x, QF, j, ns, ng)
     if mode == ON_PMAX:
-        return -(sc[KPPMAX] * (sc[PMAX] - Pf) + min(gfm_state(x, XPMAX, j, ns, ng), 0.0))
+        return max_branch_arg(sc[KPPMAX], sc[PMAX], Pf, gfm_state(x, XPMAX, j, ns, ng))
     if mode == ON_PMIN:
-        return sc[KPPMAX] * (sc[PMIN] - Pf) + max(gfm_state(x, XPMIN, j, ns, ng), 0.0)
+        return min_branch_arg(sc[KPPMAX], sc[PMIN], Pf, gfm_state(x, XPMIN, j, ns, ng))
     if mode == ON_QMAX:
-        return -(sc[KPQMAX] * (sc[QMAX] - Qf) + min(gfm_state(x, XQMAX, j, ns, ng), 0.0))
-    return sc[KPQMAX] * (sc[QMIN] - Qf) + max(gfm_state(x, XQMIN, j, ns, ng), 0.0)
+        return max_branch_arg(sc[KPQMAX], sc[QMAX], Qf, gfm_state(x, XQMAX, j, ns, ng))
+    return min_branch_arg(sc[KPQMAX], sc[QMIN], Qf, gfm_state(x, XQMIN, j, ns, ng))
 
 
 @njit(cache=True, fastmath=FASTMATH, inline="always")
 def gfm_vref(x: np.ndarray, j: int, ns: int, ng: int, gp: np.ndarray, sc: np.ndarray, modes: np.ndarray) -> float:
     """Voltage reference of GFM ``j``: Q-V droop plus the acting Q limiter branches [pu]."""
-    v = gp[G_VSET, j] + sc[MQ] * (gp[G_QSET, j] - gfm_state(x, QF, j, ns, ng))
-    if modes[ON_QMAX, j]:
-        v -= limiter_arg(x, ON_QMAX, j, ns, ng, sc)
-    if modes[ON_QMIN, j]:
-        v += limiter_arg(x, ON_QMIN, j, ns, ng, sc)
-    return v
+    Qf = gfm_state(x, QF, j, ns, ng)
+    return limited_droop(gp[G_VSET, j] + sc[MQ] * (gp[G_QSET, j] - Qf), modes[ON_QMAX, j] > 0.0,
+                         modes[ON_QMIN, j] > 0.0, max_branch_arg(sc[KPQMAX], sc[QMAX], Qf, gfm_state(x, XQMAX, j, ns, ng)),
+                         min_branch_arg(sc[KPQMAX], sc[QMIN], Qf, gfm_state(x, XQMIN, j, ns, ng)))
 
 
 #: The GFM state blocks :func:`gfm_omega` reads (the solver interpolates only these, and
@@ -308,12 +335,10 @@ OMEGA_STATES = (PF, XPMAX, XPMIN)
 def gfm_omega(x: np.ndarray, j: int, ns: int, ng: int, mp: np.ndarray, gp: np.ndarray, sc: np.ndarray,
               modes: np.ndarray) -> float:
     """Frequency deviation Δω of GFM ``j``: P-f droop plus the acting P limiter branches [pu]."""
-    dw = mp[j] * (gp[G_PSET, j] - gfm_state(x, PF, j, ns, ng))
-    if modes[ON_PMAX, j]:
-        dw -= limiter_arg(x, ON_PMAX, j, ns, ng, sc)
-    if modes[ON_PMIN, j]:
-        dw += limiter_arg(x, ON_PMIN, j, ns, ng, sc)
-    return dw
+    Pf = gfm_state(x, PF, j, ns, ng)
+    return limited_droop(mp[j] * (gp[G_PSET, j] - Pf), modes[ON_PMAX, j] > 0.0, modes[ON_PMIN, j] > 0.0,
+                         max_branch_arg(sc[KPPMAX], sc[PMAX], Pf, gfm_state(x, XPMAX, j, ns, ng)),
+                         min_branch_arg(sc[KPPMAX], sc[PMIN], Pf, gfm_state(x, XPMIN, j, ns, ng)))
 
 
 @njit(cache=True, fastmath=FASTMATH, inline="always")
@@ -359,8 +384,8 @@ def gfm_derivatives(x: np.ndarray, ns: int, mp: np.ndarray, gp: np.ndarray, sc: 
             dx[base + PF * ng + j] = (P[j] - Pf) / sc[TPF]
         dx[base + QF * ng + j] = (Q[j] - Qf) / sc[TQF]
         dx[base + VF * ng + j] = (Vt[j] - Vf) / sc[TVF]
-        dx[base + XV * ng + j] = 0.0 if modes[HOLD_XV, j] else sc[KIV] * (vref[j] - Vf)
-        dx[base + XPMAX * ng + j] = 0.0 if modes[HOLD_XPMAX, j] or not p_on else sc[KIPMAX] * (sc[PMAX] - Pf)
-        dx[base + XPMIN * ng + j] = 0.0 if modes[HOLD_XPMIN, j] or not p_on else sc[KIPMAX] * (sc[PMIN] - Pf)
-        dx[base + XQMAX * ng + j] = 0.0 if modes[HOLD_XQMAX, j] or not q_on else sc[KIQMAX] * (sc[QMAX] - Qf)
-        dx[base + XQMIN * ng + j] = 0.0 if modes[HOLD_XQMIN, j] or not q_on else sc[KIQMAX] * (sc[QMIN] - Qf)
+        dx[base + XV * ng + j] = 0.0 if modes[HOLD_XV, j] > 0.0 else sc[KIV] * (vref[j] - Vf)
+        dx[base + XPMAX * ng + j] = 0.0 if modes[HOLD_XPMAX, j] > 0.0 or not p_on else sc[KIPMAX] * (sc[PMAX] - Pf)
+        dx[base + XPMIN * ng + j] = 0.0 if modes[HOLD_XPMIN, j] > 0.0 or not p_on else sc[KIPMAX] * (sc[PMIN] - Pf)
+        dx[base + XQMAX * ng + j] = 0.0 if modes[HOLD_XQMAX, j] > 0.0 or not q_on else sc[KIQMAX] * (sc[QMAX] - Qf)
+        dx[base + XQMIN * ng + j] = 0.0 if modes[HOLD_XQMIN, j] > 0.0 or not q_on else sc[KIQMAX] * (sc[QMIN] - Qf)
