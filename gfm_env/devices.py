@@ -321,8 +321,9 @@ def limiter_arg(x: np.ndarray, mode: int, j: int, ns: int, ng: int, sc: np.ndarr
 def gfm_vref(x: np.ndarray, j: int, ns: int, ng: int, gp: np.ndarray, sc: np.ndarray, modes: np.ndarray) -> float:
     """Voltage reference of GFM ``j``: Q-V droop plus the acting Q limiter branches [pu]."""
     Qf = gfm_state(x, QF, j, ns, ng)
-    return limited_droop(gp[G_VSET, j] + sc[MQ] * (gp[G_QSET, j] - Qf), modes[ON_QMAX, j] > 0.0,
-                         modes[ON_QMIN, j] > 0.0, max_branch_arg(sc[KPQMAX], sc[QMAX], Qf, gfm_state(x, XQMAX, j, ns, ng)),
+    droop = gp[G_VSET, j] + sc[MQ] * (gp[G_QSET, j] - Qf)
+    return limited_droop(droop, modes[ON_QMAX, j] > 0.0, modes[ON_QMIN, j] > 0.0,
+                         max_branch_arg(sc[KPQMAX], sc[QMAX], Qf, gfm_state(x, XQMAX, j, ns, ng)),
                          min_branch_arg(sc[KPQMAX], sc[QMIN], Qf, gfm_state(x, XQMIN, j, ns, ng)))
 
 

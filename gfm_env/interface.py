@@ -177,7 +177,6 @@ def rhs(x: np.ndarray, Yr: np.ndarray, Yi: np.ndarray, Yc: np.ndarray, mp: np.nd
     """
     ns = sgp.shape[1]
     ng = gp.shape[1]
-    n = ns + ng
     Er, Ei, Ir, Ii, vref = work[0], work[1], work[2], work[3], work[4]
     sg_emfs(x, sgp, Er, Ei)
     gfm_emfs(x, ns, gp, sc, modes, vref, Er, Ei, net[NET_E])

@@ -26,6 +26,8 @@ from gfm_env.devices import (
     HOLD_XQMIN,
     HOLD_XV,
     KIV,
+    KPPMAX,
+    KPQMAX,
     MQ,
     N_MODES,
     ON_PMAX,
@@ -48,7 +50,9 @@ from gfm_env.devices import (
     XV,
     gfm_state,
     gfm_vref,
-    limiter_arg,
+    limited_droop,
+    max_branch_arg,
+    min_branch_arg,
 )
 
 
@@ -68,13 +72,11 @@ def update_modes(x: np.ndarray, ns: int, gp: np.ndarray, sc: np.ndarray, modes: 
         Pf = gfm_state(x, PF, j, ns, ng)
         Qf = gfm_state(x, QF, j, ns, ng)
         xv = gfm_state(x, XV, j, ns, ng)
-        on_qmax = q_on and limiter_arg(x, ON_QMAX, j, ns, ng, sc) > 0.0
-        on_qmin = q_on and limiter_arg(x, ON_QMIN, j, ns, ng, sc) > 0.0
-        vref = gp[G_VSET, j] + sc[MQ] * (gp[G_QSET, j] - Qf)
-        if on_qmax:
-            vref -= limiter_arg(x, ON_QMAX, j, ns, ng, sc)
-        if on_qmin:
-            vref += limiter_arg(x, ON_QMIN, j, ns, ng, sc)
+        arg_qmax = max_branch_arg(sc[KPQMAX], sc[QMAX], Qf, gfm_state(x, XQMAX, j, ns, ng))
+        arg_qmin = min_branch_arg(sc[KPQMAX], sc[QMIN], Qf, gfm_state(x, XQMIN, j, ns, ng))
+        on_qmax = q_on and arg_qmax > 0.0
+        on_qmin = q_on and arg_qmin > 0.0
+        vref = limited_droop(gp[G_VSET, j] + sc[MQ] * (gp[G_QSET, j] - Qf), on_qmax, on_qmin, arg_qmax, arg_qmin)
         d_v = sc[KIV] * (vref - gfm_state(x, VF, j, ns, ng))
         # A limiter that is off keeps its integrators at zero: never held, never released.
         new = (
@@ -83,8 +85,8 @@ def update_modes(x: np.ndarray, ns: int, gp: np.ndarray, sc: np.ndarray, modes: 
             p_on and gfm_state(x, XPMIN, j, ns, ng) <= 0.0 and sc[PMIN] - Pf < 0.0,
             q_on and gfm_state(x, XQMAX, j, ns, ng) >= 0.0 and sc[QMAX] - Qf > 0.0,
             q_on and gfm_state(x, XQMIN, j, ns, ng) <= 0.0 and sc[QMIN] - Qf < 0.0,
-            p_on and limiter_arg(x, ON_PMAX, j, ns, ng, sc) > 0.0,
-            p_on and limiter_arg(x, ON_PMIN, j, ns, ng, sc) > 0.0,
+            p_on and max_branch_arg(sc[KPPMAX], sc[PMAX], Pf, gfm_state(x, XPMAX, j, ns, ng)) > 0.0,
+            p_on and min_branch_arg(sc[KPPMAX], sc[PMIN], Pf, gfm_state(x, XPMIN, j, ns, ng)) > 0.0,
             on_qmax,
             on_qmin,
         )
@@ -128,29 +130,31 @@ def switch_fraction(y0: np.ndarray, y1: np.ndarray, modes: np.ndarray, ns: int, 
         if modes[HOLD_XV, j] > 0.0:
             theta = _crossing(theta, True, _hold_xv_arg(y0, j, ns, ng, gp, sc, modes),
                               _hold_xv_arg(y1, j, ns, ng, gp, sc, modes))
-        # The P and the Q limiter pairs are written out: with the mode indices as literals
-        # numba folds limiter_arg's branches (a shared helper taking them as arguments was
-        # 10x slower, 3.5 us a call).
+        # The P and the Q limiter pairs are written out on scalars (see devices.max_branch_arg).
         if p_on:
             Pf0, Pf1 = gfm_state(y0, PF, j, ns, ng), gfm_state(y1, PF, j, ns, ng)
             if modes[HOLD_XPMAX, j] > 0.0:
                 theta = _crossing(theta, True, sc[PMAX] - Pf0, sc[PMAX] - Pf1)
             if modes[HOLD_XPMIN, j] > 0.0:
                 theta = _crossing(theta, True, Pf0 - sc[PMIN], Pf1 - sc[PMIN])
-            theta = _crossing(theta, modes[ON_PMAX, j] > 0.0, limiter_arg(y0, ON_PMAX, j, ns, ng, sc),
-                              limiter_arg(y1, ON_PMAX, j, ns, ng, sc))
-            theta = _crossing(theta, modes[ON_PMIN, j] > 0.0, limiter_arg(y0, ON_PMIN, j, ns, ng, sc),
-                              limiter_arg(y1, ON_PMIN, j, ns, ng, sc))
+            theta = _crossing(theta, modes[ON_PMAX, j] > 0.0,
+                              max_branch_arg(sc[KPPMAX], sc[PMAX], Pf0, gfm_state(y0, XPMAX, j, ns, ng)),
+                              max_branch_arg(sc[KPPMAX], sc[PMAX], Pf1, gfm_state(y1, XPMAX, j, ns, ng)))
+            theta = _crossing(theta, modes[ON_PMIN, j] > 0.0,
+                              min_branch_arg(sc[KPPMAX], sc[PMIN], Pf0, gfm_state(y0, XPMIN, j, ns, ng)),
+                              min_branch_arg(sc[KPPMAX], sc[PMIN], Pf1, gfm_state(y1, XPMIN, j, ns, ng)))
         if q_on:
             Qf0, Qf1 = gfm_state(y0, QF, j, ns, ng), gfm_state(y1, QF, j, ns, ng)
             if modes[HOLD_XQMAX, j] > 0.0:
                 theta = _crossing(theta, True, sc[QMAX] - Qf0, sc[QMAX] - Qf1)
             if modes[HOLD_XQMIN, j] > 0.0:
                 theta = _crossing(theta, True, Qf0 - sc[QMIN], Qf1 - sc[QMIN])
-            theta = _crossing(theta, modes[ON_QMAX, j] > 0.0, limiter_arg(y0, ON_QMAX, j, ns, ng, sc),
-                              limiter_arg(y1, ON_QMAX, j, ns, ng, sc))
-            theta = _crossing(theta, modes[ON_QMIN, j] > 0.0, limiter_arg(y0, ON_QMIN, j, ns, ng, sc),
-                              limiter_arg(y1, ON_QMIN, j, ns, ng, sc))
+            theta = _crossing(theta, modes[ON_QMAX, j] > 0.0,
+                              max_branch_arg(sc[KPQMAX], sc[QMAX], Qf0, gfm_state(y0, XQMAX, j, ns, ng)),
+                              max_branch_arg(sc[KPQMAX], sc[QMAX], Qf1, gfm_state(y1, XQMAX, j, ns, ng)))
+            theta = _crossing(theta, modes[ON_QMIN, j] > 0.0,
+                              min_branch_arg(sc[KPQMAX], sc[QMIN], Qf0, gfm_state(y0, XQMIN, j, ns, ng)),
+                              min_branch_arg(sc[KPQMAX], sc[QMIN], Qf1, gfm_state(y1, XQMIN, j, ns, ng)))
     return theta
 
 

@@ -34,7 +34,6 @@ import math
 import os
 import subprocess
 import sys
-
 from pathlib import Path
 
 import numba
@@ -44,7 +43,7 @@ from numba import njit, prange
 if "NUMBA_THREADING_LAYER" not in os.environ:
     numba.config.THREADING_LAYER = "forksafe"
 
-from gfm_env.devices import DELTA, GFM_STATES, N_MODES, OMEGA_STATES, PMT, SG_M, XPM, gfm_omega  # noqa: E402
+from gfm_env.devices import DELTA, FASTMATH, GFM_STATES, N_MODES, OMEGA_STATES, PMT, SG_M, XPM, gfm_omega  # noqa: E402
 from gfm_env.integrate import _B, _E, _P  # noqa: E402
 from gfm_env.interface import N_NET, over_limit_after_rhs, rhs, update_limit_set  # noqa: E402
 from gfm_env.modes import project, switch_fraction, update_modes  # noqa: E402
@@ -168,10 +167,17 @@ def _diverged(y: np.ndarray, ns: int, ng: int, sgp: np.ndarray, omega_limit: flo
     for j in range(ng):
         if abs(y[2 * ns + DELTA * ng + j] - dcoi) > angle_limit:
             return True
-    for k in range(2 * ns, y.shape[0]):
-        if not math.isfinite(y[k]):
-            return True
-    return False
+    return not _finite(y, 2 * ns)
+
+
+@njit(cache=True, fastmath=FASTMATH)
+def _finite(y: np.ndarray, lo: int) -> bool:
+    """True if ``y[lo:]`` is all finite: their sum times 0 (without 'nnan'/'ninf', a NaN or an
+    infinity survives the multiplication), a reduction that vectorises."""
+    acc = 0.0
+    for k in range(lo, y.shape[0]):
+        acc += y[k] * 0.0
+    return acc == 0.0
 
 
 @njit(cache=True)
