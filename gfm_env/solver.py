@@ -267,9 +267,10 @@ def integrate_row(x0: np.ndarray, Ys: np.ndarray, seg_idx: np.ndarray, seg_end: 
             err = 0.0
             if fixed_step <= 0:
                 _slope(K, _E, 7, scratch)  # the error estimate, over h
+                for q in range(n):  # element-wise (vectorises), then summed in order
+                    scratch[q] = (h * scratch[q] / (atol + rtol * max(abs(y[q]), abs(ynew[q])))) ** 2
                 for q in range(n):
-                    sc_q = atol + rtol * max(abs(y[q]), abs(ynew[q]))
-                    err += (h * scratch[q] / sc_q) ** 2
+                    err += scratch[q]
                 err = math.sqrt(err / n_err)
                 if not math.isfinite(err):
                     err = 1e10
