@@ -8,7 +8,8 @@ both keep BLAS on one thread, the solver has its own threads)::
 
 Measured:
 
-- one 10-s S1 paper pulse at mp 0.011, its derivative calls and the time per call;
+- one 10-s S1 paper pulse at mp 0.011, its derivative calls and the time per call, and its
+  calls at rtol 1e-3, 1e-5 and 1e-7 (nearly the same: stability, not accuracy, sets the step);
 - batched throughput on the S1 pulse, gains over the paper's range (B = 1, 16, 64, 256), and
   on B random-mode events (mixed topologies, buses, trips; one call per topology);
 - frequency error at default tolerances against SciPy's DOP853 at rtol 1e-10
@@ -153,6 +154,9 @@ def main(argv: list[str] | None = None) -> None:
     single_s, traj = _timed(lambda: simulate(system, event, 0.011), args.repeats)
     fev = traj.stats.n_fev
     numpy_s, _ = _timed(lambda: simulate(system, event, 0.011, engine="numpy"), max(1, args.repeats // 5))
+    # What bounds the step: calls that hardly move with the tolerance mean stability, not accuracy.
+    calls_by_rtol = {f"{rtol:.0e}": simulate(system, event, 0.011, rtol=rtol).stats.n_fev
+                     for rtol in (1e-3, 1e-5, 1e-7)}
 
     batched = {}
     for B in (1, 16, 64, 256):
@@ -185,6 +189,7 @@ def main(argv: list[str] | None = None) -> None:
     result = {
         "single_event_s": single_s,
         "derivative_calls_per_event": fev,
+        "derivative_calls_by_rtol": calls_by_rtol,
         "us_per_derivative_call": single_s / fev * 1e6,
         "batched_events_per_s": batched,
         "random_batch_256_events_per_s": random_rate,
@@ -208,6 +213,8 @@ def main(argv: list[str] | None = None) -> None:
 
     print(f"one 10-s S1 event (mp 0.011):  {single_s * 1e3:8.1f} ms   target <= 6 ms")
     print(f"  derivative calls / event:    {fev:8d}      {result['us_per_derivative_call']:.2f} us each")
+    print("  calls at rtol " + ", ".join(f"{k}: {v}" for k, v in calls_by_rtol.items())
+          + "  (flat: the step is held by stability)")
     print(f"  numpy engine:                {numpy_s * 1e3:8.1f} ms")
     for B, rate in batched.items():
         print(f"batched B={B:>3}:                {rate:8.1f} events/s" + ("   target >= 500" if B == "256" else ""))
