@@ -78,8 +78,7 @@ DELTA, PF, QF, VF, XV, XPMAX, XPMIN, XQMAX, XQMIN, XPM = (GFM_STATES.index(name)
 # Limiter modes of a unit, rows of the (N_MODES, ng) ``modes`` array: the integrators
 # xv, xpmax, xpmin, xqmax, xqmin held at their bound, then the Pmax, Pmin, Qmax, Qmin PI
 # branches acting (their min/max passes the value through). A mode is 1.0 (set) or 0.0,
-# and is tested as ``modes[m, j] > 0.0``: numba compiles a float's truth value inside
-# these loops about 15 times slower (1.0 against 0.06 us for the 35 voltage references).
+# tested as ``modes[m, j] > 0.0``.
 HOLD_XV, HOLD_XPMAX, HOLD_XPMIN, HOLD_XQMAX, HOLD_XQMIN, ON_PMAX, ON_PMIN, ON_QMAX, ON_QMIN = range(9)
 N_MODES = 9
 
