@@ -114,6 +114,19 @@ def _crossing(theta: float, on: bool, g0: float, g1: float) -> float:
     return theta
 
 
+@njit(cache=True, fastmath=FASTMATH, inline="always")
+def _pair_crossing(theta: float, hold_max: bool, hold_min: bool, on_max: bool, on_min: bool, kp: float, upper: float,
+                   lower: float, v0: float, v1: float, imax0: float, imax1: float, imin0: float, imin1: float) -> float:
+    """``theta`` lowered to the first switch of one limiter pair (P or Q) over the step: its
+    held integrators' release and its two PI branches. Scalars only (see devices.max_branch_arg)."""
+    if hold_max:
+        theta = _crossing(theta, True, upper - v0, upper - v1)
+    if hold_min:
+        theta = _crossing(theta, True, v0 - lower, v1 - lower)
+    theta = _crossing(theta, on_max, max_branch_arg(kp, upper, v0, imax0), max_branch_arg(kp, upper, v1, imax1))
+    return _crossing(theta, on_min, min_branch_arg(kp, lower, v0, imin0), min_branch_arg(kp, lower, v1, imin1))
+
+
 @njit(cache=True, fastmath=FASTMATH)
 def switch_fraction(y0: np.ndarray, y1: np.ndarray, modes: np.ndarray, ns: int, gp: np.ndarray,
                     sc: np.ndarray) -> float:
@@ -130,31 +143,18 @@ def switch_fraction(y0: np.ndarray, y1: np.ndarray, modes: np.ndarray, ns: int, 
         if modes[HOLD_XV, j] > 0.0:
             theta = _crossing(theta, True, _hold_xv_arg(y0, j, ns, ng, gp, sc, modes),
                               _hold_xv_arg(y1, j, ns, ng, gp, sc, modes))
-        # The P and the Q limiter pairs are written out on scalars (see devices.max_branch_arg).
         if p_on:
-            Pf0, Pf1 = gfm_state(y0, PF, j, ns, ng), gfm_state(y1, PF, j, ns, ng)
-            if modes[HOLD_XPMAX, j] > 0.0:
-                theta = _crossing(theta, True, sc[PMAX] - Pf0, sc[PMAX] - Pf1)
-            if modes[HOLD_XPMIN, j] > 0.0:
-                theta = _crossing(theta, True, Pf0 - sc[PMIN], Pf1 - sc[PMIN])
-            theta = _crossing(theta, modes[ON_PMAX, j] > 0.0,
-                              max_branch_arg(sc[KPPMAX], sc[PMAX], Pf0, gfm_state(y0, XPMAX, j, ns, ng)),
-                              max_branch_arg(sc[KPPMAX], sc[PMAX], Pf1, gfm_state(y1, XPMAX, j, ns, ng)))
-            theta = _crossing(theta, modes[ON_PMIN, j] > 0.0,
-                              min_branch_arg(sc[KPPMAX], sc[PMIN], Pf0, gfm_state(y0, XPMIN, j, ns, ng)),
-                              min_branch_arg(sc[KPPMAX], sc[PMIN], Pf1, gfm_state(y1, XPMIN, j, ns, ng)))
+            theta = _pair_crossing(theta, modes[HOLD_XPMAX, j] > 0.0, modes[HOLD_XPMIN, j] > 0.0,
+                                   modes[ON_PMAX, j] > 0.0, modes[ON_PMIN, j] > 0.0, sc[KPPMAX], sc[PMAX], sc[PMIN],
+                                   gfm_state(y0, PF, j, ns, ng), gfm_state(y1, PF, j, ns, ng),
+                                   gfm_state(y0, XPMAX, j, ns, ng), gfm_state(y1, XPMAX, j, ns, ng),
+                                   gfm_state(y0, XPMIN, j, ns, ng), gfm_state(y1, XPMIN, j, ns, ng))
         if q_on:
-            Qf0, Qf1 = gfm_state(y0, QF, j, ns, ng), gfm_state(y1, QF, j, ns, ng)
-            if modes[HOLD_XQMAX, j] > 0.0:
-                theta = _crossing(theta, True, sc[QMAX] - Qf0, sc[QMAX] - Qf1)
-            if modes[HOLD_XQMIN, j] > 0.0:
-                theta = _crossing(theta, True, Qf0 - sc[QMIN], Qf1 - sc[QMIN])
-            theta = _crossing(theta, modes[ON_QMAX, j] > 0.0,
-                              max_branch_arg(sc[KPQMAX], sc[QMAX], Qf0, gfm_state(y0, XQMAX, j, ns, ng)),
-                              max_branch_arg(sc[KPQMAX], sc[QMAX], Qf1, gfm_state(y1, XQMAX, j, ns, ng)))
-            theta = _crossing(theta, modes[ON_QMIN, j] > 0.0,
-                              min_branch_arg(sc[KPQMAX], sc[QMIN], Qf0, gfm_state(y0, XQMIN, j, ns, ng)),
-                              min_branch_arg(sc[KPQMAX], sc[QMIN], Qf1, gfm_state(y1, XQMIN, j, ns, ng)))
+            theta = _pair_crossing(theta, modes[HOLD_XQMAX, j] > 0.0, modes[HOLD_XQMIN, j] > 0.0,
+                                   modes[ON_QMAX, j] > 0.0, modes[ON_QMIN, j] > 0.0, sc[KPQMAX], sc[QMAX], sc[QMIN],
+                                   gfm_state(y0, QF, j, ns, ng), gfm_state(y1, QF, j, ns, ng),
+                                   gfm_state(y0, XQMAX, j, ns, ng), gfm_state(y1, XQMAX, j, ns, ng),
+                                   gfm_state(y0, XQMIN, j, ns, ng), gfm_state(y1, XQMIN, j, ns, ng))
     return theta
 
 
