@@ -302,21 +302,6 @@ def limited_droop(value: float, on_max: bool, on_min: bool, arg_max: float, arg_
 
 
 @njit(cache=True, fastmath=FASTMATH, inline="always")
-def limiter_arg(x: np.ndarray, mode: int, j: int, ns: int, ng: int, sc: np.ndarray) -> float:
-    """Signed argument of PI-limiter branch ``mode`` (ON_PMAX, ON_PMIN, ON_QMAX, ON_QMIN) of
-    GFM ``j``: > 0 when the branch acts."""
-    Pf = gfm_state(x, PF, j, ns, ng)
-    Qf = gfm_state(x, QF, j, ns, ng)
-    if mode == ON_PMAX:
-        return max_branch_arg(sc[KPPMAX], sc[PMAX], Pf, gfm_state(x, XPMAX, j, ns, ng))
-    if mode == ON_PMIN:
-        return min_branch_arg(sc[KPPMAX], sc[PMIN], Pf, gfm_state(x, XPMIN, j, ns, ng))
-    if mode == ON_QMAX:
-        return max_branch_arg(sc[KPQMAX], sc[QMAX], Qf, gfm_state(x, XQMAX, j, ns, ng))
-    return min_branch_arg(sc[KPQMAX], sc[QMIN], Qf, gfm_state(x, XQMIN, j, ns, ng))
-
-
-@njit(cache=True, fastmath=FASTMATH, inline="always")
 def gfm_vref(x: np.ndarray, j: int, ns: int, ng: int, gp: np.ndarray, sc: np.ndarray, modes: np.ndarray) -> float:
     """Voltage reference of GFM ``j``: Q-V droop plus the acting Q limiter branches [pu]."""
     Qf = gfm_state(x, QF, j, ns, ng)
