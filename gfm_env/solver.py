@@ -104,34 +104,55 @@ def ensure_compiled() -> None:
 
 
 @njit(cache=True)
-def _slope(K: np.ndarray, w: np.ndarray, m: int, out: np.ndarray) -> None:
-    """``out = Σ_{j<m} w_j K_j``, stage by stage so the loop over states vectorises; each
-    state's sum is still taken in the order j."""
-    out[:] = 0.0
-    for j in range(m):
-        wj = w[j]
-        for q in range(out.shape[0]):
-            out[q] += wj * K[j, q]
+def _error_slope(K: np.ndarray, out: np.ndarray) -> None:
+    """``out = Σ_j E_j K_j``, the error estimate over h, in one pass over the states (so the
+    loop vectorises); each state's sum is taken in the order j."""
+    e = _E
+    for q in range(out.shape[0]):
+        out[q] = (e[0] * K[0, q] + e[1] * K[1, q] + e[2] * K[2, q] + e[3] * K[3, q] + e[4] * K[4, q]
+                  + e[5] * K[5, q] + e[6] * K[6, q])
 
 
 @njit(cache=True)
 def _combine(y: np.ndarray, K: np.ndarray, w: np.ndarray, m: int, h: float, out: np.ndarray) -> None:
-    """``out = y + h Σ_{j<m} w_j K_j``: a stage's state, or the step's end."""
-    _slope(K, w, m, out)
-    for q in range(out.shape[0]):
-        out[q] = y[q] + h * out[q]
+    """``out = y + h Σ_{j<m} w_j K_j``: a stage's state (m = 1 ... 5), or the step's end (m = 6).
+
+    Written out for each m, so the loop over states vectorises (a loop over j inside it
+    would not) and each state's sum is still taken in the order j.
+    """
+    n = out.shape[0]
+    if m == 1:
+        for q in range(n):
+            out[q] = y[q] + h * (w[0] * K[0, q])
+    elif m == 2:
+        for q in range(n):
+            out[q] = y[q] + h * (w[0] * K[0, q] + w[1] * K[1, q])
+    elif m == 3:
+        for q in range(n):
+            out[q] = y[q] + h * (w[0] * K[0, q] + w[1] * K[1, q] + w[2] * K[2, q])
+    elif m == 4:
+        for q in range(n):
+            out[q] = y[q] + h * (w[0] * K[0, q] + w[1] * K[1, q] + w[2] * K[2, q] + w[3] * K[3, q])
+    elif m == 5:
+        for q in range(n):
+            out[q] = y[q] + h * (w[0] * K[0, q] + w[1] * K[1, q] + w[2] * K[2, q] + w[3] * K[3, q] + w[4] * K[4, q])
+    else:
+        for q in range(n):
+            out[q] = y[q] + h * (w[0] * K[0, q] + w[1] * K[1, q] + w[2] * K[2, q] + w[3] * K[3, q] + w[4] * K[4, q]
+                                 + w[5] * K[5, q])
 
 
 @njit(cache=True)
 def _dense(y: np.ndarray, K: np.ndarray, h: float, theta: float, weight: np.ndarray, out: np.ndarray, lo: int,
            hi: int) -> None:
     """States ``lo:hi`` at t + θh from the step's 4th-order interpolant (``weight``: its
-    polynomials at θ, from :func:`_dense_sample`)."""
+    polynomials at θ, from :func:`_dense_sample`), written out over the 7 stages so the
+    loop over states vectorises."""
+    w0, w1, w2, w3, w4, w5, w6 = weight[0], weight[1], weight[2], weight[3], weight[4], weight[5], weight[6]
     for q in range(lo, hi):
-        acc = 0.0
-        for j in range(7):
-            acc += K[j, q] * theta * weight[j]
-        out[q] = y[q] + h * acc
+        out[q] = y[q] + h * (K[0, q] * theta * w0 + K[1, q] * theta * w1 + K[2, q] * theta * w2
+                             + K[3, q] * theta * w3 + K[4, q] * theta * w4 + K[5, q] * theta * w5
+                             + K[6, q] * theta * w6)
 
 
 @njit(cache=True)
@@ -266,7 +287,7 @@ def integrate_row(x0: np.ndarray, Ys: np.ndarray, seg_idx: np.ndarray, seg_end: 
             counters[2] += 6
             err = 0.0
             if fixed_step <= 0:
-                _slope(K, _E, 7, scratch)  # the error estimate, over h
+                _error_slope(K, scratch)
                 for q in range(n):  # element-wise (vectorises), then summed in order
                     scratch[q] = (h * scratch[q] / (atol + rtol * max(abs(y[q]), abs(ynew[q])))) ** 2
                 for q in range(n):
