@@ -104,13 +104,16 @@ def ensure_compiled() -> None:
 
 
 @njit(cache=True)
-def _error_slope(K: np.ndarray, out: np.ndarray) -> None:
-    """``out = Σ_j E_j K_j``, the error estimate over h, in one pass over the states (so the
-    loop vectorises); each state's sum is taken in the order j."""
+def _error_terms(y: np.ndarray, ynew: np.ndarray, K: np.ndarray, h: float, rtol: float, atol: float,
+                 out: np.ndarray) -> None:
+    """Each state's squared scaled error estimate, ``(h Σ_j E_j K_j / (atol + rtol max(|y|,
+    |ynew|)))**2``, in one pass over the states (so the loop vectorises); each state's sum
+    is taken in the order j."""
     e = _E
     for q in range(out.shape[0]):
-        out[q] = (e[0] * K[0, q] + e[1] * K[1, q] + e[2] * K[2, q] + e[3] * K[3, q] + e[4] * K[4, q]
-                  + e[5] * K[5, q] + e[6] * K[6, q])
+        slope = (e[0] * K[0, q] + e[1] * K[1, q] + e[2] * K[2, q] + e[3] * K[3, q] + e[4] * K[4, q]
+                 + e[5] * K[5, q] + e[6] * K[6, q])
+        out[q] = (h * slope / (atol + rtol * max(abs(y[q]), abs(ynew[q])))) ** 2
 
 
 @njit(cache=True)
@@ -287,10 +290,8 @@ def integrate_row(x0: np.ndarray, Ys: np.ndarray, seg_idx: np.ndarray, seg_end: 
             counters[2] += 6
             err = 0.0
             if fixed_step <= 0:
-                _error_slope(K, scratch)
-                for q in range(n):  # element-wise (vectorises), then summed in order
-                    scratch[q] = (h * scratch[q] / (atol + rtol * max(abs(y[q]), abs(ynew[q])))) ** 2
-                for q in range(n):
+                _error_terms(y, ynew, K, h, rtol, atol, scratch)
+                for q in range(n):  # summed in order
                     err += scratch[q]
                 err = math.sqrt(err / n_err)
                 if not math.isfinite(err):
