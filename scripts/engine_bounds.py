@@ -37,15 +37,15 @@ from gfm_env.simulator import get_system, simulate
 MP = 0.011
 
 
-def best_us(run, calls: int, repeats: int = 7) -> float:
-    """Best time of ``run()`` over ``repeats``, per one of its ``calls`` inner calls [µs]."""
-    run()
+def best_us(repeat, N: int, *args, repeats: int = 7) -> float:
+    """Best time of ``repeat(N, *args)`` (a compiled loop of N calls) over ``repeats``, per call [µs]."""
+    repeat(N, *args)
     best = math.inf
     for _ in range(repeats):
         t0 = time.perf_counter()
-        run()
+        repeat(N, *args)
         best = min(best, time.perf_counter() - t0)
-    return best / calls * 1e6
+    return best / N * 1e6
 
 
 def fixed_steps(keys: tuple[str, ...], steps: tuple[float, ...]) -> None:
@@ -55,7 +55,8 @@ def fixed_steps(keys: tuple[str, ...], steps: tuple[float, ...]) -> None:
         event = reference_events()[key]
         ref = reference_simulation(system, event, MP)["dw_gfm"]
         tr = simulate(system, event, MP)
-        print(f"   {key:10s} adaptive (rtol 1e-5): {tr.stats.n_fev:6d} calls, error {np.max(np.abs(tr.dw_gfm[0] - ref)):.1e}")
+        err = np.max(np.abs(tr.dw_gfm[0] - ref))
+        print(f"   {key:10s} adaptive (rtol 1e-5): {tr.stats.n_fev:6d} calls, error {err:.1e}")
         for h in steps:
             tr = simulate(system, event, MP, fixed_step=h)
             err = np.max(np.abs(tr.dw_gfm[0] - ref)) if tr.stable[0] else math.inf
@@ -99,14 +100,13 @@ def lockstep(widths: tuple[int, ...], N: int = 20_000) -> None:
     rng = np.random.default_rng(0)
     E = rng.uniform(0.9, 1.1, n) * np.exp(1j * rng.uniform(-1.0, 1.0, n))
     Ir, Ii = np.empty(n), np.empty(n)
-    one = best_us(lambda: _repeat_matvec(N, Yr, Yi, E.real.copy(), E.imag.copy(), Ir, Ii), N)
+    one = best_us(_repeat_matvec, N, Yr, Yi, E.real.copy(), E.imag.copy(), Ir, Ii)
     print(f"2. The network product per row ({n} sources): one row (the engine's) {one:.2f} µs")
     for W in widths:
         Er = np.ascontiguousarray(np.repeat(E.real[:, None], W, axis=1))
         Ei = np.ascontiguousarray(np.repeat(E.imag[:, None], W, axis=1))
         Ir2, Ii2, sr, si = np.empty((n, W)), np.empty((n, W)), np.empty(W), np.empty(W)
-        reps = max(1, N // W)
-        per_row = best_us(lambda: _repeat_lockstep(reps, Yr, Yi, Er, Ei, Ir2, Ii2, sr, si), reps) / W
+        per_row = best_us(_repeat_lockstep, max(1, N // W), Yr, Yi, Er, Ei, Ir2, Ii2, sr, si) / W
         print(f"   {W:2d} rows in lockstep, one matrix: {per_row:.2f} µs a row")
 
 
@@ -148,8 +148,8 @@ def _repeat_polynomial(N, x, Er, Ei):
 def sines(N: int = 100_000) -> None:
     x = np.random.default_rng(0).uniform(-3.0, 3.0, 51)
     a, b = np.empty(51), np.empty(51)
-    libm = best_us(lambda: _repeat_libm(N, x, a, b), N)
-    poly = best_us(lambda: _repeat_polynomial(N, x, a, b), N)
+    libm = best_us(_repeat_libm, N, x, a, b)
+    poly = best_us(_repeat_polynomial, N, x, a, b)
     grid = np.random.default_rng(1).uniform(-100.0, 100.0, 100_000)
     c, s = np.empty_like(grid), np.empty_like(grid)
     _repeat_polynomial(1, grid, c, s)
