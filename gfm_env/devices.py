@@ -311,9 +311,10 @@ def gfm_vref(x: np.ndarray, j: int, ns: int, ng: int, gp: np.ndarray, sc: np.nda
                          min_branch_arg(sc[KPQMAX], sc[QMIN], Qf, gfm_state(x, XQMIN, j, ns, ng)))
 
 
-#: The GFM state blocks :func:`gfm_omega` reads (the solver interpolates only these, and
-#: the SG speeds, for a frequency-only record).
-OMEGA_STATES = (PF, XPMAX, XPMIN)
+#: The GFM state blocks :func:`gfm_omega` reads, each with the limiter mode under which it
+#: reads it (-1: always). For a frequency-only record the solver interpolates only these,
+#: and the SG speeds; a block whose mode no unit is in is not read.
+OMEGA_STATES = ((PF, -1), (XPMAX, ON_PMAX), (XPMIN, ON_PMIN))
 
 
 @njit(cache=True, fastmath=FASTMATH, inline="always")

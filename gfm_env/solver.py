@@ -160,17 +160,28 @@ def _dense(y: np.ndarray, K: np.ndarray, h: float, theta: float, weight: np.ndar
 
 @njit(cache=True)
 def _dense_sample(y: np.ndarray, K: np.ndarray, h: float, theta: float, weight: np.ndarray, out: np.ndarray,
-                  ns: int, ng: int, full: bool) -> None:
+                  ns: int, ng: int, full: bool, modes: np.ndarray) -> None:
     """The states a sample needs at t + θh: all of them for a full record, else the SG
-    speeds and the blocks the GFM frequencies are read from (``OMEGA_STATES``)."""
+    speeds and the blocks the GFM frequencies are read from under the step's limiter
+    ``modes`` (``OMEGA_STATES``)."""
     for j in range(7):
         weight[j] = _P[j, 0] + theta * (_P[j, 1] + theta * (_P[j, 2] + theta * _P[j, 3]))
     if full:
         _dense(y, K, h, theta, weight, out, 0, y.shape[0])
         return
     _dense(y, K, h, theta, weight, out, ns, 2 * ns)
-    for block in OMEGA_STATES:
-        _dense(y, K, h, theta, weight, out, 2 * ns + block * ng, 2 * ns + (block + 1) * ng)
+    for block, mode in OMEGA_STATES:
+        if mode < 0 or _any_set(modes[mode]):
+            _dense(y, K, h, theta, weight, out, 2 * ns + block * ng, 2 * ns + (block + 1) * ng)
+
+
+@njit(cache=True)
+def _any_set(mode: np.ndarray) -> bool:
+    """True if any unit is in this limiter mode (a row of ``modes``)."""
+    for j in range(mode.shape[0]):
+        if mode[j] > 0.0:
+            return True
+    return False
 
 
 @njit(cache=True)
@@ -323,7 +334,7 @@ def integrate_row(x0: np.ndarray, Ys: np.ndarray, seg_idx: np.ndarray, seg_end: 
                 _fill_nan(k_out, o_sg, o_g, o_net, full)
                 return t + h
             while k_out < n_t and t_out[k_out] <= t + h + 1e-12:
-                _dense_sample(y, K, h, (t_out[k_out] - t) / h, weight, ytmp, ns, ng, full)
+                _dense_sample(y, K, h, (t_out[k_out] - t) / h, weight, ytmp, ns, ng, full, frozen)
                 _record(k_out, ytmp, Yr, Yi, Yc, mp, sgp, gp, sc, full, o_sg, o_g, o_net, frozen, limited, scratch,
                         net, work)
                 k_out += 1
@@ -373,9 +384,15 @@ def integrate_batch(x0: np.ndarray, Ys: np.ndarray, seg_idx: np.ndarray, seg_end
     ``mq`` per row, say); the SG and per-unit GFM parameters are shared.
 
     Rows are dealt to the threads alternately (prange splits its range into contiguous
-    blocks), so a batch sorted by cost, such as a gain sweep, still loads every core.
+    blocks), so a batch sorted by cost, such as a gain sweep, still loads every core. A
+    single row runs in the calling thread: starting the parallel loop costs about 0.3 ms.
     """
     B = x0.shape[0]
+    if B == 1:
+        t_fail[0] = integrate_row(x0[0], Ys, seg_idx[0], seg_end[0], n_seg[0], mp[0], sgp, gp, sc[0], t_out, rtol,
+                                  atol, fixed_step, full, omega_limit, angle_limit, o_sg[0], o_g[0], o_net[0],
+                                  counters[0])
+        return
     order = np.concatenate((np.arange(0, B, 2), np.arange(1, B, 2)))
     for k in prange(B):
         b = order[k]

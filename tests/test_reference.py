@@ -50,6 +50,16 @@ def test_the_pmax_imax_event_engages_both_limits():
     assert np.nanmax(tr.P_gfm) > get_system("S1").gfm.p.Pmax and np.nanmax(tr.n_limited) >= 1
 
 
+def test_a_frequency_record_equals_the_full_one_while_the_p_limiter_acts():
+    """A frequency-only record interpolates the P-limiter integrators only while a unit is
+    in that limiter branch (``devices.OMEGA_STATES``); on the event that drives GFMs past
+    Pmax it must still give the full record's frequencies, bit for bit."""
+    system, event = get_system("S1"), reference_events()["pmax_imax"]
+    full = simulate(system, event, MP, record="full")
+    frequency = simulate(system, event, MP)
+    assert np.array_equal(frequency.dw_gfm, full.dw_gfm) and np.array_equal(frequency.dw_sg, full.dw_sg)
+
+
 @pytest.mark.parametrize("key", list(TOLERANCE))
 def test_engine_holds_to_the_stored_trajectory(key):
     stored = np.load(DATA)
