@@ -11,6 +11,10 @@ a faster engine that the numbers rule out:
    cost per row, the S1 reduced matrix against W = 1 (the engine's product) to 16 rows.
 3. **Vectorised sine and cosine.** libm's sin and cos against a branch-free polynomial pair
    (fdlibm's reduction and kernels) on the 51 source angles of a derivative call.
+4. **Where an event's time goes.** Each piece of the engine's step (the derivative call,
+   the error estimate, the stage sums, the limiter modes, the divergence test, an output
+   sample) timed alone at the equilibrium state, times its count on the pulse, against
+   the whole event: what any faster engine has to cut.
 
 Standalone: the lockstep product and the polynomial pair are written here, not in the
 package, because the engine does not use them. Timings are the best of 7 repeats; this
@@ -29,10 +33,13 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")  # before numpy
 import numpy as np
 from numba import njit
 
-from gfm_env.devices import FASTMATH
-from gfm_env.interface import matvec
+from gfm_env.devices import FASTMATH, N_MODES
+from gfm_env.integrate import _B
+from gfm_env.interface import N_NET, matvec, rhs
+from gfm_env.modes import project, switch_fraction, update_modes
 from gfm_env.reference import reference_events, reference_simulation
 from gfm_env.simulator import get_system, simulate
+from gfm_env.solver import _A, _combine, _dense_sample, _diverged, _error_terms, _record
 
 MP = 0.011
 
@@ -157,6 +164,95 @@ def sines(N: int = 100_000) -> None:
     print(f"3. 51 sines and cosines: libm {libm:.2f} µs, polynomial {poly:.2f} µs (max error {err:.1e} on |x| < 100)")
 
 
+@njit(cache=True)
+def _repeat_rhs(N, x, Yr, Yi, Yc, mp, sgp, gp, sc, modes, limited, dx, net, work):
+    for _ in range(N):
+        rhs(x, Yr, Yi, Yc, mp, sgp, gp, sc, modes, limited, dx, net, work)
+
+
+@njit(cache=True)
+def _repeat_error(N, y, K, out):
+    err = 0.0
+    for _ in range(N):
+        _error_terms(y, y, K, 0.02, 1e-5, 1e-8, out)
+        for q in range(y.shape[0]):  # summed in order, as the engine does
+            err += out[q]
+    return err
+
+
+@njit(cache=True)
+def _repeat_stage_sums(N, y, K, A, B, out):
+    for _ in range(N):
+        for m in range(1, 6):
+            _combine(y, K, A[m], m, 0.02, out)
+        _combine(y, K, B, 6, 0.02, out)
+
+
+@njit(cache=True)
+def _repeat_modes(N, y, y1, ns, ng, gp, sc, modes):
+    moved = False
+    for _ in range(N):
+        moved |= project(y, ns, ng, sc) | update_modes(y, ns, gp, sc, modes)
+        moved |= switch_fraction(y, y1, modes, ns, gp, sc) < 1.0
+    return moved
+
+
+@njit(cache=True)
+def _repeat_diverged(N, y, ns, ng, sgp):
+    bad = False
+    for _ in range(N):
+        bad |= _diverged(y, ns, ng, sgp, 0.05, 2.0 * np.pi)
+    return bad
+
+
+@njit(cache=True)
+def _repeat_sample(N, y, K, Yr, Yi, Yc, mp, sgp, gp, sc, modes, limited, out, o_sg, o_g, o_net, net, work):
+    ns, ng = sgp.shape[1], gp.shape[1]
+    weight = np.empty(7)
+    for i in range(N):
+        _dense_sample(y, K, 0.02, 0.5, weight, out, ns, ng, False, modes)
+        _record(i % o_sg.shape[0], out, Yr, Yi, Yc, mp, sgp, gp, sc, False, o_sg, o_g, o_net, modes, limited,
+                out, net, work)
+
+
+def time_budget(N: int = 20_000) -> None:
+    system, event = get_system("S1"), reference_events()["pulse"]
+    sgp, gp, sc = system.params
+    ns, ng = sgp.shape[1], gp.shape[1]
+    y = system.x0.copy()
+    n = y.shape[0]
+    Y = system.network_at(event, 1.0)
+    Yr, Yi = np.ascontiguousarray(Y.real), np.ascontiguousarray(Y.imag)
+    mp, modes, limited = np.full(ng, MP), np.zeros((N_MODES, ng)), np.zeros(ng, dtype=np.bool_)
+    K = np.random.default_rng(0).normal(0.0, 1e-3, (7, n))
+    out, dx, net, work = np.empty(n), np.empty(n), np.empty((N_NET, ng)), np.empty((5, ns + ng))
+    y1 = y + 1e-4 * K[0]
+    o_sg, o_g, o_net = np.empty((1001, ns)), np.empty((1001, ng)), np.empty((4, 1, ng))
+    tr = simulate(system, event, MP)
+    steps, calls, samples = tr.stats.n_steps + tr.stats.n_rejected, tr.stats.n_fev, tr.t.shape[0]
+    pieces = [  # (what, µs each, how many in the event)
+        ("derivative call", best_us(_repeat_rhs, N, y, Yr, Yi, Y, mp, sgp, gp, sc, modes, limited, dx, net,
+                                    work), calls),
+        ("error estimate and its sum, a step", best_us(_repeat_error, N, y, K, out), steps),
+        ("six stage sums, a step", best_us(_repeat_stage_sums, N, y, K, _A, _B, out), steps),
+        ("limiter modes, a step", best_us(_repeat_modes, N, y, y1, ns, ng, gp, sc, modes), steps),
+        ("divergence test, a step", best_us(_repeat_diverged, N, y, ns, ng, sgp), steps),
+        ("output sample", best_us(_repeat_sample, N, y, K, Yr, Yi, Y, mp, sgp, gp, sc, modes, limited, out, o_sg,
+                                  o_g, o_net, net, work), samples),
+    ]
+    best = math.inf
+    for _ in range(20):
+        t0 = time.perf_counter()
+        simulate(system, event, MP)
+        best = min(best, time.perf_counter() - t0)
+    total = sum(us * count for _, us, count in pieces) / 1e3
+    print(f"4. Where the pulse's time goes ({calls} calls, {steps} steps, {samples} samples):")
+    for what, us, count in pieces:
+        print(f"   {what:36s} {us:5.2f} µs x {count:5d} = {us * count / 1e3:5.2f} ms")
+    print(f"   sum {total:.2f} ms ({1e3 * total / calls:.2f} µs a call) of the event's {1e3 * best:.2f} ms "
+          "(best of 20)")
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--events", nargs="+", default=["pulse", "line_trip"], choices=list(reference_events()))
@@ -166,6 +262,7 @@ def main() -> None:
     fixed_steps(tuple(args.events), tuple(args.steps))
     lockstep(tuple(args.widths))
     sines()
+    time_budget()
 
 
 if __name__ == "__main__":

@@ -48,6 +48,17 @@ def _timed(fn, repeats: int) -> tuple[float, object]:
     return statistics.median(times), out
 
 
+def _best(fn, repeats: int) -> float:
+    """The fastest of ``repeats`` calls [s]: this VM's speed drifts by tens of percent over
+    seconds, so a median can sit in a slow spell; the best shows what the code costs."""
+    best = float("inf")
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        fn()
+        best = min(best, time.perf_counter() - t0)
+    return best
+
+
 def rss_bytes() -> int:
     """Resident set size of this process [bytes] (Linux /proc)."""
     with open("/proc/self/statm") as fh:
@@ -107,7 +118,8 @@ def accuracy() -> dict[str, float]:
 
 def random_batch_rate(B: int, seed: int = 0) -> tuple[float, int]:
     """Events/s on B random-mode events (mixed topologies), one ``simulate`` per topology;
-    and how many of them are unstable."""
+    and how many of them are unstable. A second call with the same seed finds the events'
+    reduced networks cached (the difference is their Kron reductions)."""
     from gfm_env.observation import TOPOLOGY_NAMES
     from gfm_env.scenarios import DisturbanceSampler
     from gfm_env.simulator import get_system, simulate
@@ -152,6 +164,7 @@ def main(argv: list[str] | None = None) -> None:
     warmup_s = time.perf_counter() - t0
 
     single_s, traj = _timed(lambda: simulate(system, event, 0.011), args.repeats)
+    single_best_s = _best(lambda: simulate(system, event, 0.011), 3 * args.repeats)
     fev = traj.stats.n_fev
     numpy_s, _ = _timed(lambda: simulate(system, event, 0.011, engine="numpy"), max(1, args.repeats // 5))
     # What bounds the step: calls that hardly move with the tolerance mean stability, not accuracy.
@@ -164,6 +177,7 @@ def main(argv: list[str] | None = None) -> None:
         dt, tr = _timed(lambda mps=mps: simulate(system, event, mps), 3 if B < 256 else 2)
         batched[str(B)] = B / dt
     random_rate, random_unstable = random_batch_rate(256)
+    random_cached_rate, _ = random_batch_rate(256)  # the same events: their networks now cached
 
     import gymnasium as gym
 
@@ -188,12 +202,14 @@ def main(argv: list[str] | None = None) -> None:
 
     result = {
         "single_event_s": single_s,
+        "single_event_best_s": single_best_s,
         "derivative_calls_per_event": fev,
         "derivative_calls_by_rtol": calls_by_rtol,
         "us_per_derivative_call": single_s / fev * 1e6,
         "batched_events_per_s": batched,
         "random_batch_256_events_per_s": random_rate,
         "random_batch_256_unstable": random_unstable,
+        "random_batch_256_networks_cached_events_per_s": random_cached_rate,
         "max_freq_error_pu": errors,
         "numpy_engine_single_event_s": numpy_s,
         "vector_env_step_64_over_batched_sim": vec_s / sim64_s,
@@ -211,7 +227,8 @@ def main(argv: list[str] | None = None) -> None:
     tmp.write_text(json.dumps(result, indent=2))
     tmp.replace(args.out)
 
-    print(f"one 10-s S1 event (mp 0.011):  {single_s * 1e3:8.1f} ms   target <= 6 ms")
+    print(f"one 10-s S1 event (mp 0.011):  {single_s * 1e3:8.1f} ms   target <= 6 ms "
+          f"(median of {args.repeats}; best of {3 * args.repeats}: {single_best_s * 1e3:.1f} ms)")
     print(f"  derivative calls / event:    {fev:8d}      {result['us_per_derivative_call']:.2f} us each")
     print("  calls at rtol " + ", ".join(f"{k}: {v}" for k, v in calls_by_rtol.items())
           + "  (flat: the step is held by stability)")
@@ -219,6 +236,7 @@ def main(argv: list[str] | None = None) -> None:
     for B, rate in batched.items():
         print(f"batched B={B:>3}:                {rate:8.1f} events/s" + ("   target >= 500" if B == "256" else ""))
     print(f"random-mode batch of 256:      {random_rate:8.1f} events/s   target >= 400 ({random_unstable} unstable)")
+    print(f"  the same, networks cached:   {random_cached_rate:8.1f} events/s   (the rest is their Kron reductions)")
     for key, err in errors.items():
         print(f"max frequency error, {key:9}: {err:8.1e} pu   target <= 1e-6 (vs DOP853 at rtol 1e-10)")
     print(f"vector env step (64) / batched simulate: {vec_s / sim64_s:6.3f}   target <= 1.2")
