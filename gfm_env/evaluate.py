@@ -17,7 +17,7 @@ import numpy as np
 from gfm_env.case68 import F_NOM_HZ
 from gfm_env.devices import ModelConfig
 from gfm_env.executor import Executor, mapper
-from gfm_env.metrics import TERMS, CostSpec, total_cost, trajectory_terms
+from gfm_env.metrics import TERMS, CostSpec, nan_to, total_cost, trajectory_terms
 from gfm_env.observation import OBS_CAP
 from gfm_env.paper import FIG5_LATE, FIG5_LOAD, FIG5_T_END, REFERENCE_MP, TOPOLOGIES
 from gfm_env.scenarios import Disturbance, default_disturbance, fig5_disturbance
@@ -150,7 +150,7 @@ def charged_cost(sc: EventScore, weights: dict[str, float], penalty: str = "capp
         return np.where(sc.stable, sc.J, unstable_penalty)
     if penalty != "capped":
         raise ValueError(f"penalty must be 'constant' or 'capped', got {penalty!r}")
-    J = sum(weights[k] * np.minimum(np.nan_to_num(sc.normalised[k], nan=TERM_CAP), TERM_CAP) for k in TERMS)
+    J = sum(weights[k] * np.minimum(nan_to(sc.normalised[k], TERM_CAP), TERM_CAP) for k in TERMS)
     return np.where(sc.stable, J, unstable_cost(weights))
 
 

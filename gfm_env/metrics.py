@@ -131,6 +131,12 @@ class CostSpec:
         return hash((tuple(sorted(self.weights.items())), self.signal, self.v_inertia, self.final_fraction))
 
 
+def nan_to(x: np.ndarray, value: float = 0.0) -> np.ndarray:
+    """``np.nan_to_num(x, nan=value)``; ``x`` itself when all of it is finite (no copy: the
+    callers only read it), which is most of an env step's scoring."""
+    return x if np.isfinite(x).all() else np.nan_to_num(x, nan=value)
+
+
 def trajectory_terms(traj: object, spec: CostSpec | None = None) -> dict[str, np.ndarray]:
     """Raw cost terms and standard metrics of every row of a trajectory.
 
@@ -142,10 +148,10 @@ def trajectory_terms(traj: object, spec: CostSpec | None = None) -> dict[str, np
     """
     spec = spec if spec is not None else CostSpec()
     dt = float(traj.t[1] - traj.t[0])
-    dw = traj.dw_coi if spec.signal == "coi" else np.moveaxis(traj.dw_gfm, -1, 1)
-    f = F_NOM_HZ * (1.0 + np.nan_to_num(dw, nan=0.0))
+    f_coi = F_NOM_HZ * (1.0 + nan_to(traj.dw_coi))
+    f = f_coi if spec.signal == "coi" else F_NOM_HZ * (1.0 + nan_to(np.moveaxis(traj.dw_gfm, -1, 1)))
     terms = cost_terms(f, dt, v_inertia=spec.v_inertia, final_fraction=spec.final_fraction)
-    extra = standard_metrics(F_NOM_HZ * (1.0 + np.nan_to_num(traj.dw_coi, nan=0.0)), dt)
+    extra = standard_metrics(f_coi, dt)
     if spec.signal == "gfm":
         terms = {
             "E_avg": terms["E_avg"].mean(axis=1), "R_mean": terms["R_mean"].mean(axis=1),

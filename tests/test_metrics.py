@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from gfm_env.metrics import PAPER_WEIGHTS, CostSpec, cost_terms, standard_metrics, total_cost
+from gfm_env.metrics import PAPER_WEIGHTS, CostSpec, cost_terms, nan_to, standard_metrics, total_cost
 
 DT = 0.01
 T = np.arange(0, 10 + DT / 2, DT)
@@ -78,3 +78,13 @@ def test_bad_metric_input():
         CostSpec(weights={"E_avg": 1.0})
     with pytest.raises(ValueError, match="signal"):
         CostSpec(signal="bus")
+
+
+@pytest.mark.parametrize("bad", [None, np.nan, np.inf, -np.inf])
+def test_nan_to_matches_numpy(bad):
+    """The scoring's NaN replacement gives np.nan_to_num's values, finite input or not."""
+    x = np.linspace(-1.0, 1.0, 7)
+    if bad is not None:
+        x[3] = bad
+    for value in (0.0, 9.0):
+        assert np.array_equal(nan_to(x, value), np.nan_to_num(x, nan=value))
