@@ -1,7 +1,7 @@
 """What bounds the engine's speed? ``python scripts/engine_bounds.py``.
 
-Three measurements behind the README's "Speed and accuracy" section, each of an idea for
-a faster engine that the numbers rule out:
+Four measurements behind the README's "Speed and accuracy" section: three of an idea for a
+faster engine that the numbers rule out, and the budget any faster engine has to cut:
 
 1. **Larger steps.** Dormand-Prince at fixed steps against SciPy's DOP853 at rtol 1e-10
    (the tests' reference), next to the adaptive engine: is the step held by stability
