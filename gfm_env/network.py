@@ -10,8 +10,10 @@ it is Kron-reduced once per configuration to the internal source nodes:
 
 from __future__ import annotations
 
-from collections.abc import Iterable
+import functools
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass
+from typing import TypeVar
 
 import numpy as np
 from scipy.sparse import coo_matrix
@@ -22,6 +24,34 @@ from gfm_env.case68 import PQ, PV, SLACK, Case
 
 class PowerFlowError(RuntimeError):
     """The Newton power flow did not converge."""
+
+
+F = TypeVar("F", bound=Callable)
+
+
+@functools.cache
+def _blas_threads():
+    """The process's thread pools, found once (about 0.2 ms)."""
+    from threadpoolctl import ThreadpoolController
+
+    return ThreadpoolController()
+
+
+def on_one_blas_thread(fn: F) -> F:
+    """Run ``fn`` with BLAS on one thread. A threaded BLAS splits a product or a solve, and
+    so its sums, by its thread count: the power flow and the reduced matrices, and every
+    trajectory after them, would change in round-off with ``OPENBLAS_NUM_THREADS`` (and a
+    current-limited event by a few hundred derivative calls). Entering and leaving the limit
+    costs about 0.04 ms a call, against 0.33 ms for a reduction, which two threads do not
+    make faster. The limit is the process's: Python threads running these at the same
+    time can restore each other's setting out of order."""
+
+    @functools.wraps(fn)
+    def wrapper(*args, **kwargs):
+        with _blas_threads().limit(limits=1, user_api="blas"):
+            return fn(*args, **kwargs)
+
+    return wrapper
 
 
 def build_ybus(case: Case, out: Iterable[int] = ()) -> np.ndarray:
@@ -77,6 +107,7 @@ class PowerFlow:
     mismatch: float
 
 
+@on_one_blas_thread
 def newton_power_flow(
     Y: np.ndarray,
     bus_type: np.ndarray,
@@ -134,6 +165,7 @@ def newton_power_flow(
     )
 
 
+@on_one_blas_thread
 def kron_reduce(Y_aug: np.ndarray, keep: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Eliminate every node not in ``keep`` from an augmented admittance matrix.
 

@@ -69,3 +69,25 @@ def test_connectivity():
     case = load_case68()
     assert is_connected(case, [case.branch_index("26-28")])
     assert not is_connected(case, [case.branch_index("54-1")])  # G1's step-up
+
+
+def test_the_network_does_not_depend_on_the_blas_thread_count(tmp_path):
+    """The power flow and the reduced matrices are computed on one BLAS thread whatever
+    OPENBLAS_NUM_THREADS says (the tests pin it to 1; on two threads both came out
+    different in round-off before), so a process that does not pin BLAS gets the same bits."""
+    import os
+    import subprocess
+    import sys
+
+    code = ("import sys, numpy as np; from gfm_env.system import System; "
+            "from gfm_env.scenarios import Disturbance, LineTrip, LoadChange; s = System('S1'); "
+            "ev = Disturbance(loads=(LoadChange(0.1, t_off=5.0),), trips=(LineTrip('26-28', 1.0),)); "
+            "np.savez(sys.argv[1], x0=s.x0, Y=s.network_at(ev, 2.0))")
+    out = tmp_path / "two_threads.npz"
+    subprocess.run([sys.executable, "-c", code, str(out)], check=True, timeout=300,
+                   env={**os.environ, "OPENBLAS_NUM_THREADS": "2"})
+    two = np.load(out)
+    system = System("S1")
+    event = Disturbance(loads=(LoadChange(0.1, t_off=5.0),), trips=(LineTrip("26-28", 1.0),))
+    assert np.array_equal(two["x0"], system.x0)
+    assert np.array_equal(two["Y"], system.network_at(event, 2.0))
