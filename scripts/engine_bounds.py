@@ -34,6 +34,7 @@ import numpy as np
 from numba import njit
 
 from gfm_env.devices import FASTMATH, N_MODES
+from gfm_env.experiments.bench_sim import best_time
 from gfm_env.integrate import _B
 from gfm_env.interface import N_NET, matvec, rhs
 from gfm_env.modes import project, switch_fraction, update_modes
@@ -240,11 +241,7 @@ def time_budget(N: int = 20_000) -> None:
         ("output sample", best_us(_repeat_sample, N, y, K, Yr, Yi, Y, mp, sgp, gp, sc, modes, limited, out, o_sg,
                                   o_g, o_net, net, work), samples),
     ]
-    best = math.inf
-    for _ in range(20):
-        t0 = time.perf_counter()
-        simulate(system, event, MP)
-        best = min(best, time.perf_counter() - t0)
+    best = best_time(lambda: simulate(system, event, MP), 20)
     total = sum(us * count for _, us, count in pieces) / 1e3
     print(f"4. Where the pulse's time goes ({calls} calls, {steps} steps, {samples} samples):")
     for what, us, count in pieces:

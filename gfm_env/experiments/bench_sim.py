@@ -39,24 +39,25 @@ import numpy as np
 from gfm_env.paper import MP_RANGE
 
 
-def _timed(fn, repeats: int) -> tuple[float, object]:
+def _times(fn, repeats: int) -> tuple[list[float], object]:
+    """Wall time of each of ``repeats`` calls of ``fn`` [s], and its last result."""
     times, out = [], None
     for _ in range(repeats):
         t0 = time.perf_counter()
         out = fn()
         times.append(time.perf_counter() - t0)
+    return times, out
+
+
+def _timed(fn, repeats: int) -> tuple[float, object]:
+    times, out = _times(fn, repeats)
     return statistics.median(times), out
 
 
-def _best(fn, repeats: int) -> float:
+def best_time(fn, repeats: int) -> float:
     """The fastest of ``repeats`` calls [s]: this VM's speed drifts by tens of percent over
     seconds, so a median can sit in a slow spell; the best shows what the code costs."""
-    best = float("inf")
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        fn()
-        best = min(best, time.perf_counter() - t0)
-    return best
+    return min(_times(fn, repeats)[0])
 
 
 def rss_bytes() -> int:
@@ -164,7 +165,7 @@ def main(argv: list[str] | None = None) -> None:
     warmup_s = time.perf_counter() - t0
 
     single_s, traj = _timed(lambda: simulate(system, event, 0.011), args.repeats)
-    single_best_s = _best(lambda: simulate(system, event, 0.011), 3 * args.repeats)
+    single_best_s = best_time(lambda: simulate(system, event, 0.011), 3 * args.repeats)
     fev = traj.stats.n_fev
     numpy_s, _ = _timed(lambda: simulate(system, event, 0.011, engine="numpy"), max(1, args.repeats // 5))
     # What bounds the step: calls that hardly move with the tolerance mean stability, not accuracy.
