@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import hashlib
 import math
+import os
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -37,7 +38,15 @@ __all__ = ["ClassicalGenerator", "REGFMA1", "GFM_STATES", "SG_STATES", "REGFMA1P
            "PRESETS", "preset"]
 
 #: Fast-math flags of the compiled equations: no 'nnan'/'ninf', so divergence is detected.
-FASTMATH = {"reassoc", "contract", "nsz", "arcp"}
+#: ``GFM_ENV_FASTMATH=0`` compiles strict IEEE code instead, for ``scripts/cross_target.py``,
+#: which measures what the flags cost and whether targets then agree. numba's on-disk cache
+#: does not key on the flags, so that setting needs a cache folder of its own.
+FASTMATH: set[str] | bool = {"reassoc", "contract", "nsz", "arcp"}
+if os.environ.get("GFM_ENV_FASTMATH", "1") == "0":
+    if "NUMBA_CACHE_DIR" not in os.environ:
+        raise ImportError("GFM_ENV_FASTMATH=0 needs NUMBA_CACHE_DIR set to a folder of its own: numba's cache does "
+                          "not key on the fastmath flags, so the default cache would load the other build")
+    FASTMATH = False
 #: Modules whose compiled functions call each other. numba keys each cached function on
 #: its own file only, so an edit here would leave callers in the other files running
 #: the old callee from the cache.
