@@ -4,15 +4,59 @@ from __future__ import annotations
 
 import numpy as np
 
+from gfm_env.devices import (
+    HOLD_XPMAX,
+    HOLD_XPMIN,
+    HOLD_XQMAX,
+    HOLD_XQMIN,
+    HOLD_XV,
+    N_MODES,
+    XPMAX,
+    XPMIN,
+    XQMAX,
+    XQMIN,
+    XV,
+)
+from gfm_env.modes import update_modes
 from gfm_env.scenarios import Disturbance
 from gfm_env.simulator import System
+
+#: The integrator state block each anti-windup hold mode freezes.
+_HELD_BLOCK = {HOLD_XV: XV, HOLD_XPMAX: XPMAX, HOLD_XPMIN: XPMIN, HOLD_XQMAX: XQMAX, HOLD_XQMIN: XQMIN}
+
+
+def held_states(system: System, x: np.ndarray | None = None) -> np.ndarray:
+    """Which states are integrators held at their bound at ``x`` (default the equilibrium).
+
+    At the equilibrium every inactive limiter's integrator (xpmax, xpmin, xqmax, xqmin of
+    each GFM, and xv at Emax or Emin) sits on its bound with the anti-windup holding it.
+
+    Returns:
+        Boolean mask (n_states,).
+    """
+    x = np.ascontiguousarray(system.x0 if x is None else x, dtype=float)
+    sgp, gp, sc = system.params
+    ns, ng = system.n_sg, system.n_gfm
+    modes = np.zeros((N_MODES, ng))
+    update_modes(x, ns, gp, sc, modes)
+    mask = np.zeros(system.n_states, dtype=bool)
+    for mode, block in _HELD_BLOCK.items():
+        mask[2 * ns + block * ng + np.flatnonzero(modes[mode] > 0.0)] = True
+    return mask
 
 
 def jacobian(system: System, mp: float | np.ndarray, disturbance: Disturbance | None = None,
              t: float = 0.0, eps: float = 1e-6) -> np.ndarray:
     """Central-difference Jacobian of the dynamics at the system's equilibrium.
 
-    All 2n perturbed states go through one batched derivative call.
+    All 2n perturbed states go through one batched derivative call. The rows of the
+    integrators held at their bound (:func:`held_states`) are zero: in the mode the
+    equilibrium is in, a held integrator does not move. A central difference straddles
+    the anti-windup's kink there (on one side the integrator is held, on the other it
+    runs at k_i times the limiter's margin) and would put -k_i x margin / (2 eps) on the
+    diagonal, -3.5e4 to -5e6 /s, eigenvalues of no mode of the system. Each held state
+    gives an exact zero eigenvalue instead (left out, like the angle reference, by
+    :func:`spectral_abscissa`).
 
     Args:
         system: System (its ``x0`` is the linearisation point).
@@ -28,7 +72,9 @@ def jacobian(system: System, mp: float | np.ndarray, disturbance: Disturbance | 
     X[n + np.arange(n), np.arange(n)] -= eps
     gains = np.broadcast_to(np.asarray(mp, float), (system.n_gfm,))
     F = system.derivatives(X, Y, np.repeat(gains[None], 2 * n, axis=0))
-    return ((F[:n] - F[n:]) / (2 * eps)).T
+    J = ((F[:n] - F[n:]) / (2 * eps)).T
+    J[held_states(system)] = 0.0
+    return J
 
 
 def modes(system: System, mp: float | np.ndarray, gfm_only: bool = False, **kwargs: object

@@ -89,9 +89,7 @@ def ensure_compiled() -> None:
     if _cached or os.environ.get(_COMPILING):
         return
     _cached = True
-    cache = integrate_batch._cache
-    index = Path(cache._cache_file._index_path) if hasattr(cache, "_cache_file") else None
-    if index is None or index.exists():
+    if _engine_cached():
         return
     logger.info("compiling the simulation engine into numba's cache (once per machine, about 30 s)")
     code = ("from gfm_env.scenarios import default_disturbance; from gfm_env.simulator import get_system, simulate; "
@@ -101,6 +99,20 @@ def ensure_compiled() -> None:
                        capture_output=True, timeout=900)
     except (OSError, subprocess.SubprocessError) as exc:
         logger.warning("compiling the engine in a subprocess failed (%s); compiling it in this process", exc)
+
+
+def _engine_cached() -> bool:
+    """Whether numba's cache holds the engine built for this process's target (numba keys
+    each entry on the CPU name and features, so ``NUMBA_CPU_NAME=generic`` has its own)."""
+    cache = getattr(integrate_batch, "_cache", None)
+    files = getattr(cache, "_cache_file", None)
+    if files is None:  # caching is off or numba's internals moved: nothing to load, compile here
+        return True
+    try:
+        magic = integrate_batch.targetctx.codegen().magic_tuple()
+        return any(key[1] == magic for key in files._load_index())
+    except Exception:  # numba's private layout changed: fall back on the index file alone
+        return Path(files._index_path).exists()
 
 
 @njit(cache=True)
@@ -278,13 +290,14 @@ def integrate_row(x0: np.ndarray, Ys: np.ndarray, seg_idx: np.ndarray, seg_end: 
         Yr = np.ascontiguousarray(Yc.real)
         Yi = np.ascontiguousarray(Yc.imag)
         t_end = seg_end[s]
-        # A sample at a breakpoint shows the network after the change (right-continuous).
+        update_limit_set(y, Yr, Yi, Yc, sgp, gp, sc, frozen, limited, work)  # the network just changed
+        # A sample at a breakpoint shows the network after the change (right-continuous),
+        # with the current-limit set of that network, so its currents respect Imax.
         if k_out == 0 and t_out[0] == t:
             k_out = 1
         if k_out > 0 and abs(t_out[k_out - 1] - t) <= 1e-12 * max(1.0, t):
             _record(k_out - 1, y, Yr, Yi, Yc, mp, sgp, gp, sc, full, o_sg, o_g, o_net, frozen, limited, scratch,
                     net, work)
-        update_limit_set(y, Yr, Yi, Yc, sgp, gp, sc, frozen, limited, work)  # the network just changed
         rhs(y, Yr, Yi, Yc, mp, sgp, gp, sc, frozen, limited, K[0], net, work)
         counters[2] += 1
         while t < t_end - 1e-12 * max(1.0, t_end):

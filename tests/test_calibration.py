@@ -78,3 +78,23 @@ def test_calibration_grid_runs_every_combination_and_refuses_unknown_knobs(tmp_p
 
     rows = read_csv(tmp_path / "c.csv")
     assert [r["fig5_met"] for r in rows] == ["True", "False"]  # the delay is what makes Fig. 5
+
+
+def test_jacobian_has_no_entries_from_the_anti_windup_kink():
+    """The limiter integrators held at their bound at equilibrium get zero rows (they do not
+    move in that mode); a central difference across the kink used to put -3.5e4 to -5e6 /s
+    on the diagonal. What is left are the model's own modes, the fastest the measurement
+    filters and the P delay (-100 to -130 /s)."""
+    from gfm_env.devices import XPMAX, XQMIN
+    from gfm_env.linear import held_states, jacobian
+
+    system = get_system("S1")
+    held = held_states(system)
+    ng, base = system.n_gfm, 2 * system.n_sg
+    for block in (XPMAX, XQMIN):
+        assert held[base + block * ng:base + (block + 1) * ng].all()
+    A = jacobian(system, 0.011)
+    assert np.all(A[held] == 0)
+    lam = np.linalg.eigvals(A)
+    assert -150.0 < lam.real.min() < -100.0
+    assert np.diag(A).min() > -150.0

@@ -69,3 +69,25 @@ def test_engine_holds_to_the_stored_trajectory(key):
     assert np.allclose(tr.t[::every], stored["t"])
     assert np.max(np.abs(tr.dw_coi[0, ::every] - stored[f"{key}_coi"])) < TOLERANCE[key]
     assert np.max(np.abs(tr.dw_gfm[0, ::every] - stored[f"{key}_gfm"])) < TOLERANCE[key]
+
+
+@pytest.mark.parametrize("mp", [0.004, 0.011, 0.02])
+def test_every_recorded_sample_respects_the_current_limit_in_force(mp):
+    """A full record is computed, at every sample (breakpoints and switches included), from
+    the current-limit set in force then: a limited GFM injects exactly Imax, an unlimited one
+    at most Imax up to the switch location (a switch is located within H_EVENT = 0.1 ms; the
+    current can pass Imax by 0.33 % in that time, measured on these events), and n_limited
+    counts the GFMs at the limit. Before the fix, the sample at a network change showed the
+    unlimited currents (1.62 Imax, n_limited 0 while units were limited)."""
+    from gfm_env.scenarios import Disturbance, LineTrip, LoadChange
+
+    system = get_system("S1")
+    events = [reference_events()["pmax_imax"],
+              Disturbance(loads=(LoadChange(0.8, t_off=5.0),), trips=(LineTrip("40-41", t=1.0),), name="big")]
+    tr = simulate(system, events, mp, record="full")
+    assert tr.stable.all()
+    ratio = np.hypot(tr.P_gfm, tr.Q_gfm) / tr.V_gfm / system.gfm.p.Imax  # |I| / Imax per sample and GFM
+    at_limit = (np.abs(ratio - 1.0) < 1e-9).sum(axis=-1)
+    assert np.nanmax(ratio) <= 1.0 + 5e-3
+    assert np.array_equal(tr.n_limited, at_limit)
+    assert tr.n_limited.max() >= 2  # the events do drive units into the limit
