@@ -24,8 +24,10 @@ moving several channels together (strong interactions); the result is an upper b
 the true per-event optimum, tighter with more passes (the number is recorded).
 
 Cache: ``<cache_dir>/mimo_oracle_<hash>.json`` (hash of the model, cost, window, penalty,
-action mode and search settings), evaluations keyed by event hash and action vector, the
-optima by event hash and start; a cache that does not parse is set aside and rebuilt.
+action mode, search settings and the code that shapes J), evaluations keyed by event hash
+and action vector, the optima by event hash and start, every entry sealed
+(:class:`gfm_env.oracle.SealedCache`: an edited one is named, set aside and recomputed);
+a cache that does not parse is set aside and rebuilt.
 """
 
 from __future__ import annotations
@@ -42,8 +44,8 @@ from gfm_env.config import EnvConfig
 from gfm_env.env import PlannedEvent, gains_of
 from gfm_env.evaluate import charged_cost, score
 from gfm_env.executor import Executor, mapper
-from gfm_env.oracle import MAX_BATCH, event_hash, load_cache, save_cache
-from gfm_env.provenance import content_hash
+from gfm_env.oracle import MAX_BATCH, SealedCache, event_hash
+from gfm_env.provenance import SIMULATION, code_hash, content_hash
 from gfm_env.simulator import get_system
 
 logger = logging.getLogger(__name__)
@@ -89,29 +91,28 @@ class VectorCostTable:
         self.cfg, self.executor, self.batch = cfg, executor, batch
         self.grid, self.golden_rounds, self.passes = grid, golden_rounds, passes
         self.n = cfg.n_actions
-        self.key = content_hash("mimo-oracle-v1", cfg.model, cfg.cost, cfg.t_end, cfg.penalty, cfg.unstable_penalty,
-                                cfg.mp_range, cfg.mq_range, cfg.per_gfm, cfg.zonal, cfg.tune_mq, grid, golden_rounds,
-                                passes)
+        self.key = content_hash("mimo-oracle-v2", code_hash(SIMULATION), cfg.model, cfg.cost, cfg.t_end, cfg.penalty,
+                                cfg.unstable_penalty, cfg.mp_range, cfg.mq_range, cfg.per_gfm, cfg.zonal, cfg.tune_mq,
+                                grid, golden_rounds, passes)
         self.path = None if cache_dir is None else Path(cache_dir) / f"mimo_oracle_{self.key}.json"
+        self._store = SealedCache(self.path, self.key)
         self.evals: dict[str, float] = {}
         self.optima: dict[str, VectorOptimum] = {}
         self.n_simulated = 0
-        if self.path is not None and self.path.exists():
-            self._load()
+        self._load()
 
     # -- persistence ---------------------------------------------------------------------
     def _load(self) -> None:
-        def parse(data: dict) -> None:
-            self.evals = {k: float(v) for k, v in data["evals"].items()}
+        data = self._store.load()
+        try:
+            self.evals = {k: float(v) for k, v in data.get("evals", {}).items()}
             self.optima = {k: VectorOptimum(tuple(float(x) for x in a), float(j))
-                           for k, (a, j) in data["optima"].items()}
-
-        if not load_cache(self.path, "key", self.key, parse):
+                           for k, (a, j) in data.get("optima", {}).items()}
+        except (TypeError, ValueError):  # sealed, yet not what this version writes
             self.evals, self.optima = {}, {}
 
     def save(self) -> None:
-        save_cache(self.path, {"key": self.key, "evals": self.evals,
-                               "optima": {k: [list(o.action), o.J] for k, o in self.optima.items()}})
+        self._store.save({"evals": self.evals, "optima": {k: [list(o.action), o.J] for k, o in self.optima.items()}})
 
     # -- evaluation ----------------------------------------------------------------------
     @staticmethod

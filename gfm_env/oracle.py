@@ -15,11 +15,13 @@ and can have a second, shallower minimum (S4); the grid makes the search global 
 spacing, 0.00095 pu. Every evaluation is kept (``evals``), so the static oracle (the
 best *fixed* gain over a whole episode, :meth:`CostTable.best_fixed_gains`) reuses them.
 
-Cache: ``<cache_dir>/oracle_<model hash>.json``, keyed inside by a hash of each event's
+Cache: ``<cache_dir>/oracle_<scoring hash>.json``, keyed inside by a hash of each event's
 content (topology, disturbance, references) under a hash of everything else that sets
-J (model, cost, window, penalty rule); optima are kept per search range (the config's
-``mp_range``). A cache file that does not parse is set aside (renamed ``.corrupt``) and
-rebuilt, with a warning naming it.
+J (model, cost, window, penalty rule, the search's sizes and the code of
+:data:`gfm_env.provenance.SIMULATION`); optima are kept per search range (the config's
+``mp_range``). Every entry is sealed (:class:`SealedCache`): an edited or damaged one is
+named, set aside and computed again; a file that does not parse is set aside (renamed
+``.corrupt``) and rebuilt, with a warning naming it.
 """
 
 from __future__ import annotations
@@ -31,6 +33,7 @@ import os
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -38,7 +41,7 @@ from gfm_env.config import EnvConfig
 from gfm_env.env import PlannedEvent
 from gfm_env.evaluate import charged_cost, score
 from gfm_env.executor import Executor, mapper
-from gfm_env.provenance import content_hash
+from gfm_env.provenance import SIMULATION, code_hash, content_hash
 from gfm_env.simulator import get_system
 
 logger = logging.getLogger(__name__)
@@ -55,7 +58,8 @@ def scoring_hash(cfg: EnvConfig) -> str:
     if cfg.n_actions != 1:
         raise ValueError("the scalar oracle needs a common gain and no mq action (per_gfm, zonal, tune_mq off); "
                          "gfm_env.mimo_oracle searches the others")
-    return content_hash("oracle-v1", cfg.model, cfg.cost, cfg.t_end, cfg.penalty, cfg.unstable_penalty)
+    return content_hash("oracle-v2", GRID_POINTS, GOLDEN_ITERATIONS, cfg.model, cfg.cost, cfg.t_end, cfg.penalty,
+                        cfg.unstable_penalty, code_hash(SIMULATION))
 
 
 def event_hash(event: PlannedEvent) -> str:
@@ -89,26 +93,25 @@ class CostTable:
         self.cfg, self.executor, self.batch = cfg, executor, batch
         self.key = scoring_hash(cfg)
         self.path = None if cache_dir is None else Path(cache_dir) / f"oracle_{self.key}.json"
+        self._store = SealedCache(self.path, self.key)
         self.evals: dict[str, dict[float, float]] = {}
         self.optima: dict[str, Optimum] = {}
         self.n_simulated = 0
-        if self.path is not None and self.path.exists():
-            self._load()
+        self._load()
 
     # -- persistence ---------------------------------------------------------------------
     def _load(self) -> None:
-        def parse(data: dict) -> None:
-            self.evals = {k: {float(m): float(j) for m, j in v} for k, v in data["evals"].items()}
-            self.optima = {k: Optimum(float(m), float(j)) for k, (m, j) in data["optima"].items()}
-
-        if not load_cache(self.path, "scoring_hash", self.key, parse):
+        data = self._store.load()
+        try:
+            self.evals = {k: {float(m): float(j) for m, j in v} for k, v in data.get("evals", {}).items()}
+            self.optima = {k: Optimum(float(m), float(j)) for k, (m, j) in data.get("optima", {}).items()}
+        except (TypeError, ValueError) as err:  # sealed, yet not what this version writes
+            logger.warning("oracle cache %s has entries of another layout (%s); rebuilt", self.path, err)
             self.evals, self.optima = {}, {}
 
     def save(self) -> None:
-        save_cache(self.path, {"scoring_hash": self.key, "grid_points": GRID_POINTS,
-                               "golden_iterations": GOLDEN_ITERATIONS,
-                               "optima": {k: [o.mp, o.J] for k, o in self.optima.items()},
-                               "evals": {k: sorted(v.items()) for k, v in self.evals.items()}})
+        self._store.save({"optima": {k: [o.mp, o.J] for k, o in self.optima.items()},
+                          "evals": {k: sorted(v.items()) for k, v in self.evals.items()}})
 
     # -- evaluation ----------------------------------------------------------------------
     def cost(self, requests: Iterable[tuple[PlannedEvent, float]]) -> np.ndarray:
@@ -178,33 +181,68 @@ class CostTable:
         return [Optimum(*(float(v) for v in min(s.items(), key=lambda kv: (kv[1], kv[0])))) for s in seen]
 
 
-def load_cache(path: Path, key_field: str, key: str, parse: Callable[[dict], None]) -> bool:
-    """Read an oracle cache: ``parse`` the JSON of ``path`` if its ``key_field`` is ``key``.
+class SealedCache:
+    """An oracle's on-disk memo: named sections of entries, each sealed with a hash of its content.
 
-    A file that does not parse, has another key or fails ``parse`` is set aside (renamed
-    ``.corrupt``, with a warning naming it) and False returned, so the caller rebuilds.
+    The file (JSON) holds the cache's ``key`` (a hash of everything besides the event that
+    sets J, the code included) and per section ``{entry: {"v": value, "seal": hash}}``,
+    where the seal hashes the key, the section, the entry's name and its value. Loading
+    verifies every entry: one that was edited or damaged is left out, named in a warning
+    and set aside in ``<file>.rejected.json``, so the oracle computes it again. A file that
+    does not parse or has another key is set aside whole (``<file>.corrupt``) and rebuilt.
+    Writes are atomic (a temporary file, then a rename). ``path=None``: in memory only.
     """
-    try:
-        data = json.loads(Path(path).read_text())
-        if data.get(key_field) != key:
-            raise ValueError(f"{key_field} differs")
-        parse(data)
-        return True
-    except (OSError, ValueError, KeyError, TypeError) as err:
-        bad = path.with_name(path.name + ".corrupt")
-        logger.warning("oracle cache %s is unreadable (%s); moved to %s and rebuilt", path, err, bad.name)
-        os.replace(path, bad)
-        return False
 
+    FORMAT = "gfm_env-oracle-cache-2"
 
-def save_cache(path: Path | None, data: dict) -> None:
-    """Write an oracle cache atomically (a temporary file, then a rename); None: in memory only."""
-    if path is None:
-        return
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(json.dumps(data))
-    os.replace(tmp, path)
+    def __init__(self, path: Path | None, key: str):
+        self.path, self.key = (None if path is None else Path(path)), key
+
+    def _seal(self, section: str, name: str, value: Any) -> str:
+        return content_hash(self.FORMAT, self.key, section, name, value)
+
+    def load(self) -> dict[str, dict[str, Any]]:
+        """The verified entries of every section (empty when there is no file)."""
+        if self.path is None or not self.path.exists():
+            return {}
+        try:
+            data = json.loads(self.path.read_text())
+            if data.get("format") != self.FORMAT or data.get("key") != self.key:
+                raise ValueError("format or key differs")
+            sections = {str(sec): dict(entries) for sec, entries in data["sections"].items()}
+        except (OSError, ValueError, KeyError, TypeError, AttributeError) as err:
+            bad = self.path.with_name(self.path.name + ".corrupt")
+            logger.warning("oracle cache %s is unreadable (%s); moved to %s and rebuilt", self.path, err, bad.name)
+            os.replace(self.path, bad)
+            return {}
+        good: dict[str, dict[str, Any]] = {}
+        rejected: dict[str, dict[str, Any]] = {}
+        for sec, entries in sections.items():
+            for name, record in entries.items():
+                ok = isinstance(record, dict) and record.get("seal") == self._seal(sec, name, record.get("v"))
+                (good if ok else rejected).setdefault(sec, {})[name] = record.get("v") if ok else record
+        if rejected:
+            names = [f"{sec}/{name}" for sec, entries in rejected.items() for name in entries]
+            aside = self.path.with_name(self.path.name + ".rejected.json")
+            previous = json.loads(aside.read_text()) if aside.exists() else {}
+            aside.write_text(json.dumps({**previous, **{n: rejected[n.split("/", 1)[0]][n.split("/", 1)[1]]
+                                                        for n in names}}))
+            logger.warning("oracle cache %s: %d entries do not match their seal (edited or damaged: %s%s); set "
+                           "aside in %s and computed again", self.path, len(names), ", ".join(names[:3]),
+                           " ..." if len(names) > 3 else "", aside.name)
+        return good
+
+    def save(self, sections: dict[str, dict[str, Any]]) -> None:
+        """Write every entry of ``sections`` with its seal."""
+        if self.path is None:
+            return
+        data = {"format": self.FORMAT, "key": self.key,
+                "sections": {sec: {name: {"v": value, "seal": self._seal(sec, name, value)}
+                                   for name, value in entries.items()} for sec, entries in sections.items()}}
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = self.path.with_name(self.path.name + ".tmp")
+        tmp.write_text(json.dumps(data))
+        os.replace(tmp, self.path)
 
 
 def charged_chunk(task: tuple[EnvConfig, str, list, np.ndarray, list]) -> np.ndarray:

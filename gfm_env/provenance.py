@@ -14,12 +14,17 @@ redone; a ``"corrupt"`` one (truncated, hash mismatch, unreadable sidecar) is re
 with a warning naming it. Readers that must not guess use :func:`verified`, which
 raises :class:`ProvenanceError` naming the file.
 
-The commit is recorded but not compared: a commit that changes an env's dynamics or
-reward comes with a new env id version or package version, which is compared.
+The stamp's key also holds a hash of the *code* that shapes the file's numbers
+(:func:`code_hash`: the compiled core, the model and events, scoring, the env and, for
+agent results, the agents and training), computed from each source's syntax tree with
+its docstrings dropped, so a fix that changes no configuration still stales what it
+touches, while a docstring, a comment, the README or an unrelated module does not. The
+commit is recorded, not compared: it changes with every edit anywhere.
 """
 
 from __future__ import annotations
 
+import ast
 import dataclasses
 import datetime
 import functools
@@ -34,6 +39,11 @@ from typing import Any, Literal
 logger = logging.getLogger(__name__)
 
 SUFFIX = ".stamp.json"
+#: The cross-machine side of the reproducibility contract (README, docs/reproducibility.md):
+#: a reward, a J or an oracle J* computed on another x86-64 CPU agrees with this machine's
+#: to this relative tolerance (measured: at most 1.3e-10, scripts/cross_target.py).
+#: Within one machine and one cache state, the same seed gives the same bits.
+CROSS_MACHINE_RTOL = 1e-7
 #: Stamp fields recorded for information only (not compared).
 RECORD_ONLY = ("commit", "created")
 Status = Literal["ok", "missing", "stale", "corrupt"]
@@ -81,11 +91,74 @@ def commit() -> str:
     return head + ("-dirty" if dirty else "")
 
 
-def make_stamp(kind: str, **fields: Any) -> dict[str, Any]:
-    """A stamp: the job, its key fields (config hash, event hash, budgets, ...), the version."""
+#: The sources whose code shapes a number, by group (globs relative to the folder that
+#: holds the ``gfm_env`` and ``agents`` packages). What a stamp covers is a tuple of groups.
+CODE_GROUPS: dict[str, tuple[str, ...]] = {
+    # the model, the network, the compiled core and the events
+    "physics": ("gfm_env/case68.py", "gfm_env/network.py", "gfm_env/parameters.py", "gfm_env/devices.py",
+                "gfm_env/modes.py", "gfm_env/interface.py", "gfm_env/solver.py", "gfm_env/integrate.py",
+                "gfm_env/system.py", "gfm_env/simulator.py", "gfm_env/scenarios.py", "gfm_env/areas.py",
+                "gfm_env/paper.py", "gfm_env/data/*.csv"),
+    "scoring": ("gfm_env/metrics.py", "gfm_env/evaluate.py"),
+    # what an env charges and shows, and the registered ids
+    "env": ("gfm_env/config.py", "gfm_env/env.py", "gfm_env/observation.py", "gfm_env/__init__.py"),
+    # the tuners and the SB3 glue, training and its hyperparameters
+    "agents": ("agents/*.py", "agents/hyperparams/*.yml", "gfm_env/experiments/training.py"),
+}
+#: What a simulated result depends on (a sweep, an oracle, a calibration).
+SIMULATION = ("physics", "scoring", "env")
+#: What an agent's result depends on besides (training runs, rollouts, benchmark rows).
+AGENT_RESULTS = (*SIMULATION, "agents")
+
+
+def _source_text(path: Path) -> bytes:
+    """A source's content as it shapes numbers: a Python file's syntax tree without its
+    docstrings (and so without comments or layout), any other file's bytes."""
+    if path.suffix != ".py":
+        return path.read_bytes()
+    tree = ast.parse(path.read_text(), filename=str(path))
+    for node in ast.walk(tree):
+        body = getattr(node, "body", None)
+        if isinstance(body, list):
+            kept = [stmt for stmt in body if not (isinstance(stmt, ast.Expr) and isinstance(stmt.value, ast.Constant)
+                                                  and isinstance(stmt.value.value, str))]
+            node.body = kept or [ast.Pass()]
+    return ast.dump(tree, annotate_fields=False, include_attributes=False).encode()
+
+
+def source_root() -> Path:
+    """The folder holding the ``gfm_env`` and ``agents`` packages (a checkout, or site-packages)."""
+    return Path(__file__).resolve().parents[1]
+
+
+@functools.cache
+def code_hash(groups: tuple[str, ...] = SIMULATION, root: Path | None = None) -> str:
+    """Hash of the code of ``groups`` (:data:`CODE_GROUPS`), docstrings and comments aside.
+
+    Raises:
+        ValueError: An unknown group, or a group whose files are missing under ``root``.
+    """
+    root = source_root() if root is None else Path(root)
+    h = hashlib.sha256()
+    for group in groups:
+        if group not in CODE_GROUPS:
+            raise ValueError(f"code group must be one of {sorted(CODE_GROUPS)}, got {group!r}")
+        for pattern in CODE_GROUPS[group]:
+            files = sorted(root.glob(pattern))
+            if not files:
+                raise ValueError(f"code group {group!r}: no file matches {pattern!r} under {root}")
+            for f in files:
+                h.update(f.relative_to(root).as_posix().encode() + b"\0" + _source_text(f) + b"\0")
+    return h.hexdigest()[:16]
+
+
+def make_stamp(kind: str, code: tuple[str, ...] = SIMULATION, **fields: Any) -> dict[str, Any]:
+    """A stamp: the job, its key fields (config hash, event hash, budgets, ...), the version,
+    and the hash of the code groups ``code`` (:func:`code_hash`) that shape the file."""
     from gfm_env import __version__
 
-    return {"kind": kind, "gfm_env_version": __version__, **_canonical(fields), "commit": commit(),
+    return {"kind": kind, "gfm_env_version": __version__, "code": {"groups": list(code), "hash": code_hash(code)},
+            **_canonical(fields), "commit": commit(),
             "created": datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds")}
 
 

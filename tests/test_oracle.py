@@ -57,6 +57,30 @@ def test_oracle_is_below_every_gain_tried_and_cached(plan, tmp_path, caplog):
     assert rebuilt.optima == {}
 
 
+def test_an_edited_cache_entry_is_caught_set_aside_and_recomputed(plan, tmp_path, caplog):
+    """Every entry of the cache is sealed: an edited J* is named, set aside and computed
+    again, so it never reaches a result; the untouched entries are reused."""
+    import json
+
+    cfg = make_config(**RANDOM_V1)
+    table = CostTable(cfg, tmp_path)
+    optima = table.optimum(plan[:2])
+    data = json.loads(table.path.read_text())
+    name = next(iter(data["sections"]["optima"]))
+    true = table.optima[name]
+    data["sections"]["optima"][name]["v"][1] *= 1.1  # J* edited by 10 %
+    table.path.write_text(json.dumps(data))
+    with caplog.at_level(logging.WARNING):
+        again = CostTable(cfg, tmp_path)
+    assert "do not match their seal" in caplog.text and f"optima/{name}" in caplog.text
+    assert name not in again.optima and len(again.optima) == len(optima) - 1
+    assert again.optimum(plan[:2]) == optima  # recomputed from the (intact) evaluations: the true J*
+    assert again.n_simulated == 0
+    rejected = json.loads(table.path.with_name(table.path.name + ".rejected.json").read_text())
+    assert f"optima/{name}" in rejected
+    assert CostTable(cfg, tmp_path).optima[name] == true  # and saved again with its seal
+
+
 def test_static_oracle_is_the_best_fixed_gain(plan):
     table = CostTable(make_config(**RANDOM_V1), None)
     best = table.best_fixed_gains([plan])[0]
@@ -98,5 +122,5 @@ def test_penalty_on_the_benchmark_lists():
 
 def test_v1_ids_registered_next_to_v0():
     for task in ("DroopTuning", "DroopTuningSwitching", "DroopTuningRandom", "DroopTuningMIMO"):
-        assert gym.spec(f"gfm_env/{task}-v1").kwargs["penalty"] == "capped"
-        assert "penalty" not in gym.spec(f"gfm_env/{task}-v0").kwargs
+        for version, penalty in ((0, "constant"), (1, "capped"), (2, "capped"), (3, "capped")):
+            assert make_config(**gym.spec(f"gfm_env/{task}-v{version}").kwargs).penalty == penalty

@@ -52,3 +52,67 @@ def test_content_hash_is_exact_and_order_free():
     assert content_hash({"a": 1, "b": 0.1}) == content_hash({"b": 0.1, "a": 1})
     assert content_hash(0.1) != content_hash(float(np.nextafter(0.1, 1.0)))  # floats compare exactly
     assert content_hash((1, 2)) == content_hash([1, 2])
+
+
+def _copy_sources(dst):
+    import shutil
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[1]
+    for pkg in ("gfm_env", "agents"):
+        shutil.copytree(root / pkg, dst / pkg, ignore=shutil.ignore_patterns("__pycache__"))
+    shutil.copy(root / "README.md", dst / "README.md")
+    return dst
+
+
+def test_code_hash_follows_the_code_not_its_docstrings_comments_or_the_readme(tmp_path):
+    from gfm_env.provenance import AGENT_RESULTS, SIMULATION, code_hash
+
+    src = _copy_sources(tmp_path)
+    base, agents = code_hash(SIMULATION, src), code_hash(AGENT_RESULTS, src)
+    assert base == code_hash(SIMULATION)  # the copy hashes like the tree it came from
+    (src / "README.md").write_text("an edited README\n")
+    metrics = src / "gfm_env" / "metrics.py"
+    text = metrics.read_text()
+    metrics.write_text(text.replace('"""The paper\'s cost terms', '"""An edited docstring. The paper\'s cost terms')
+                       .replace("#: Window of the standard", "#: An edited comment. Window of the standard"))
+    code_hash.cache_clear()
+    assert code_hash(SIMULATION, src) == base
+    (src / "agents" / "esc.py").write_text((src / "agents" / "esc.py").read_text() + "\nX = 1\n")
+    code_hash.cache_clear()
+    assert code_hash(SIMULATION, src) == base and code_hash(AGENT_RESULTS, src) != agents  # agents only
+    metrics.write_text(text.replace("ROCOF_WINDOW_S = 0.5", "ROCOF_WINDOW_S = 0.4"))
+    code_hash.cache_clear()
+    assert code_hash(SIMULATION, src) != base
+    with pytest.raises(ValueError, match="code group"):
+        code_hash(("nosuch",))
+
+
+def test_an_edited_metric_constant_makes_the_benchmark_redo_its_oracle(tmp_path, monkeypatch):
+    """The oracle's stamp and its cache key hold the code's hash: the edited constant stales
+    both (the oracle is redone, its cache file is another); an edited README stales neither."""
+    from gfm_env import provenance
+    from gfm_env.experiments.benchmark import QUICK, Benchmark, scenario_config, write_csv_stamped
+    from gfm_env.oracle import scoring_hash
+
+    src = _copy_sources(tmp_path / "src")
+    out = tmp_path / "bench"
+    bench = Benchmark(out, QUICK)
+    write_csv_stamped(out / "oracle.csv", [{"a": 1}], bench.stamp("oracle"))
+    key = scoring_hash(scenario_config("random", 12))
+
+    def with_root(edit):
+        edit()
+        provenance.code_hash.cache_clear()
+        monkeypatch.setattr(provenance, "source_root", lambda: src)
+        try:
+            return status(out / "oracle.csv", bench.stamp("oracle")), scoring_hash(scenario_config("random", 12))
+        finally:
+            monkeypatch.undo()
+            provenance.code_hash.cache_clear()
+
+    assert with_root(lambda: (src / "README.md").write_text("edited\n")) == ("ok", key)
+    metrics = src / "gfm_env" / "metrics.py"
+    state, new_key = with_root(lambda: metrics.write_text(metrics.read_text().replace("ROCOF_WINDOW_S = 0.5",
+                                                                                      "ROCOF_WINDOW_S = 0.4")))
+    assert state == "stale" and new_key != key
