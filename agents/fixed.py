@@ -46,6 +46,8 @@ class Oracle(Agent):
         best: Optimal gain per topology name [pu].
     """
 
+    needs = ("topology",)
+
     def __init__(self, best: dict[str, float], **kwargs):
         super().__init__(**kwargs)
         missing = [t for t in TOPOLOGY_NAMES if t not in best]

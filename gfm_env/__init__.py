@@ -7,13 +7,16 @@ Importing the package registers the environments (idempotently):
 - ``gfm_env/DroopTuningRandom-v0``: random topologies and random events.
 - ``gfm_env/DroopTuningMIMO-v0``: one droop gain per GFM (35 actions), S1, paper event.
 
-Each task also has ``-v1`` and ``-v2`` ids. v1: the same dynamics, with an unstable event
-always charged more than any stable one (``penalty="capped"``). v2, the current version:
-v1's penalty on the recalibrated model (``ModelConfig()``: a one-cycle moving-average P
+Each task also has ``-v1``, ``-v2`` and ``-v3`` ids. v1: the same dynamics, with an
+unstable event always charged more than any stable one (``penalty="capped"``). v2: v1's
+penalty on the recalibrated model (``ModelConfig()``: a one-cycle moving-average P
 measurement, so the paper's Fig. 5 oscillation appears at mp = 0.0235;
-docs/calibration.md). The v0 and v1 ids run the model they were published with
-(``preset("v1")``), v0 with the original constant penalty, so results made with them stay
-reproducible.
+docs/calibration.md). v3, the current version: v2 without the episode's progress in the
+observation (in the paper cases it told a policy when the fixed topology switch comes).
+The v0 and v1 ids run the model they were published with (``preset("v1")``), v0 with the
+original constant penalty, so results made with them stay reproducible.
+:class:`gfm_env.config.EnvConfig`'s defaults are the newest version; :data:`VERSIONS`
+holds each older one as overrides.
 
 Spatial droop (registered from v1 on): random topologies and random
 events confined to one area of the system, the area drawn before each event
@@ -31,9 +34,14 @@ length has one source, the env argument ``n_events`` (default 60): no
 
 from __future__ import annotations
 
+from importlib.metadata import PackageNotFoundError, version
+
 import gymnasium as gym
 
-__version__ = "0.1.0"
+try:  # the one place the version is set is pyproject.toml
+    __version__ = version("gfm_env")
+except PackageNotFoundError:  # pragma: no cover - run from a tree that was never installed
+    __version__ = "0+unknown"
 
 _TASKS = {
     "DroopTuning": {},
@@ -44,8 +52,14 @@ _TASKS = {
     "DroopTuningZonal": {"schedule": "random", "disturbance": "random", "event_area": "random", "zonal": True},
     "DroopTuningPQ": {"schedule": "random", "disturbance": "random", "event_area": "random", "tune_mq": True},
 }
-#: What each version changes (see the Version History of :class:`gfm_env.env.DroopTuningEnv`).
-VERSIONS = {0: {"model": "v1"}, 1: {"penalty": "capped", "model": "v1"}, 2: {"penalty": "capped"}}
+#: Each version as overrides of :class:`gfm_env.config.EnvConfig`'s defaults, which are the
+#: newest version's (see the Version History of :class:`gfm_env.env.DroopTuningEnv`).
+VERSIONS: dict[int, dict[str, object]] = {
+    0: {"model": "v1", "penalty": "constant", "observe_progress": True},
+    1: {"model": "v1", "observe_progress": True},
+    2: {"observe_progress": True},
+    3: {},
+}
 #: The newest version: what the README, the benchmark and the reproduction use.
 LATEST = max(VERSIONS)
 #: The first version of a task added after v0 (it has no older ids).

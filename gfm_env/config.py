@@ -38,11 +38,19 @@ from gfm_env.scenarios import DisturbanceSampler, check_topology
 #: [pu V / pu Q]: a 1-10 % reactive-power droop, the span grid codes and inverter
 #: settings use (REGFM_A1's default here is 0.05, the WECC model specification's example).
 MQ_RANGE = (0.01, 0.1)
+#: Longest event window [s]: ten minutes at the 10-ms sampling is 60,001 samples a row.
+MAX_T_END = 600.0
+#: Longest episode [events].
+MAX_EVENTS = 1_000_000
 
 
 @dataclass(frozen=True)
 class EnvConfig:
     """Everything that defines an environment (the arguments of :class:`~gfm_env.env.DroopTuningEnv`).
+
+    The defaults are the newest env version's (:data:`gfm_env.LATEST`); each older version
+    is a set of overrides of them (:data:`gfm_env.VERSIONS`). Every field is checked when
+    the configuration is made: types, ranges, and the rules between fields.
 
     Attributes:
         schedule: ``"fixed"`` (always ``topology``), ``"case"`` (paper case ``case``) or
@@ -67,11 +75,13 @@ class EnvConfig:
             changes only). None: events anywhere. Needs ``disturbance="random"``.
         observe_area: Append a one-hot of the area of the *next* event (needs ``event_area``).
         observe_topology: Append a one-hot of the current topology to the observation.
+        observe_progress: Show the fraction of the episode elapsed (the v0-v2 ids; off from
+            v3 on: in the paper cases it is a clock for the fixed topology switch).
         unstable_penalty: J charged for an unstable event under ``penalty="constant"``
             (reward = -penalty).
         penalty: How an unstable event is charged. ``"constant"`` (the v0 ids): J =
             ``unstable_penalty``, which a large stable event can exceed. ``"capped"``
-            (the v1 ids): every normalised term of a stable event is capped at
+            (v1 on, the default): every normalised term of a stable event is capped at
             :data:`gfm_env.evaluate.TERM_CAP` (25, the observation's clip) before
             weighting, and an unstable event costs ``(TERM_CAP + 1) x Σw`` (1092.04 with
             the paper's weights), so it always costs more than any stable event
@@ -102,8 +112,9 @@ class EnvConfig:
     event_area: str | None = None
     observe_area: bool = False
     observe_topology: bool = False
+    observe_progress: bool = False
     unstable_penalty: float = 100.0
-    penalty: Literal["constant", "capped"] = "constant"
+    penalty: Literal["constant", "capped"] = "capped"
     terminate_on_instability: bool = False
     switch_probability: float = 0.05
     normalise: Literal["scenario", "event"] = "scenario"
@@ -126,9 +137,11 @@ class EnvConfig:
             raise ValueError(f"unstable_penalty must be finite and > 0, got {self.unstable_penalty!r}")
         if not 0.0 <= self.switch_probability <= 1.0:
             raise ValueError(f"switch_probability must be in [0, 1], got {self.switch_probability!r}")
-        if not (math.isfinite(self.t_end) and self.t_end > ROCOF_WINDOW_S):
-            raise ValueError(f"t_end must be finite and longer than the {ROCOF_WINDOW_S}-s RoCoF window [s], "
-                             f"got {self.t_end!r}")
+        if not (math.isfinite(self.t_end) and ROCOF_WINDOW_S < self.t_end <= MAX_T_END):
+            raise ValueError(f"t_end must be longer than the {ROCOF_WINDOW_S}-s RoCoF window and at most "
+                             f"{MAX_T_END} s [s], got {self.t_end!r}")
+        if self.n_events > MAX_EVENTS:
+            raise ValueError(f"n_events must be at most {MAX_EVENTS:,}, got {self.n_events!r}")
         if self.per_gfm and self.zonal:
             raise ValueError("per_gfm and zonal are exclusive: one gain per GFM or one per area")
         lo, hi = self.mq_range

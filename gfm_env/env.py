@@ -37,7 +37,7 @@ def observation_space(cfg: EnvConfig) -> spaces.Box:
 
 def layout_of(cfg: EnvConfig) -> ObservationLayout:
     """The observation layout of an env with configuration ``cfg``."""
-    return ObservationLayout(cfg.n_actions, cfg.observe_topology, cfg.observe_area)
+    return ObservationLayout(cfg.n_actions, cfg.observe_topology, cfg.observe_area, cfg.observe_progress)
 
 
 def gains_of(cfg: EnvConfig, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray | None]:
@@ -267,13 +267,15 @@ class DroopTuningEnv(gym.Env):
     ``Box(float32)``, laid out by :class:`gfm_env.observation.ObservationLayout` (named
     slices; :meth:`~gfm_env.observation.ObservationLayout.unpack` splits a batch): the last
     action (1 or 35 values in [-1, 1]); the last J over :data:`gfm_env.paper.J_REFERENCE`
-    (42.0015, the J of the baseline gain 0.0235), clipped to [0, 25]; the last four
-    normalised terms (E_avg, R_mean, R_max, F_final over their references) in [0, 25];
-    the fraction of the episode elapsed in [0, 1]; with ``observe_topology=True`` a
-    one-hot of the topology the next event happens in (S1-S4), information an operator's
-    SCADA has but the paper's ESC does not use; with ``observe_area=True`` a one-hot of the
-    area the next (localised) event happens in. After reset everything but the progress
-    is 0 (no event yet).
+    (42.0015, the paper weights' sum: the J of the baseline gain 0.0235 with those
+    weights; the divisor stays 42.0015 whatever weights ``cost`` sets), clipped to [0, 25];
+    the last four normalised terms (E_avg, R_mean, R_max, F_final over their references)
+    in [0, 25]; with ``observe_progress=True`` (the v0-v2 ids) the fraction of the episode
+    elapsed in [0, 1]; with ``observe_topology=True`` a one-hot of the topology the next
+    event happens in (S1-S4), information an operator's SCADA has but the paper's ESC
+    does not use; with ``observe_area=True`` a one-hot of the area the next (localised)
+    event happens in. After reset everything but the progress is 0 (no event yet), so
+    J = 0 marks an episode's first observation.
 
     ## Rewards
 
@@ -283,7 +285,7 @@ class DroopTuningEnv(gym.Env):
     terms at 0.0235, except where that baseline run is unstable or leaves a term at 0:
     such an event is normalised by the scenario references (``info["ref_fallback"]``).
 
-    Unstable events (``penalty``): in the v1 ids (``penalty="capped"``) each normalised
+    Unstable events (``penalty``): from the v1 ids on (``penalty="capped"``, the default) each normalised
     term of a stable event counts at most :data:`gfm_env.evaluate.TERM_CAP` = 25 (the
     observation's clip), so a stable event costs at most 25 Σw = 1050.04, and an
     unstable event costs (25 + 1) Σw = 1092.04: always more than any stable event, of any
@@ -313,8 +315,8 @@ class DroopTuningEnv(gym.Env):
     ``gym.make("gfm_env/DroopTuning-v2", **kwargs)`` with the fields of
     :class:`gfm_env.config.EnvConfig` (schedule, topology, case, disturbance, n_events,
     mp_range, per_gfm, zonal, tune_mq, mq_range, event_area, observe_area,
-    observe_topology, unstable_penalty, terminate_on_instability, switch_probability,
-    normalise, t_end, model, cost, sampler) and
+    observe_topology, observe_progress, unstable_penalty, penalty, terminate_on_instability,
+    switch_probability, normalise, t_end, model, cost, sampler) and
     ``render_mode="rgb_array"``. Arguments are checked at construction: a wrong type is a
     ``TypeError`` and a value out of range a ``ValueError``, each naming the argument.
     ``model`` takes a ``ModelConfig``, a preset name or a dict; ``cost`` and ``sampler``
@@ -322,6 +324,13 @@ class DroopTuningEnv(gym.Env):
 
     ## Version History
 
+    - v3: no progress clock in the observation (``observe_progress=False``): in the
+      paper cases the fraction of the episode elapsed told a policy exactly when the
+      fixed topology switch comes (event 30; 20 and 40 in case 3), a leak no operator's
+      tuner has. Everything else as v2. :class:`~gfm_env.config.EnvConfig`'s defaults are
+      now this version's (before, they were v2's model with v0's constant penalty, an
+      unregistered mix); arguments are range-checked at construction, the cost weights
+      included (finite, >= 0, not all 0).
     - v2: the recalibrated model, ``ModelConfig()`` (docs/calibration.md): the measured
       P is a one-cycle moving average (``p_avg_cycles=1``, an 8.33-ms delay), TPf 0.06 s,
       Xe 0.071 and SG inertia x 0.37 (v1: no delay, TPf 0.05 s, Xe 0.08, x 0.3, now
@@ -377,8 +386,12 @@ class DroopTuningVectorEnv(VectorEnv):
     """N :class:`DroopTuningEnv` stepped in one batched simulation per topology.
 
     Sub-environment i reset with ``seed + i`` behaves exactly as a single env reset with
-    that seed. Autoreset follows Gymnasium's next-step mode: the step after an episode
+    that seed, and ``reset(seed=None)`` continues each one's generator, as
+    ``SyncVectorEnv`` of single envs does (a sub-environment never seeded draws from OS
+    entropy). Autoreset follows Gymnasium's next-step mode: the step after an episode
     ends resets that environment and returns its first observation with reward 0.
+    :meth:`get_attr`, :meth:`set_attr` and :meth:`call` answer per sub-environment for the
+    attributes of :data:`LANE_ATTRIBUTES`.
     """
 
     metadata = {"render_modes": [], "autoreset_mode": AutoresetMode.NEXT_STEP}
@@ -413,7 +426,8 @@ class DroopTuningVectorEnv(VectorEnv):
                 raise ValueError(f"seed must be an int or {self.num_envs} ints, got {len(seeds)}")
         infos: dict[str, Any] = {}
         for i, s in enumerate(seeds):
-            rng, _ = gym.utils.seeding.np_random(s)
+            # None continues the sub-environment's generator (Gymnasium's Env.reset contract).
+            rng = self._ep.rngs[i] if s is None else gym.utils.seeding.np_random(s)[0]
             self._ep.reset(i, rng)
             infos = self._add_info(infos, {"topology": self._ep.topology[i]}, i)
         self._needs_reset[:] = False
@@ -446,3 +460,56 @@ class DroopTuningVectorEnv(VectorEnv):
 
     def _observations(self) -> np.ndarray:
         return np.stack([self._ep.observation(i) for i in range(self.num_envs)])
+
+    # -- per-environment attributes, as SyncVectorEnv gives them -----------------------------
+    def _lane_attr(self, i: int, name: str) -> Any:
+        if name not in LANE_ATTRIBUTES:
+            raise AttributeError(f"the batched DroopTuning vector env gives {list(LANE_ATTRIBUTES)} per "
+                                 f"environment, not {name!r}")
+        if name == "np_random":
+            return self._ep.rngs[i]
+        if name == "topology":
+            return self._ep.topology[i]
+        if name == "action_space":
+            return self.single_action_space
+        if name == "observation_space":
+            return self.single_observation_space
+        if name == "metadata":
+            return DroopTuningEnv.metadata
+        if name == "render":
+            return lambda: None  # a sub-environment without a render mode renders nothing
+        return getattr(self, name)  # config, render_mode, spec: shared by every sub-environment
+
+    def get_attr(self, name: str) -> tuple[Any, ...]:
+        """The attribute ``name`` of every sub-environment (:data:`LANE_ATTRIBUTES`)."""
+        return tuple(self._lane_attr(i, name) for i in range(self.num_envs))
+
+    def call(self, name: str, *args: Any, **kwargs: Any) -> tuple[Any, ...]:
+        """Call the method ``name`` of every sub-environment (or get the attribute, as
+        ``SyncVectorEnv.call`` does for a non-callable)."""
+        values = self.get_attr(name)
+        return tuple(v(*args, **kwargs) if callable(v) else v for v in values)
+
+    def set_attr(self, name: str, values: Any) -> None:
+        """Set ``np_random`` per sub-environment (a list of generators, or one for all).
+
+        Raises:
+            AttributeError: Any other name (the rest is shared configuration).
+            ValueError: A list of the wrong length.
+        """
+        if name != "np_random":
+            raise AttributeError(f"the batched DroopTuning vector env sets only 'np_random' per environment, "
+                                 f"not {name!r}")
+        if not isinstance(values, (list, tuple)):
+            values = [values] * self.num_envs
+        if len(values) != self.num_envs:
+            raise ValueError(f"values must be one per environment ({self.num_envs}), got {len(values)}")
+        for i, rng in enumerate(values):
+            if not isinstance(rng, np.random.Generator):
+                raise TypeError(f"np_random must be a numpy Generator, got {type(rng).__name__}")
+            self._ep.rngs[i] = rng
+
+
+#: The attributes :meth:`DroopTuningVectorEnv.get_attr` gives per sub-environment.
+LANE_ATTRIBUTES = ("np_random", "topology", "config", "action_space", "observation_space", "metadata",
+                   "render_mode", "spec", "render")

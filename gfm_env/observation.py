@@ -12,16 +12,26 @@ field          size                        meaning
 ``action``     n_actions (1, 5, 35; +1     last action applied, in [-1, 1]
                with mq)
 ``J``          1                           last cost over :data:`gfm_env.paper.J_REFERENCE`
-                                           (the J of the baseline gain), clipped to [0, OBS_CAP]
+                                           (42.0015, the paper weights' sum: the J of the
+                                           baseline gain with those weights), clipped to
+                                           [0, OBS_CAP]; the same divisor whatever weights
+                                           the env's cost has
 ``terms``      4 (E_avg, R_mean, R_max,    last normalised cost terms, clipped to [0, OBS_CAP]
                F_final)
-``progress``   1                           fraction of the episode elapsed, in [0, 1]
+``progress``   1, optional (v0-v2)         fraction of the episode elapsed, in [0, 1]
 ``topology``   4 (S1-S4), optional         one-hot of the topology the *next* event happens in
 ``area``       5 (NETS ... AREA5),         one-hot of the area the *next* event happens in
                optional                    (localised events, ``observe_area``)
 =============  ==========================  =====================================================
 
-After ``reset`` everything but ``progress`` (0) is 0: no event has happened yet.
+After ``reset`` everything but ``progress`` (0) is 0: no event has happened yet, so
+``J == 0`` marks the first observation of an episode in every layout (an event's J is
+always > 0). The v0-v2 ids show ``progress``; from v3 on it is left out by default: in
+the paper cases it is a clock that tells a policy when the fixed topology switch comes.
+
+The fields ``action``, ``J`` and ``terms`` sit at the same place in every layout; the
+optional ones follow. Two layouts can have the same size (progress with topology, and
+area alone), so :meth:`ObservationLayout.infer` takes the fields a reader needs.
 """
 
 from __future__ import annotations
@@ -49,7 +59,7 @@ class Observation:
         action: Last action(s) applied, in [-1, 1], (n, n_actions).
         J: Cost of the last event (0 before the first event, at most OBS_CAP x 42), (n,).
         terms: Normalised cost terms of the last event, (n, 4).
-        progress: Fraction of the episode elapsed, (n,).
+        progress: Fraction of the episode elapsed, (n,), when observed (v0-v2), else None.
         topology: Index into S1-S4 of the next event's topology when observed, else None.
         area: Index into :data:`gfm_env.areas.AREAS` of the next event's area when
             observed, else None.
@@ -58,7 +68,7 @@ class Observation:
     action: np.ndarray
     J: np.ndarray
     terms: np.ndarray
-    progress: np.ndarray
+    progress: np.ndarray | None
     topology: np.ndarray | None
     area: np.ndarray | None = None
 
@@ -71,11 +81,13 @@ class ObservationLayout:
         n_actions: Action size of the env (1, 5 per area, 35 per GFM; one more with mq).
         observe_topology: Whether the one-hot of the topology is appended.
         observe_area: Whether the one-hot of the next event's area is appended.
+        observe_progress: Whether the fraction of the episode elapsed is shown (v0-v2).
     """
 
     n_actions: int = 1
     observe_topology: bool = False
     observe_area: bool = False
+    observe_progress: bool = False
 
     @property
     def action(self) -> slice:
@@ -90,38 +102,60 @@ class ObservationLayout:
         return slice(self.n_actions + 1, self.n_actions + 1 + len(TERMS))
 
     @property
-    def progress(self) -> slice:
+    def progress(self) -> slice | None:
         start = self.terms.stop
-        return slice(start, start + 1)
+        return slice(start, start + 1) if self.observe_progress else None
+
+    @property
+    def _tail(self) -> int:
+        """Where the optional one-hots start."""
+        return self.terms.stop + int(self.observe_progress)
 
     @property
     def topology(self) -> slice | None:
-        start = self.progress.stop
+        start = self._tail
         return slice(start, start + len(TOPOLOGY_NAMES)) if self.observe_topology else None
 
     @property
     def area(self) -> slice | None:
-        start = self.progress.stop + (len(TOPOLOGY_NAMES) if self.observe_topology else 0)
+        start = self._tail + (len(TOPOLOGY_NAMES) if self.observe_topology else 0)
         return slice(start, start + len(AREAS)) if self.observe_area else None
 
     @property
     def size(self) -> int:
-        return self.progress.stop + (len(TOPOLOGY_NAMES) if self.observe_topology else 0) + \
+        return self._tail + (len(TOPOLOGY_NAMES) if self.observe_topology else 0) + \
             (len(AREAS) if self.observe_area else 0)
 
     @classmethod
-    def infer(cls, obs_dim: int, n_actions: int = 1) -> ObservationLayout:
-        """The layout of an observation of ``obs_dim`` values (with or without topology and area).
+    def candidates(cls, obs_dim: int, n_actions: int = 1) -> list[ObservationLayout]:
+        """Every layout of ``obs_dim`` values for ``n_actions`` (newest versions' first)."""
+        layouts = [cls(n_actions, topo, area, progress) for progress in (False, True) for area in (False, True)
+                   for topo in (False, True)]
+        return [layout for layout in layouts if layout.size == obs_dim]
+
+    @classmethod
+    def infer(cls, obs_dim: int, n_actions: int = 1, needs: tuple[str, ...] = ()) -> ObservationLayout:
+        """The layout of an observation of ``obs_dim`` values, for a reader of the fields ``needs``.
+
+        ``action``, ``J`` and ``terms`` sit at the same place in every layout; a reader that
+        needs an optional field (``"progress"``, ``"topology"``, ``"area"``) gets the one
+        layout of that size that has it.
 
         Raises:
-            ValueError: ``obs_dim`` fits no layout for ``n_actions``.
+            ValueError: ``obs_dim`` fits no layout for ``n_actions``, or several that place
+                a needed field differently (pass the layout itself then).
         """
-        layouts = [cls(n_actions, topo, area) for area in (False, True) for topo in (False, True)]
-        for layout in layouts:
-            if layout.size == obs_dim:
-                return layout
-        raise ValueError(f"observation of {obs_dim} values fits no DroopTuning layout with n_actions={n_actions} "
-                         f"(expected one of {[layout.size for layout in layouts]})")
+        found = [c for c in cls.candidates(obs_dim, n_actions) if all(getattr(c, f) is not None for f in needs)]
+        if not found:
+            sizes = sorted({c.size for p in (False, True) for a in (False, True) for t in (False, True)
+                            for c in [cls(n_actions, t, a, p)]})
+            hint = "; make the env with " + ", ".join(f"observe_{f}=True" for f in needs) if needs else ""
+            raise ValueError(f"observation of {obs_dim} values fits no DroopTuning layout with n_actions={n_actions}"
+                             + (f" that has {list(needs)}" if needs else "") + f" (sizes: {sizes}){hint}")
+        if any(getattr(c, f) != getattr(found[0], f) for c in found for f in needs):
+            raise ValueError(f"observation of {obs_dim} values fits several layouts that place {list(needs)} "
+                             f"differently ({found}); give the layout (gfm_env.env.layout_of(config))")
+        return found[0]
 
     def space(self) -> spaces.Box:
         """The observation space: finite float32 bounds per field."""
@@ -129,7 +163,8 @@ class ObservationLayout:
         high = np.full(self.size, OBS_CAP, dtype=np.float32)
         low[self.action] = -1.0
         high[self.action] = 1.0
-        high[self.progress] = 1.0
+        if self.progress is not None:
+            high[self.progress] = 1.0
         if self.topology is not None:
             high[self.topology] = 1.0
         if self.area is not None:
@@ -138,12 +173,15 @@ class ObservationLayout:
 
     def pack(self, action: np.ndarray, J: float, terms: np.ndarray, progress: float, topology: str,
              area: str | None = None) -> np.ndarray:
-        """One observation from its fields (J unscaled; terms already normalised)."""
+        """One observation from its fields (J unscaled [-], scaled here by the fixed
+        :data:`gfm_env.paper.J_REFERENCE`; terms already normalised; ``progress`` is left
+        out unless the layout shows it)."""
         out = np.zeros(self.size, dtype=np.float32)
         out[self.action] = action
         out[self.J] = min(J / J_REFERENCE, OBS_CAP)
         out[self.terms] = np.minimum(terms, OBS_CAP)
-        out[self.progress] = min(progress, 1.0)
+        if self.progress is not None:
+            out[self.progress] = min(progress, 1.0)
         if self.topology is not None:
             out[self.topology] = [float(t == topology) for t in TOPOLOGY_NAMES]
         if self.area is not None:
@@ -157,7 +195,7 @@ class ObservationLayout:
             raise ValueError(f"observation must have {self.size} values for {self}, got {obs.shape[1]}")
         return Observation(
             action=obs[:, self.action], J=obs[:, self.J.start] * J_REFERENCE, terms=obs[:, self.terms],
-            progress=obs[:, self.progress.start],
+            progress=obs[:, self.progress.start] if self.progress is not None else None,
             topology=np.argmax(obs[:, self.topology], axis=1) if self.topology is not None else None,
             area=np.argmax(obs[:, self.area], axis=1) if self.area is not None else None,
         )

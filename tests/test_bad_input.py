@@ -61,7 +61,7 @@ from gfm_env.simulator import get_system, simulate
         (lambda: score(get_system("S1"), None, np.array([0.01, 0.02]), refs=[{}]), "refs must hold one dict"),
         # the observation layout
         (lambda: ObservationLayout.infer(9), "fits no DroopTuning layout"),
-        (lambda: ObservationLayout().unpack(np.zeros(11)), "observation must have 7 values"),
+        (lambda: ObservationLayout().unpack(np.zeros(11)), "observation must have 6 values"),
         (lambda: unpack(np.zeros((2, 9))), "fits no DroopTuning layout"),
         # the vector env
         (lambda: DroopTuningVectorEnv(num_envs=0), "num_envs must be a positive integer"),

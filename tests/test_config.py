@@ -41,7 +41,7 @@ from gfm_env.scenarios import DisturbanceSampler
         ({"sampler": {"size_range": [0.1]}}, TypeError, r"sampler\.size_range must be a tuple of 2"),
         ({"sampler": {"trip_probability": 2.0}}, ValueError, "trip_probability"),
         ({"sampler": {"n_buses": 3}}, ValueError, r"sampler has unknown field"),
-        ({"t_end": 0.05}, ValueError, "t_end must be finite and longer than the 0.5-s RoCoF window"),
+        ({"t_end": 0.05}, ValueError, "t_end must be longer than the 0.5-s RoCoF window and at most 600.0 s"),
         ({"t_end": 0.5}, ValueError, "RoCoF window"),
         ({"unstable_penalty": float("inf")}, ValueError, "unstable_penalty"),
         ({"switch_probability": 1.5}, ValueError, "switch_probability"),

@@ -52,10 +52,12 @@ def test_versions_pin_their_model():
         assert gym.make("gfm_env/DroopTuning-v1", model="default").unwrapped.config.model == ModelConfig()
 
 
-def test_v0_and_v1_rewards_are_those_published_before_v2():
+def test_v0_and_v1_rewards_are_those_published_before_v2(cross_machine_rtol):
     """Rewards of fixed-action rollouts (seed 3, actions -0.9 to 0.6) of four v0/v1 ids,
     recorded with the commit before the v2 recalibration (23f35d9) in
-    tests/data/v1_rewards.json: the same numbers, bit for bit, after it."""
+    tests/data/v1_rewards.json on another CPU: the same numbers to the cross-machine
+    tolerance (numba compiles for the host's instruction set; bit for bit only on the CPU
+    that recorded them)."""
     import json
     from pathlib import Path
 
@@ -67,7 +69,7 @@ def test_v0_and_v1_rewards_are_those_published_before_v2():
         env.reset(seed=3)
         got = [float(env.step(np.full(env.action_space.shape, -0.9 + 0.3 * k, dtype=np.float32))[1])
                for k in range(len(rewards))]
-        assert got == rewards, env_id
+        np.testing.assert_allclose(got, rewards, rtol=cross_machine_rtol, atol=0, err_msg=env_id)
 
 
 def test_registration_is_idempotent():
@@ -110,7 +112,7 @@ def test_same_rollout_in_another_process():
 def test_reward_info_and_clipping():
     env = gym.make("gfm_env/DroopTuning-v0")
     obs, _ = env.reset(seed=0)
-    layout = ObservationLayout()
+    layout = ObservationLayout(observe_progress=True)  # v0: the progress is shown
     assert obs[layout.progress] == 0.0 and obs[layout.J] == 0.0  # no event yet
     obs, r, term, trunc, info = env.step(np.array([2.0], dtype=np.float32))
     assert info["action_clipped"] and info["mp"] == pytest.approx(0.022)
@@ -155,11 +157,18 @@ def test_unstable_event_gets_the_penalty():
 
     sampler = DisturbanceSampler(size_range=(1.5, 1.5), n_buses_range=(35, 35), trip_probability=0.0,
                                  pulse_probability=0.0)
+    from gfm_env.evaluate import unstable_cost
+    from gfm_env.paper import WEIGHTS
+
     env = DroopTuningEnv(disturbance="random", sampler=sampler, terminate_on_instability=True)
     env.reset(seed=0)
     obs, r, term, trunc, info = env.step(np.zeros(1, dtype=np.float32))
-    assert not info["stable"] and r == -100.0 and term and not trunc
+    # The default is the newest version's capped penalty: more than any stable event costs.
+    assert not info["stable"] and r == -unstable_cost(WEIGHTS) and term and not trunc
     assert np.all(np.isfinite(obs))
+    env = DroopTuningEnv(disturbance="random", sampler=sampler, penalty="constant")  # v0's charge
+    env.reset(seed=0)
+    assert env.step(np.zeros(1, dtype=np.float32))[1] == -100.0
 
 
 def test_vector_env_equals_single_envs():
@@ -187,7 +196,7 @@ def test_vector_env_autoresets_next_step():
     *_, trunc, _ = venv.step(a)
     assert trunc.all()
     obs, r, term, trunc, _ = venv.step(a)
-    assert np.all(r == 0) and not trunc.any() and np.all(obs[:, ObservationLayout().progress] == 0)
+    assert np.all(r == 0) and not trunc.any() and np.all(obs[:, ObservationLayout(observe_progress=True).progress] == 0)
 
 
 def test_lanes_that_only_reset_are_not_simulated(monkeypatch):
@@ -226,7 +235,7 @@ def test_mimo_env_per_gfm_gains():
     env.reset(seed=0)
     a = np.linspace(-1, 1, 35).astype(np.float32)
     obs, r, _, _, info = env.step(a)
-    layout = ObservationLayout(n_actions=35)
+    layout = ObservationLayout(n_actions=35, observe_progress=True)
     assert obs.shape == (layout.size,) and np.allclose(obs[layout.action], a)
     assert (info["mp_per_gfm"].min(), info["mp_per_gfm"].max()) == pytest.approx(MP_RANGE)
 

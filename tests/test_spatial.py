@@ -93,7 +93,7 @@ def test_pq_at_the_default_mq_equals_the_common_env():
 
 
 def test_observed_area_is_the_next_event_s():
-    env = gym.make("gfm_env/DroopTuningLocal-v2", observe_area=True)
+    env = gym.make("gfm_env/DroopTuningLocal-v3", observe_area=True)
     layout = ObservationLayout(1, observe_area=True)
     obs, _ = env.reset(seed=4)
     for _ in range(6):

@@ -25,3 +25,10 @@ gfm_env/DroopTuningMIMO-v2: *a2c
 gfm_env/DroopTuningLocal-v2: *a2c
 gfm_env/DroopTuningZonal-v2: *a2c
 gfm_env/DroopTuningPQ-v2: *a2c
+gfm_env/DroopTuning-v3: *a2c
+gfm_env/DroopTuningSwitching-v3: *a2c
+gfm_env/DroopTuningRandom-v3: *a2c
+gfm_env/DroopTuningMIMO-v3: *a2c
+gfm_env/DroopTuningLocal-v3: *a2c
+gfm_env/DroopTuningZonal-v3: *a2c
+gfm_env/DroopTuningPQ-v3: *a2c

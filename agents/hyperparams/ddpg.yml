@@ -31,3 +31,10 @@ gfm_env/DroopTuningMIMO-v2: *ddpg
 gfm_env/DroopTuningLocal-v2: *ddpg
 gfm_env/DroopTuningZonal-v2: *ddpg
 gfm_env/DroopTuningPQ-v2: *ddpg
+gfm_env/DroopTuning-v3: *ddpg
+gfm_env/DroopTuningSwitching-v3: *ddpg
+gfm_env/DroopTuningRandom-v3: *ddpg
+gfm_env/DroopTuningMIMO-v3: *ddpg
+gfm_env/DroopTuningLocal-v3: *ddpg
+gfm_env/DroopTuningZonal-v3: *ddpg
+gfm_env/DroopTuningPQ-v3: *ddpg

@@ -29,3 +29,10 @@ gfm_env/DroopTuningMIMO-v2: *ppo
 gfm_env/DroopTuningLocal-v2: *ppo
 gfm_env/DroopTuningZonal-v2: *ppo
 gfm_env/DroopTuningPQ-v2: *ppo
+gfm_env/DroopTuning-v3: *ppo
+gfm_env/DroopTuningSwitching-v3: *ppo
+gfm_env/DroopTuningRandom-v3: *ppo
+gfm_env/DroopTuningMIMO-v3: *ppo
+gfm_env/DroopTuningLocal-v3: *ppo
+gfm_env/DroopTuningZonal-v3: *ppo
+gfm_env/DroopTuningPQ-v3: *ppo

@@ -29,3 +29,10 @@ gfm_env/DroopTuningMIMO-v2: *sac
 gfm_env/DroopTuningLocal-v2: *sac
 gfm_env/DroopTuningZonal-v2: *sac
 gfm_env/DroopTuningPQ-v2: *sac
+gfm_env/DroopTuning-v3: *sac
+gfm_env/DroopTuningSwitching-v3: *sac
+gfm_env/DroopTuningRandom-v3: *sac
+gfm_env/DroopTuningMIMO-v3: *sac
+gfm_env/DroopTuningLocal-v3: *sac
+gfm_env/DroopTuningZonal-v3: *sac
+gfm_env/DroopTuningPQ-v3: *sac

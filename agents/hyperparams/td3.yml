@@ -31,3 +31,10 @@ gfm_env/DroopTuningMIMO-v2: *td3
 gfm_env/DroopTuningLocal-v2: *td3
 gfm_env/DroopTuningZonal-v2: *td3
 gfm_env/DroopTuningPQ-v2: *td3
+gfm_env/DroopTuning-v3: *td3
+gfm_env/DroopTuningSwitching-v3: *td3
+gfm_env/DroopTuningRandom-v3: *td3
+gfm_env/DroopTuningMIMO-v3: *td3
+gfm_env/DroopTuningLocal-v3: *td3
+gfm_env/DroopTuningZonal-v3: *td3
+gfm_env/DroopTuningPQ-v3: *td3
