@@ -15,23 +15,24 @@ class BatchedVecEnv(VecEnv):
 
     SB3 resets a finished environment in the same step and passes its last observation
     as ``info["terminal_observation"]``; this adapter does that on top of the vector
-    env's next-step autoreset.
+    env's next-step autoreset. Seeding is SB3's: :meth:`seed` sets the seeds the next
+    :meth:`reset` uses, once; every later reset continues each environment's generator,
+    as ``DummyVecEnv`` over single envs does (so an ``EvalCallback`` seeded once gives the
+    same evaluations on a rerun). ``get_attr``, ``set_attr`` and ``env_method`` answer per
+    environment (:data:`gfm_env.env.LANE_ATTRIBUTES`).
     """
 
     def __init__(self, num_envs: int, **env_kwargs: Any):
         self.venv = DroopTuningVectorEnv(num_envs=num_envs, **env_kwargs)
         super().__init__(num_envs, self.venv.single_observation_space, self.venv.single_action_space)
         self._actions: np.ndarray | None = None
-        self._seed: int | None = None
 
     def reset(self) -> np.ndarray:
-        obs, _ = self.venv.reset(seed=self._seed)
-        self._seed = None
+        seeds = None if all(s is None for s in self._seeds) else list(self._seeds)
+        obs, infos = self.venv.reset(seed=seeds)
+        self.reset_infos = [{k: v[i] for k, v in infos.items() if not k.startswith("_")} for i in range(self.num_envs)]
+        self._reset_seeds()
         return obs
-
-    def seed(self, seed: int | None = None) -> list[int | None]:
-        self._seed = seed
-        return [None if seed is None else seed + i for i in range(self.num_envs)]
 
     def step_async(self, actions: np.ndarray) -> None:
         self._actions = np.asarray(actions)
@@ -52,13 +53,18 @@ class BatchedVecEnv(VecEnv):
         self.venv.close()
 
     def get_attr(self, attr_name: str, indices: Any = None) -> list[Any]:
-        return [getattr(self.venv, attr_name)] * len(self._indices(indices))
+        values = self.venv.get_attr(attr_name)
+        return [values[i] for i in self._indices(indices)]
 
     def set_attr(self, attr_name: str, value: Any, indices: Any = None) -> None:
-        setattr(self.venv, attr_name, value)
+        current = list(self.venv.get_attr(attr_name))
+        for i in self._indices(indices):
+            current[i] = value
+        self.venv.set_attr(attr_name, current)
 
     def env_method(self, method_name: str, *args: Any, indices: Any = None, **kwargs: Any) -> list[Any]:
-        return [getattr(self.venv, method_name)(*args, **kwargs)] * len(self._indices(indices))
+        values = self.venv.call(method_name, *args, **kwargs)
+        return [values[i] for i in self._indices(indices)]
 
     def env_is_wrapped(self, wrapper_class: type, indices: Any = None) -> list[bool]:
         return [False] * len(self._indices(indices))
