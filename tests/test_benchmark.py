@@ -50,7 +50,7 @@ def test_result_files_are_stamped_and_complete(quick):
     improvement = rows(quick / "benchmark_improvement.csv")
     assert {r["agent"] for r in improvement} >= set(ALGOS) and "relay_esc" not in {r["agent"] for r in improvement}
     curve = rows(quick / "learning_curve.csv")
-    assert {int(r["train_events"]) for r in curve if r["agent"] == "ppo"} == {48, 96}
+    assert {int(r["train_events"]) for r in curve if r["agent"] == "ppo"} == {64}  # at rollout starts (32 events)
 
 
 def test_dynamic_regret_is_never_negative(quick):

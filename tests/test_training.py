@@ -18,43 +18,76 @@ def _monitor_rows(folder):
 @pytest.mark.parametrize("algo", ["ppo", "sac"])
 def test_tiny_run_resumes_from_its_checkpoints(algo, tmp_path):
     hp = {"n_steps": 10, "batch_size": 20} if algo == "ppo" else {"learning_starts": 10}
-    final = train(algo, "gfm_env/DroopTuning-v1", timesteps=40, seed=0, out_dir=tmp_path, hyperparams=hp, **TINY)
-    assert status(final) == "ok" and read_sidecar(final)["stamp"]["budget_events"] == 40
-    found = checkpoints(tmp_path / "checkpoints")
-    assert [e for e, _ in found] == [10, 20, 30, 40]  # every 10 events (5 vector steps of 2 envs)
+    run = tmp_path / "run"
+    final = train(algo, "gfm_env/DroopTuning-v1", timesteps=60, seed=0, out_dir=run, hyperparams=hp, **TINY)
+    record = read_sidecar(final)
+    assert status(final) == "ok" and record["stamp"]["budget_events"] == 60 and record["events"] == 60
+    updates = record["updates"]
+    assert updates == ALGOS[algo].load(final, device="cpu")._n_updates > 0
+    found = checkpoints(run / "checkpoints")
+    # Taken at the start of a rollout once 10 more events are done: PPO's rollouts are 20 events
+    # (10 steps x 2 envs), SAC's one vector step (2 events).
+    assert [e for e, _ in found] == ([20, 40] if algo == "ppo" else [10, 20, 30, 40, 50])
     if algo == "sac":  # the replay buffer is saved, and sealed, with each checkpoint
         for events, _ in found:
-            assert status(tmp_path / "checkpoints" / f"sac_replay_buffer_{events}_steps.pkl") == "ok"
-    logged = _monitor_rows(tmp_path)
-    assert len(logged) == 4  # 40 events = 4 episodes of 10
+            assert status(run / "checkpoints" / f"sac_replay_buffer_{events}_steps.pkl") == "ok"
+    logged = _monitor_rows(run)
+    assert len(logged) == 6  # 60 events = 6 episodes of 10
 
     # A finished run is not retrained.
     before = final.stat().st_mtime_ns
-    assert train(algo, "gfm_env/DroopTuning-v1", timesteps=40, seed=0, out_dir=tmp_path, hyperparams=hp,
-                 **TINY) == final
+    assert train(algo, "gfm_env/DroopTuning-v1", timesteps=60, seed=0, out_dir=run, hyperparams=hp, **TINY) == final
     assert final.stat().st_mtime_ns == before
 
-    # A larger budget resumes; the newest checkpoint is truncated, so it falls back to the one at 30
-    # events, cuts the monitor back to it (the 2 episodes done by then) and appends to it.
-    newest = found[-1][1]
+    # Killed between the last checkpoint and the final save (here: the final model truncated):
+    # the resume trains the remaining updates, and the sealed model has an uninterrupted run's count.
+    final.write_bytes(final.read_bytes()[:100])
+    train(algo, "gfm_env/DroopTuning-v1", timesteps=60, seed=0, out_dir=run, hyperparams=hp, **TINY)
+    assert status(final) == "ok" and read_sidecar(final)["updates"] == updates
+    assert ALGOS[algo].load(final, device="cpu")._n_updates == updates
+
+    # A larger budget resumes; the newest checkpoint is truncated, so it falls back to the one
+    # before, cuts the monitor back to it and appends to it; it ends with the update count of
+    # an uninterrupted run of that budget.
+    newest, previous = found[-1][1], found[-2][1]
+    kept = read_sidecar(previous)["monitor_lines"] - 2  # the episode rows logged by then
     newest.write_bytes(newest.read_bytes()[:100])
-    train(algo, "gfm_env/DroopTuning-v1", timesteps=60, seed=0, out_dir=tmp_path, hyperparams=hp, **TINY)
+    train(algo, "gfm_env/DroopTuning-v1", timesteps=80, seed=0, out_dir=run, hyperparams=hp, **TINY)
     model = ALGOS[algo].load(final, device="cpu")
-    assert model.num_timesteps >= 60  # PPO rounds up to whole 20-event rollouts
-    after = _monitor_rows(tmp_path)
-    per_env = (model.num_timesteps - 30) // 2  # events each env ran after the resume (which resets the envs)
-    assert after[:2] == logged[:2] and len(after) == 2 + 2 * (per_env // 10)
-    action, _ = model.predict(np.zeros((1, ObservationLayout().size), dtype=np.float32), deterministic=True)
+    assert model.num_timesteps == 80
+    after = _monitor_rows(run)
+    assert after[:kept] == logged[:kept] and len(after) > kept
+    fresh = train(algo, "gfm_env/DroopTuning-v1", timesteps=80, seed=0, out_dir=tmp_path / "fresh", hyperparams=hp,
+                  **TINY)
+    assert model._n_updates == read_sidecar(fresh)["updates"] == read_sidecar(final)["updates"]
+    action, _ = model.predict(np.zeros((1, ObservationLayout(observe_progress=True).size), dtype=np.float32),
+                              deterministic=True)
     assert action.shape == (1, 1)
+
+
+def test_a_damaged_checkpoint_of_a_finished_run_is_named_and_redone(tmp_path, caplog):
+    """A learning-curve point that no longer matches its seal is retrained from the last
+    intact checkpoint before it, with a warning naming it; the final model is redone too."""
+    import logging
+
+    hp = {"n_steps": 10, "batch_size": 20}
+    final = train("ppo", "gfm_env/DroopTuning-v1", timesteps=60, seed=0, out_dir=tmp_path, hyperparams=hp, **TINY)
+    first, second = (p for _, p in checkpoints(tmp_path / "checkpoints"))
+    second.write_bytes(second.read_bytes()[:100])
+    with caplog.at_level(logging.WARNING):
+        train("ppo", "gfm_env/DroopTuning-v1", timesteps=60, seed=0, out_dir=tmp_path, hyperparams=hp, **TINY)
+    assert second.name in caplog.text
+    assert status(second) == "ok" and status(final) == "ok" and status(first) == "ok"
+    assert (tmp_path / "checkpoints" / "stale" / second.name).exists()
 
 
 def test_other_settings_start_afresh(tmp_path):
     hp = {"n_steps": 10, "batch_size": 20}
-    train("ppo", "gfm_env/DroopTuning-v1", timesteps=20, seed=0, out_dir=tmp_path, hyperparams=hp, **TINY)
-    train("ppo", "gfm_env/DroopTuning-v1", timesteps=20, seed=1, out_dir=tmp_path, hyperparams=hp, **TINY)
+    train("ppo", "gfm_env/DroopTuning-v1", timesteps=40, seed=0, out_dir=tmp_path, hyperparams=hp, **TINY)
+    train("ppo", "gfm_env/DroopTuning-v1", timesteps=40, seed=1, out_dir=tmp_path, hyperparams=hp, **TINY)
     assert read_sidecar(tmp_path / "final.zip")["stamp"]["seed"] == 1
     assert (tmp_path / "checkpoints" / "stale" / "ppo_20_steps.zip").exists()  # the seed-0 run's, set aside
-    assert [e for e, _ in checkpoints(tmp_path / "checkpoints")] == [10, 20]
+    assert [e for e, _ in checkpoints(tmp_path / "checkpoints")] == [20]
 
 
 def test_hyperparameters_keyed_by_env_id():

@@ -37,7 +37,7 @@ from stable_baselines3.common.vec_env import VecMonitor
 from agents.sb3 import BatchedVecEnv
 from gfm_env import ENV_IDS
 from gfm_env.config import make_config
-from gfm_env.provenance import content_hash, make_stamp, read_sidecar, seal, status, up_to_date
+from gfm_env.provenance import AGENT_RESULTS, content_hash, make_stamp, read_sidecar, seal, status, up_to_date
 
 logger = logging.getLogger(__name__)
 
@@ -87,17 +87,32 @@ def _model(algo: str, env: Any, hp: dict[str, Any], seed: int) -> BaseAlgorithm:
 
 
 class StampedCheckpoint(BaseCallback):
-    """Save the model (and an off-policy replay buffer) every ``save_freq`` vector steps,
-    each sealed with the run's stamp, the events done and the monitor's length, so a
-    resume can pick the newest *intact* checkpoint and cut the monitor back to it."""
+    """Save the model (and an off-policy replay buffer) once every ``every`` events, each
+    sealed with the run's stamp, the events done and the monitor's length, so a resume can
+    pick the newest *intact* checkpoint and cut the monitor back to it.
 
-    def __init__(self, save_freq: int, folder: Path, prefix: str, stamp: dict[str, Any], monitor: Path):
+    A checkpoint is taken at the start of a rollout, when the model has made every update
+    of the events it has seen (SB3 calls a callback's ``on_step`` inside a rollout, before
+    that rollout's update). A resume from it therefore continues the same sequence of
+    rollouts and updates: the resumed run ends with the update count of an uninterrupted
+    one, whatever checkpoint it resumed from (before, a checkpoint taken mid-rollout at
+    the budget resumed into a run that skipped its last update).
+    """
+
+    def __init__(self, every: int, folder: Path, prefix: str, stamp: dict[str, Any], monitor: Path):
         super().__init__()
-        self.save_freq, self.folder, self.prefix, self.stamp, self.monitor = save_freq, folder, prefix, stamp, monitor
+        self.every, self.folder, self.prefix, self.stamp, self.monitor = every, folder, prefix, stamp, monitor
+        self.next_at: int | None = None
+
+    def _on_rollout_start(self) -> None:
+        done = int(self.model.num_timesteps)
+        if self.next_at is None:  # a fresh run or a resume: the next multiple of the spacing
+            self.next_at = (done // self.every + 1) * self.every
+        if done >= self.next_at:
+            save_checkpoint(self.model, self.folder, self.prefix, self.stamp, self.monitor)
+            self.next_at = (done // self.every + 1) * self.every
 
     def _on_step(self) -> bool:
-        if self.n_calls % self.save_freq == 0:
-            save_checkpoint(self.model, self.folder, self.prefix, self.stamp, self.monitor)
         return True
 
 
@@ -105,7 +120,8 @@ def save_checkpoint(model: BaseAlgorithm, folder: Path, prefix: str, stamp: dict
     folder.mkdir(parents=True, exist_ok=True)
     path = folder / f"{prefix}_{model.num_timesteps}_steps.zip"
     model.save(path)
-    extra: dict[str, Any] = {"events": int(model.num_timesteps), "monitor_lines": _count_lines(monitor)}
+    extra: dict[str, Any] = {"events": int(model.num_timesteps), "updates": int(getattr(model, "_n_updates", 0)),
+                             "monitor_lines": _count_lines(monitor)}
     if getattr(model, "replay_buffer", None) is not None:
         buffer = folder / f"{prefix}_replay_buffer_{model.num_timesteps}_steps.pkl"
         model.save_replay_buffer(buffer)
@@ -165,10 +181,10 @@ def run_stamps(algo: str, env_id: str, timesteps: int, seed: int, n_envs: int, h
     schedules are constant), while anything else starts afresh."""
     fields = {"algo": algo, "env_id": env_id, "seed": seed, "n_envs": n_envs}
     config = make_config(**env_kwargs)
-    final = make_stamp("train", budget_events=timesteps, checkpoint_every=checkpoint_every,
+    final = make_stamp("train", code=AGENT_RESULTS, budget_events=timesteps, checkpoint_every=checkpoint_every,
                        config_hash=content_hash(hp, config), **fields)
     hp = {k: v for k, v in hp.items() if k != "n_timesteps"}
-    return final, make_stamp("train-checkpoint", config_hash=content_hash(hp, config), **fields)
+    return final, make_stamp("train-checkpoint", code=AGENT_RESULTS, config_hash=content_hash(hp, config), **fields)
 
 
 def train(algo: str, env_id: str = DEFAULT_ENV, timesteps: int | None = None, seed: int = 0,
@@ -208,14 +224,22 @@ def train(algo: str, env_id: str = DEFAULT_ENV, timesteps: int | None = None, se
     kwargs = env_kwargs_of(env_id, **env_overrides)
     stamp, ckpt_stamp = run_stamps(algo, env_id, timesteps, seed, n_envs, hp, kwargs, checkpoint_every)
     final = out_dir / "final.zip"
+    ckpt_dir = out_dir / "checkpoints"
     if up_to_date(final, stamp, f"the {algo} run in {out_dir}"):
-        logger.info("%s: finished run found, not retrained", out_dir)
-        return final
+        bad = [(events, path) for events, path in checkpoints(ckpt_dir) if status(path, ckpt_stamp) != "ok"]
+        if not bad:
+            logger.info("%s: finished run found, not retrained", out_dir)
+            return final
+        # A learning-curve point is damaged: retrain from the last intact checkpoint before it.
+        first = min(events for events, _ in bad)
+        logger.warning("%s: checkpoint %s is %s; retraining from the last intact checkpoint before it", out_dir,
+                       bad[0][1].name, status(bad[0][1], ckpt_stamp))
+        set_aside(ckpt_dir, [final] + [f for f in ckpt_dir.iterdir() if f.is_file()
+                                       and (m := re.search(r"_(\d+)_steps\.", f.name)) and int(m.group(1)) >= first])
     out_dir.mkdir(parents=True, exist_ok=True)
     monitor = out_dir / "monitor.csv"
     env = VecMonitor(BatchedVecEnv(n_envs, **kwargs), info_keywords=INFO_KEYWORDS)
     env.seed(seed)
-    ckpt_dir = out_dir / "checkpoints"
     resumed = _resume_point(algo, ckpt_dir, ckpt_stamp, env)
     if resumed is not None:
         model, record = resumed
@@ -228,8 +252,7 @@ def train(algo: str, env_id: str = DEFAULT_ENV, timesteps: int | None = None, se
                                        extra_keys=INFO_KEYWORDS, override_existing=resumed is None)
     remaining = timesteps - model.num_timesteps
     if remaining > 0:
-        every = max(1, checkpoint_every // n_envs)
-        callbacks: list[BaseCallback] = [StampedCheckpoint(every, ckpt_dir, algo, ckpt_stamp, monitor)]
+        callbacks: list[BaseCallback] = [StampedCheckpoint(checkpoint_every, ckpt_dir, algo, ckpt_stamp, monitor)]
         if eval_freq:
             eval_env = VecMonitor(BatchedVecEnv(2, **kwargs))
             eval_env.seed(10_000 + seed)
@@ -240,18 +263,18 @@ def train(algo: str, env_id: str = DEFAULT_ENV, timesteps: int | None = None, se
                     progress_bar=progress)
     env.close()
     model.save(final)
-    seal(final, stamp, {"events": int(model.num_timesteps)})
+    seal(final, stamp, {"events": int(model.num_timesteps), "updates": int(getattr(model, "_n_updates", 0))})
     return final
 
 
-def set_aside(folder: Path) -> None:
-    """Move what an earlier run left in ``folder`` to ``folder/stale/`` when a run starts
-    afresh (none of it could be resumed: other settings, truncated, unloadable, or a
-    forced redo), so it neither mixes with this run's checkpoints nor counts in its
-    learning curve."""
+def set_aside(folder: Path, files: list[Path] | None = None) -> None:
+    """Move what an earlier run left in ``folder`` (or just ``files``) to ``folder/stale/``
+    when a run starts afresh (none of it could be resumed: other settings, truncated,
+    unloadable, or a forced redo) or redoes its end, so it neither mixes with this run's
+    checkpoints nor counts in its learning curve."""
     if not folder.exists():
         return
-    files = [f for f in folder.iterdir() if f.is_file()]
+    files = [f for f in folder.iterdir() if f.is_file()] if files is None else [f for f in files if f.exists()]
     if files:
         (folder / "stale").mkdir(exist_ok=True)
         for f in files:
@@ -280,8 +303,16 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--eval-freq", type=int, default=2_000, help="events between evaluations/checkpoints")
     parser.add_argument("--out", type=Path, default=None, help="run folder (default results/rl/<algo>_<env>_s<seed>)")
     args = parser.parse_args(argv)
-    if args.timesteps is not None and args.timesteps <= 0:
-        parser.error(f"--timesteps must be a positive integer, got {args.timesteps}")
+    from gfm_env.experiments.flags import check_out, locked, require_positive
+
+    require_positive(parser, args, "timesteps", "n_envs")
+    if args.eval_freq < 0:
+        parser.error(f"--eval-freq must be an integer >= 0 (0: no evaluation), got {args.eval_freq}")
+    if args.seed < 0:
+        parser.error(f"--seed must be an integer >= 0, got {args.seed}")
     out = args.out or Path("results/rl") / f"{args.algo}_{args.env.split('/')[-1]}_s{args.seed}"
-    path = train(args.algo, args.env, args.timesteps, args.seed, out, n_envs=args.n_envs, eval_freq=args.eval_freq)
+    check_out(parser, out)
+    with locked(parser, out):
+        path = train(args.algo, args.env, args.timesteps, args.seed, out, n_envs=args.n_envs,
+                     eval_freq=args.eval_freq)
     print(f"model -> {path}")
