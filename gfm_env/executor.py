@@ -10,7 +10,12 @@ on the executor.
 
 - :class:`LocalExecutor` (``--executor local``, the default): ``jobs=1`` runs the tasks in
   this process, one after another, with the compiled kernel's own threads; ``jobs > 1``
-  runs them in that many spawned processes, one thread each.
+  runs them in that many spawned processes, one thread each. The workers die with their
+  parent: on Linux the kernel kills a worker the moment its parent process ends
+  (``PR_SET_PDEATHSIG``, kill -9 included), and every worker also watches its parent's
+  pid and exits within half a second of it changing, so no worker of a killed job runs
+  on or writes another file. A job interrupted by an exception (Ctrl-C included) cancels
+  its queued tasks and terminates its workers instead of waiting for them.
 - :class:`RayExecutor` (``--executor ray``): Ray tasks of one CPU each, on the cluster at
   ``address``, or on a local Ray it starts (and stops) when no address is given. A task
   whose worker dies is retried (``max_retries``); the tasks are pure functions of their
@@ -21,10 +26,14 @@ Ray is imported only when a :class:`RayExecutor` is made; ``import gfm_env`` nev
 
 from __future__ import annotations
 
+import ctypes
 import logging
 import multiprocessing
 import os
+import signal
 import socket
+import sys
+import threading
 import time
 from collections.abc import Callable, Iterable, Sequence
 from concurrent.futures import ProcessPoolExecutor
@@ -43,6 +52,10 @@ MAX_RETRIES = 3
 CONNECT_TIMEOUT = 5.0
 
 
+class ClusterUnreachable(ValueError):
+    """No Ray cluster answers at the address given (``"auto"`` with none running, say)."""
+
+
 class Executor(Protocol):
     """Runs ``fn`` on each task; results in task order."""
 
@@ -51,11 +64,43 @@ class Executor(Protocol):
 
     def map(self, fn: Callable[[T], R], tasks: Iterable[T]) -> list[R]: ...
 
-    def close(self) -> None: ...
+    def close(self, wait: bool = True) -> None: ...
 
 
-def worker_init() -> None:
-    """One thread per worker process for the kernel, torch and BLAS: the processes are the parallelism."""
+#: Seconds between a worker's checks that its parent still lives.
+PARENT_POLL_S = 0.5
+_PR_SET_PDEATHSIG = 1
+
+
+def die_with_parent(parent: int) -> None:
+    """Make this process exit as soon as the process ``parent`` ends.
+
+    On Linux the kernel sends SIGKILL the moment the parent dies (``prctl(PR_SET_PDEATHSIG)``);
+    everywhere a daemon thread also polls the parent pid every :data:`PARENT_POLL_S` s, and
+    the process exits at once if the parent is already gone when this is called.
+    """
+    if sys.platform.startswith("linux"):
+        try:
+            ctypes.CDLL(None, use_errno=True).prctl(_PR_SET_PDEATHSIG, signal.SIGKILL)
+        except (OSError, AttributeError):  # pragma: no cover - no prctl: the watchdog alone
+            pass
+    if os.getppid() != parent:
+        os._exit(1)
+
+    def watch() -> None:
+        while True:
+            time.sleep(PARENT_POLL_S)
+            if os.getppid() != parent:
+                os._exit(1)
+
+    threading.Thread(target=watch, name="gfm_env-parent-watch", daemon=True).start()
+
+
+def worker_init(parent: int | None = None) -> None:
+    """One thread per worker process for the kernel, torch and BLAS: the processes are the
+    parallelism; with ``parent`` (a pid) the worker dies with that process (:func:`die_with_parent`)."""
+    if parent is not None:
+        die_with_parent(parent)
     import numba
     from threadpoolctl import threadpool_limits
 
@@ -69,16 +114,16 @@ def worker_init() -> None:
 
 
 class _ClosedOnExit:
-    """``with executor:`` closes it at the end of the block."""
+    """``with executor:`` closes it at the end of the block (at once, if the block raised)."""
 
-    def close(self) -> None:
+    def close(self, wait: bool = True) -> None:
         raise NotImplementedError
 
     def __enter__(self: T) -> T:
         return self
 
-    def __exit__(self, *exc: object) -> None:
-        self.close()
+    def __exit__(self, exc_type: object, *exc: object) -> None:
+        self.close(wait=exc_type is None)
 
 
 class LocalExecutor(_ClosedOnExit):
@@ -105,13 +150,29 @@ class LocalExecutor(_ClosedOnExit):
             return [fn(t) for t in tasks]
         if self._pool is None:
             self._pool = ProcessPoolExecutor(max_workers=self.workers, mp_context=multiprocessing.get_context("spawn"),
-                                             initializer=worker_init)
-        return list(self._pool.map(fn, tasks))
+                                             initializer=worker_init, initargs=(os.getpid(),))
+        try:
+            return list(self._pool.map(fn, tasks))
+        except BaseException:  # a failed task or Ctrl-C: the other tasks of this job must not run on
+            self.close(wait=False)
+            raise
 
-    def close(self) -> None:
-        if self._pool is not None:
-            self._pool.shutdown()
-            self._pool = None
+    def close(self, wait: bool = True) -> None:
+        """Stop the worker processes: after their tasks (``wait``), or at once, queued tasks
+        cancelled and running ones terminated."""
+        if self._pool is None:
+            return
+        pool, self._pool = self._pool, None
+        if wait:
+            pool.shutdown()
+            return
+        processes = list(getattr(pool, "_processes", {}).values())
+        pool.shutdown(wait=False, cancel_futures=True)
+        for p in processes:
+            if p.is_alive():
+                p.terminate()
+        for p in processes:
+            p.join(timeout=5)
 
 
 def check_address(address: str, timeout: float = CONNECT_TIMEOUT) -> None:
@@ -179,7 +240,11 @@ class RayExecutor(_ClosedOnExit):
                                       "logging_level": logging.WARNING}
             if address is None:
                 kwargs.update(num_cpus=num_cpus or os.cpu_count() or 1, include_dashboard=False)
-            ray.init(address=address, **kwargs)
+            try:
+                ray.init(address=address, **kwargs)
+            except ConnectionError as err:
+                raise ClusterUnreachable(f"no Ray cluster answers at {address!r} ({err}); start one (ray start "
+                                         "--head) or omit the address for a local Ray") from None
             self._owned = True
         self.workers = max(1, int(ray.cluster_resources().get("CPU", 1)))
         self._remote = ray.remote(num_cpus=1, max_retries=max_retries)(_ray_call)
@@ -195,7 +260,7 @@ class RayExecutor(_ClosedOnExit):
                          time.perf_counter() - t0)
         return ray.get(refs)
 
-    def close(self) -> None:
+    def close(self, wait: bool = True) -> None:
         if self._owned and self._ray.is_initialized():
             self._ray.shutdown()
         self._owned = False

@@ -16,6 +16,7 @@ Definitions (paper eqs. 3-6), Δf = f - f_nom, samples t_i = i Δt, window T = t
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from typing import Literal
 
@@ -122,10 +123,22 @@ class CostSpec:
     final_fraction: float = 0.2
 
     def __post_init__(self) -> None:
-        if set(self.weights) != set(TERMS):
-            raise ValueError(f"weights must have exactly the keys {TERMS}, got {sorted(self.weights)}")
+        if not isinstance(self.weights, dict) or set(self.weights) != set(TERMS):
+            raise ValueError(f"weights must have exactly the keys {TERMS}, got "
+                             f"{sorted(self.weights) if isinstance(self.weights, dict) else self.weights!r}")
+        for k, w in self.weights.items():
+            if isinstance(w, bool) or not isinstance(w, (int, float, np.integer, np.floating)) \
+                    or not (math.isfinite(w) and w >= 0):
+                raise ValueError(f"weights[{k!r}] must be a finite number >= 0, got {w!r}")
+        if not any(w > 0 for w in self.weights.values()):
+            raise ValueError(f"weights must not all be 0 (J would be 0 for every gain), got {self.weights!r}")
         if self.signal not in ("coi", "gfm"):
             raise ValueError(f"signal must be 'coi' or 'gfm', got {self.signal!r}")
+        for name, value, ok, rule in (("v_inertia", self.v_inertia, lambda v: v > 0, "finite and > 0"),
+                                      ("final_fraction", self.final_fraction, lambda v: 0 < v <= 1, "in (0, 1]")):
+            if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)) \
+                    or not (math.isfinite(value) and ok(value)):
+                raise ValueError(f"{name} must be {rule}, got {value!r}")
 
     def __hash__(self) -> int:
         return hash((tuple(sorted(self.weights.items())), self.signal, self.v_inertia, self.final_fraction))

@@ -217,8 +217,19 @@ class DisturbanceSampler:
         for name in ("trip_probability", "pulse_probability"):
             if not 0.0 <= getattr(self, name) <= 1.0:
                 raise ValueError(f"{name} must be in [0, 1], got {getattr(self, name)!r}")
+        if not (math.isfinite(self.t_off) and self.t_off > 0):
+            raise ValueError(f"t_off must be a finite removal time > 0 s, got {self.t_off!r}")
         if not self.trippable:
             object.__setattr__(self, "trippable", _trippable_lines(load_case68()))
+        else:
+            case = load_case68()
+            for branch in self.trippable:
+                try:
+                    k = case.branch_index(branch)
+                except ValueError as err:
+                    raise ValueError(f"trippable: {err}") from None
+                if not is_connected(case, [k]):
+                    raise ValueError(f"trippable: tripping {branch!r} alone islands the S1 network")
 
     def sample(self, rng: np.random.Generator, topology: str = "S1", area: str | None = None) -> Disturbance:
         """Draw one event using only ``rng``; trips never island ``topology``.

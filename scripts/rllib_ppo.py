@@ -36,7 +36,7 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--out", help="write the iterations' returns as JSON here")
     args = parser.parse_args(argv)
-    from gfm_env.experiments.cli import require_positive
+    from gfm_env.experiments.flags import require_positive
 
     require_positive(parser, args, "iterations", "num_envs", "n_events", "batch")
 

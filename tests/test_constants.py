@@ -35,7 +35,7 @@ def code_literals(path: Path) -> list[tuple[int, str]]:
 def test_no_paper_constant_is_restated(path):
     found = []
     for line, literal in code_literals(ROOT / path):
-        if literal[0].isdigit() or literal[0] == ".":
+        if (literal[0].isdigit() or literal[0] == ".") and not literal.lower().startswith(("0x", "0o", "0b")):
             if complex(literal.replace("_", "")) in NUMBERS:
                 found.append((line, literal))
         elif literal.strip("\"'") in NAMES:

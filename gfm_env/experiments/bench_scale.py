@@ -39,7 +39,7 @@ from typing import Any
 import numpy as np
 
 from gfm_env.executor import LocalExecutor, RayExecutor
-from gfm_env.experiments.cli import require_positive
+from gfm_env.experiments.flags import check_out, require_positive
 
 
 def _noop(task: Any) -> int:
@@ -115,6 +115,7 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--out", type=Path, default=Path("results/bench_scale.json"))
     args = parser.parse_args(argv)
     require_positive(parser, args, "repeats", "overhead_tasks")
+    check_out(parser, args.out, folder=False)
     from gfm_env.experiments.sweep import sweep_gains
 
     try:

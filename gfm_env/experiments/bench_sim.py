@@ -149,8 +149,13 @@ def main(argv: list[str] | None = None) -> None:
                         "figure (0 skips it)")
     parser.add_argument("--out", type=Path, default=Path("results/bench_sim.json"))
     args = parser.parse_args(argv)
-    if args.repeats < 1 or args.memory_steps < 0:
-        parser.error(f"--repeats must be >= 1 and --memory-steps >= 0, got {args.repeats}, {args.memory_steps}")
+    if args.repeats < 1:
+        parser.error(f"--repeats must be an integer >= 1, got {args.repeats}")
+    if args.memory_steps < 0:
+        parser.error(f"--memory-steps must be an integer >= 0, got {args.memory_steps}")
+    from gfm_env.experiments.flags import check_out
+
+    check_out(parser, args.out, folder=False)
 
     import numba
 

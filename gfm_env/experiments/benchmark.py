@@ -57,10 +57,21 @@ from gfm_env.config import EnvConfig, make_config
 from gfm_env.env import DroopTuningVectorEnv, PlannedEvent, event_plan
 from gfm_env.evaluate import unstable_cost
 from gfm_env.executor import Executor, LocalExecutor
-from gfm_env.experiments.cli import require_positive
+from gfm_env.experiments.flags import check_out, locked, require_positive
 from gfm_env.oracle import CostTable, event_hash
 from gfm_env.paper import MP_RANGE, N_EVENTS, REFERENCE_MP
-from gfm_env.provenance import content_hash, make_stamp, read_sidecar, seal, up_to_date, verified, write_text
+from gfm_env.provenance import (
+    AGENT_RESULTS,
+    SIMULATION,
+    ProvenanceError,
+    content_hash,
+    make_stamp,
+    read_sidecar,
+    seal,
+    up_to_date,
+    verified,
+    write_text,
+)
 from gfm_env.results import read_csv, replace_block, write_csv
 
 logger = logging.getLogger(__name__)
@@ -72,8 +83,8 @@ SCENARIOS: dict[str, dict[str, Any]] = {
     "case3": {"schedule": "case", "case": 3},
     "random": {"schedule": "random", "disturbance": "random"},
 }
-#: The env rules every scenario is scored under (the v1 ids').
-RULES: dict[str, Any] = {"penalty": "capped"}
+#: The env rules every scenario is scored under (the v2 ids').
+RULES: dict[str, Any] = {"penalty": "capped", "observe_progress": True}
 #: Metrics the summary reports (benchmark.csv has all of :func:`episode_metrics`).
 SUMMARY_METRICS = ("dynamic_regret", "static_regret", "mean_cost", "unstable_events", "unstable_avoidable")
 BASELINE = "relay_esc"
@@ -276,7 +287,8 @@ class Benchmark:
 
     def stamp(self, kind: str, **extra: Any) -> dict[str, Any]:
         cfg = scenario_config("random", self.budget.n_events)
-        return make_stamp(kind, budget=self.budget_stamp, event_lists=self.lists.hash(),
+        code = SIMULATION if kind == "oracle" else AGENT_RESULTS
+        return make_stamp(kind, code=code, budget=self.budget_stamp, event_lists=self.lists.hash(),
                           scoring=content_hash(cfg.model, cfg.cost, cfg.t_end, RULES), **extra)
 
     def _fresh(self, path: Path, stamp: dict[str, Any], what: str) -> bool:
@@ -553,7 +565,7 @@ def write_report(out: Path) -> None:
 
 def _report_stamp(out: Path) -> dict[str, Any]:
     src = read_sidecar(out / "traces.csv") or {}
-    return make_stamp("report", traces_sha256=src.get("sha256"), traces_stamp=src.get("stamp"))
+    return make_stamp("report", code=AGENT_RESULTS, traces_sha256=src.get("sha256"), traces_stamp=src.get("stamp"))
 
 
 def _plot_traces(out: Path) -> None:
@@ -681,6 +693,11 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--readme", type=Path, help="also rewrite the generated block of this README")
     args = parser.parse_args(argv)
     require_positive(parser, args, "train_events", "train_seeds", "eval_lists", "jobs")
+    check_out(parser, args.out)
+    if args.report and not args.out.is_dir():
+        parser.error(f"--out: {args.out} holds no benchmark to report on (run gfm-env benchmark first)")
+    if args.readme is not None and not args.readme.is_file():
+        parser.error(f"--readme must be an existing README with the generated block, got {args.readme}")
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(message)s")
     if not args.report:
         budget = QUICK if args.quick else FULL
@@ -690,10 +707,16 @@ def main(argv: list[str] | None = None) -> None:
         if args.scenarios:
             changes["scenarios"] = tuple(args.scenarios)
         budget = dataclasses.replace(budget, **changes)
-        with executors.from_args(parser, args) as executor:
+        with locked(parser, args.out), executors.from_args(parser, args) as executor:
             Benchmark(args.out, budget, force=args.force, executor=executor).run()
     else:
-        write_report(args.out)
+        try:
+            write_report(args.out)
+        except ProvenanceError as err:
+            parser.error(f"--out: {err}")
     if args.readme:
-        write_readme(args.out, args.readme)
+        try:
+            write_readme(args.out, args.readme)
+        except ValueError as err:
+            parser.error(f"--readme: {err}")
     print((args.out / "benchmark.md").read_text())

@@ -90,6 +90,10 @@ VARIANTS = [
 ]
 
 
+#: The presets the variants may modify (``--base``).
+BASES = ("default", "limited", "v1")
+
+
 def build(v: Variant, base: str = "default"):
     from gfm_env.devices import GFMSizing, preset
     from gfm_env.scenarios import Disturbance, LineTrip, LoadChange
@@ -184,7 +188,17 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--out", type=Path, default=Path("results/calibration.csv"))
     executors.add_arguments(parser)
     args = parser.parse_args(argv)
+    from gfm_env.experiments.flags import check_out, locked
     from gfm_env.experiments.sweep import sweep_gains
+
+    check_out(parser, args.out, folder=False)
+    if args.base not in BASES:
+        parser.error(f"--base must be one of {', '.join(BASES)}, got {args.base!r}")
+    if args.only is not None:
+        unknown = sorted(set(args.only) - {v.name for v in VARIANTS})
+        if unknown or not args.only:
+            parser.error(f"--only takes variant names among {[v.name for v in VARIANTS]}, got "
+                         f"{unknown or 'none'}")
 
     try:
         gains = sweep_gains(args.step)
@@ -197,7 +211,7 @@ def main(argv: list[str] | None = None) -> None:
     except (TypeError, ValueError) as err:
         parser.error(f"--grid: {err}" if args.grid else str(err))
     t0 = time.perf_counter()
-    with executors.from_args(parser, args) as executor:
+    with locked(parser, args.out.parent), executors.from_args(parser, args) as executor:
         rows = executor.map(study_task, [(v, gains, args.base) for v in variants])
     from gfm_env.results import write_csv
 

@@ -221,3 +221,23 @@ def reproduce(out: Path = Path("results"), quick: bool = False, force: bool = Fa
     logger.info("benchmark: %.1f s", time.perf_counter() - t0)
     draw(out)
     return out / "report.md"
+
+
+def main(argv: list[str] | None = None) -> None:
+    import argparse
+
+    from gfm_env import executor as executors
+    from gfm_env.experiments.benchmark import DEFAULT_JOBS
+    from gfm_env.experiments.flags import check_out, locked
+
+    parser = argparse.ArgumentParser(prog="gfm-env reproduce",
+                                     description="Fig. 3-5, the agent benchmark and report.md under --out")
+    parser.add_argument("--quick", action="store_true", help="smoke run (about a minute)")
+    parser.add_argument("--force", action="store_true", help="redo steps whose results exist")
+    parser.add_argument("--out", type=Path, default=Path("results"))
+    executors.add_arguments(parser, jobs=DEFAULT_JOBS)
+    args = parser.parse_args(argv)
+    check_out(parser, args.out)
+    with locked(parser, args.out), executors.from_args(parser, args) as executor:
+        report = reproduce(args.out, quick=args.quick, force=args.force, executor=executor)
+    print(f"report -> {report}")

@@ -52,9 +52,19 @@ from gfm_env.config import MQ_RANGE, make_config
 from gfm_env.env import event_plan
 from gfm_env.executor import Executor, LocalExecutor
 from gfm_env.experiments.benchmark import _rollout_task, _train_task, run_steps, write_csv_stamped
-from gfm_env.experiments.cli import require_positive
+from gfm_env.experiments.flags import check_out, locked, require_positive
 from gfm_env.oracle import CostTable, event_hash
-from gfm_env.provenance import content_hash, make_stamp, read_sidecar, up_to_date, verified, write_text
+from gfm_env.provenance import (
+    AGENT_RESULTS,
+    SIMULATION,
+    ProvenanceError,
+    content_hash,
+    make_stamp,
+    read_sidecar,
+    up_to_date,
+    verified,
+    write_text,
+)
 from gfm_env.results import read_csv, replace_block
 
 logger = logging.getLogger(__name__)
@@ -146,7 +156,8 @@ class SpatialStudy:
     def stamp(self, kind: str, **extra: Any) -> dict[str, Any]:
         cfg = mode_config("common", self.budget.n_events)
         lists = content_hash([[s, [event_hash(e) for e in p]] for s, p in sorted(self.plans.items())])
-        return make_stamp(kind, budget=dataclasses.asdict(self.budget), event_lists=lists,
+        code = SIMULATION if kind.endswith("oracle") else AGENT_RESULTS
+        return make_stamp(kind, code=code, budget=dataclasses.asdict(self.budget), event_lists=lists,
                           scoring=content_hash(cfg.model, cfg.cost, cfg.t_end, cfg.penalty), **extra)
 
     def _fresh(self, path: Path, stamp: dict[str, Any], what: str) -> bool:
@@ -300,7 +311,7 @@ def write_report(out: Path) -> None:
     from gfm_env.figures import plot_learning_curves
 
     out = Path(out)
-    stamp = make_stamp("spatial-report", inputs={n: read_sidecar_hash(out / n) for n in
+    stamp = make_stamp("spatial-report", code=AGENT_RESULTS, inputs={n: read_sidecar_hash(out / n) for n in
                                                 ("spatial_oracle.csv", "spatial_traces.csv")})
     rows, totals = episode_table(out)
     oracle = read_csv(verified(out / "spatial_oracle.csv"))
@@ -453,6 +464,11 @@ def main(argv: list[str] | None = None) -> None:
     executors.add_arguments(parser, jobs=2)
     args = parser.parse_args(argv)
     require_positive(parser, args, "train_events", "train_seeds", "lists")
+    check_out(parser, args.out)
+    if args.report and not args.out.is_dir():
+        parser.error(f"--out: {args.out} holds no study to report on (run gfm-env spatial first)")
+    if args.readme is not None and not args.readme.is_file():
+        parser.error(f"--readme must be an existing README with the generated block, got {args.readme}")
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(message)s")
     if not args.report:
         budget = QUICK if args.quick else FULL
@@ -463,10 +479,16 @@ def main(argv: list[str] | None = None) -> None:
         if "lists" in changes:
             changes["per_gfm_lists"] = min(budget.per_gfm_lists, changes["lists"])
         budget = dataclasses.replace(budget, **changes)
-        with executors.from_args(parser, args) as executor:
+        with locked(parser, args.out), executors.from_args(parser, args) as executor:
             SpatialStudy(args.out, budget, executor=executor, force=args.force).run()
     else:
-        write_report(args.out)
+        try:
+            write_report(args.out)
+        except ProvenanceError as err:
+            parser.error(f"--out: {err}")
     if args.readme:
-        write_readme(args.out, args.readme)
+        try:
+            write_readme(args.out, args.readme)
+        except ValueError as err:
+            parser.error(f"--readme: {err}")
     print((args.out / "spatial.md").read_text())

@@ -22,6 +22,7 @@ import numpy as np
 
 from gfm_env import executor as executors
 from gfm_env.executor import Executor
+from gfm_env.experiments.flags import check_out, locked
 from gfm_env.paper import MP_RANGE, REFERENCE_MP
 
 logger = logging.getLogger(__name__)
@@ -63,6 +64,11 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--plot-only", action="store_true", help="redraw sweep.png from sweep.csv")
     executors.add_arguments(parser)
     args = parser.parse_args(argv)
+    check_out(parser, args.out)
+    from gfm_env.devices import PRESETS
+
+    if args.config not in PRESETS:
+        parser.error(f"--config must be one of {', '.join(PRESETS)}, got {args.config!r}")
     csv_path = args.out / "sweep.csv"
 
     from gfm_env.figures import plot_sweep
@@ -74,7 +80,7 @@ def main(argv: list[str] | None = None) -> None:
             sweep_gains(step)
         except ValueError as err:
             parser.error(f"--step: {err}")
-        with executors.from_args(parser, args) as executor:
+        with locked(parser, args.out), executors.from_args(parser, args) as executor:
             t0 = time.perf_counter()
             run_sweep(args.out, step, args.config, executor)
         rows = read_csv(csv_path)

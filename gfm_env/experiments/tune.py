@@ -43,8 +43,8 @@ import numpy as np
 import yaml
 
 from gfm_env import executor as executors
-from gfm_env.experiments.cli import require_positive
-from gfm_env.provenance import make_stamp, seal, up_to_date, write_text
+from gfm_env.experiments.flags import check_out, locked, require_positive
+from gfm_env.provenance import AGENT_RESULTS, make_stamp, seal, up_to_date, write_text
 from gfm_env.results import write_csv
 
 logger = logging.getLogger(__name__)
@@ -167,7 +167,8 @@ def run_tune(algo: str, trials: int, out: Path, env_id: str = "gfm_env/DroopTuni
     space = {k: v for k, v in search_space(algo, entry).items() if k not in (fixed or {})}
     budget = {"trials": trials, "train_events": train_events, "rungs": rungs, "seed": seed, "val_lists": val_lists,
               "val_events": val_events, "reduction_factor": reduction_factor}
-    stamp = make_stamp("tune", algo=algo, env_id=env_id, budget=budget, space=space, yaml_entry=entry)
+    stamp = make_stamp("tune", code=AGENT_RESULTS, algo=algo, env_id=env_id, budget=budget, space=space,
+                       yaml_entry=entry)
     out = Path(out).resolve()
     path, table = out / f"{algo}.yml", out / f"tune_{algo}.csv"
     if not force and up_to_date(path, stamp, "the search") and up_to_date(table, stamp, "the trials"):
@@ -245,7 +246,14 @@ def main(argv: list[str] | None = None) -> None:
             executors.check_address(args.ray_address)
         except ValueError as err:
             parser.error(f"--ray-address: {err}")
-    path = run_tune(args.algo, args.trials, args.out, args.env, args.train_events, args.rungs, args.seed,
-                    args.val_lists, args.val_events, args.reduction_factor, args.ray_address, args.num_cpus,
-                    force=args.force)
+    if args.seed < 0:
+        parser.error(f"--seed must be an integer >= 0, got {args.seed}")
+    check_out(parser, args.out)
+    with locked(parser, args.out):
+        try:
+            path = run_tune(args.algo, args.trials, args.out, args.env, args.train_events, args.rungs, args.seed,
+                            args.val_lists, args.val_events, args.reduction_factor, args.ray_address, args.num_cpus,
+                            force=args.force)
+        except executors.ClusterUnreachable as err:
+            parser.error(f"--ray-address: {err}")
     print(f"best configuration -> {path}")
