@@ -40,6 +40,22 @@ def layout_of(cfg: EnvConfig) -> ObservationLayout:
     return ObservationLayout(cfg.n_actions, cfg.observe_topology, cfg.observe_area, cfg.observe_progress)
 
 
+def check_model(cfg: EnvConfig) -> None:
+    """Build the system of ``cfg``'s first topology now, so a model whose power flow or
+    initialisation fails (GFMs rated far above their bus, a dispatch the voltage loop
+    cannot reach) is refused when the env is made, naming ``model``, not at the first step.
+
+    Raises:
+        ValueError: The model has no equilibrium in that topology.
+    """
+    from gfm_env.network import PowerFlowError
+
+    try:
+        get_system(cfg.topology if cfg.schedule == "fixed" else "S1", cfg.model)
+    except (PowerFlowError, ValueError) as err:
+        raise ValueError(f"model: no equilibrium with these settings ({err})") from None
+
+
 def gains_of(cfg: EnvConfig, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray | None]:
     """The droop gains and the Q-V droop an env with ``cfg`` applies for actions (B, n_actions).
 
@@ -356,6 +372,7 @@ class DroopTuningEnv(gym.Env):
             raise ValueError(f"render_mode must be None or one of {self.metadata['render_modes']}, got {render_mode!r}")
         self.render_mode = render_mode
         self.config = make_config(**kwargs)
+        check_model(self.config)
         self.action_space = spaces.Box(-1.0, 1.0, (self.config.n_actions,), dtype=np.float32)
         self.observation_space = observation_space(self.config)
         self._ep = _Episodes(self.config, 1)
@@ -404,6 +421,7 @@ class DroopTuningVectorEnv(VectorEnv):
             raise ValueError("DroopTuningVectorEnv does not render; use DroopTuningEnv")
         self.num_envs = int(num_envs)
         self.config = make_config(**kwargs)
+        check_model(self.config)
         self.single_action_space = spaces.Box(-1.0, 1.0, (self.config.n_actions,), dtype=np.float32)
         self.single_observation_space = observation_space(self.config)
         self.action_space = gym.vector.utils.batch_space(self.single_action_space, self.num_envs)

@@ -103,6 +103,79 @@ def plot_benchmark(traces_csv: Path, out_dir: Path, seed: int | None = None) -> 
     plt.close(fig)
 
 
+def plot_regret_curves(curve_csv: Path, summary_csv: Path, png_path: Path) -> None:
+    """The benchmark's answer in one figure: regret against the tuned constant (IQM, 95 % CI)
+    per scenario; the SB3 algorithms against their training events (0: untrained), the
+    tuned hand-written tuners and the per-topology constant as horizontal lines, the
+    constant itself at 0."""
+    curve, summary = read_csv(curve_csv), read_csv(summary_csv)
+    scenarios = list(dict.fromkeys(r["scenario"] for r in curve)) or list(dict.fromkeys(
+        r["scenario"] for r in summary))
+    algos = list(dict.fromkeys(r["agent"] for r in curve))
+    flat = [k for k in ("relay_esc_tuned", "adaptive_relay_esc_tuned", "perturbation_esc_tuned", "bayes_opt_tuned",
+                        "topology_constant", "relay_esc") if any(r["row"] == k for r in summary)]
+    fig, axes = plt.subplots(1, len(scenarios), figsize=(3.6 * len(scenarios), 3.4), squeeze=False)
+    for c, sc in enumerate(scenarios):
+        ax = axes[0, c]
+        for a, algo in enumerate(algos):
+            sel = sorted((r for r in curve if r["agent"] == algo and r["scenario"] == sc),
+                         key=lambda r: int(r["train_events"]))
+            x = [int(r["train_events"]) for r in sel]
+            ax.plot(x, [float(r["iqm"]) for r in sel], "-o", ms=3, color=f"C{a}", label=algo.upper())
+            ax.fill_between(x, [float(r["ci_low"]) for r in sel], [float(r["ci_high"]) for r in sel], color=f"C{a}",
+                            alpha=0.2)
+        for f, key in enumerate(flat):
+            r = next((r for r in summary if r["row"] == key and r["scenario"] == sc
+                      and r["metric"] == "vs_tuned_constant"), None)
+            if r is not None:
+                ax.axhline(float(r["iqm"]), color=f"C{len(algos) + f}", ls="--", lw=1, label=key.replace("_", " "))
+        ax.axhline(0.0, color="k", lw=1.2, label="tuned constant")
+        ax.set_yscale("symlog", linthresh=10.0)
+        ax.set_title(sc)
+        ax.set_xlabel("training events")
+        ax.grid(alpha=0.3)
+    axes[0, 0].set_ylabel("ΣJ - ΣJ(tuned constant) per episode")
+    axes[0, -1].legend(fontsize=6, loc="upper right")
+    fig.tight_layout()
+    png_path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(png_path, dpi=110)
+    plt.close(fig)
+
+
+def plot_benchmark_cases(csv_path: Path, png_path: Path) -> None:
+    """Gain and cost per event on the paper cases' lists: the tuned constant, the paper's
+    relay ESC, the tuned tuners and the first seed of each SB3 algorithm, the per-event
+    oracle's cost dashed."""
+    rows = read_csv(csv_path)
+    scenarios = list(dict.fromkeys(r["scenario"] for r in rows))
+    agents = [a for a in dict.fromkeys(r["agent"] for r in rows) if a != "midpoint"
+              and not (a in ("adaptive_relay_esc", "perturbation_esc", "bayes_opt") and
+                       any(r["agent"] == a and r["cold"] == "True" for r in rows))]
+    fig, axes = plt.subplots(2, max(1, len(scenarios)), figsize=(4.2 * max(1, len(scenarios)), 5.6), sharex=True,
+                             squeeze=False)
+    for c, sc in enumerate(scenarios):
+        for a, agent in enumerate(agents):
+            sel = sorted((r for r in rows if r["scenario"] == sc and r["agent"] == agent),
+                         key=lambda r: int(r["event"]))
+            ev = [int(r["event"]) for r in sel]
+            axes[0, c].plot(ev, [float(r["mp"]) for r in sel], lw=1, color=f"C{a % 10}", label=agent)
+            axes[1, c].plot(ev, [float(r["J"]) for r in sel], lw=1, color=f"C{a % 10}")
+        sel = sorted((r for r in rows if r["scenario"] == sc and r["agent"] == agents[0]),
+                     key=lambda r: int(r["event"]))
+        axes[1, c].plot([int(r["event"]) for r in sel], [float(r["J_star"]) for r in sel], "k--", lw=1,
+                        label="per-event oracle")
+        axes[0, c].set_title(sc)
+        axes[1, c].set_xlabel("event")
+    axes[0, 0].set_ylabel("mp [pu]")
+    axes[1, 0].set_ylabel("cost J")
+    axes[0, 0].legend(fontsize=6, ncol=2)
+    axes[1, 0].legend(fontsize=6)
+    fig.tight_layout()
+    png_path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(png_path, dpi=110)
+    plt.close(fig)
+
+
 def plot_esc_tracking(csv_path: Path, png_path: Path) -> None:
     """Paper Fig. 4: relay ESC gain (left axis) and cost (right axis) per iteration, cases 1-3."""
     rows = read_csv(csv_path)

@@ -160,9 +160,11 @@ class CostTable:
             mp, j = min(inside.items(), key=lambda kv: (kv[1], kv[0]))
             self.optima[k] = Optimum(mp, j)
 
-    def best_fixed_gains(self, lists: Sequence[Sequence[PlannedEvent]]) -> list[Optimum]:
+    def best_fixed_gains(self, lists: Sequence[Sequence[PlannedEvent]], golden_rounds: int = GOLDEN_ITERATIONS
+                         ) -> list[Optimum]:
         """Per episode list, the fixed gain with the lowest total J over its events (the static
-        oracle), and that total: grid, then golden section on the sum, batched over lists."""
+        oracle), and that total: grid, then ``golden_rounds`` of golden section on the sum,
+        batched over lists."""
         g = self.grid()
         totals = np.array([[self.cost((ev, mp) for ev in events).sum() for mp in g] for events in lists])
         seen = [{float(m): float(t) for m, t in zip(g, row)} for row in totals]
@@ -176,7 +178,7 @@ class CostTable:
                 start += len(events)
             return np.array(sums)
 
-        golden_refine(g, totals, total)
+        golden_refine(g, totals, total, golden_rounds)
         self.save()
         return [Optimum(*(float(v) for v in min(s.items(), key=lambda kv: (kv[1], kv[0])))) for s in seen]
 
@@ -252,7 +254,8 @@ def charged_chunk(task: tuple[EnvConfig, str, list, np.ndarray, list]) -> np.nda
     return charged_cost(sc, cfg.cost.weights, cfg.penalty, cfg.unstable_penalty)
 
 
-def golden_refine(grid: np.ndarray, grid_costs: np.ndarray, f: Callable[[np.ndarray], np.ndarray]) -> None:
+def golden_refine(grid: np.ndarray, grid_costs: np.ndarray, f: Callable[[np.ndarray], np.ndarray],
+                  rounds: int = GOLDEN_ITERATIONS) -> None:
     """Golden-section search of n problems at once, each on the bracket around its best grid point.
 
     Args:
@@ -260,13 +263,14 @@ def golden_refine(grid: np.ndarray, grid_costs: np.ndarray, f: Callable[[np.ndar
         grid_costs: Their costs per problem (n, m).
         f: Costs of n gains, one per problem (n,) -> (n,); it records what it evaluates
             (the caller takes its optimum from those records).
+        rounds: Golden-section rounds (each shrinks the bracket by 0.618).
     """
     best = np.argmin(grid_costs, axis=1)
     a = grid[np.maximum(best - 1, 0)]
     b = grid[np.minimum(best + 1, len(grid) - 1)]
     c, d = b - _INV_PHI * (b - a), a + _INV_PHI * (b - a)
     fc, fd = f(c), f(d)
-    for _ in range(GOLDEN_ITERATIONS):
+    for _ in range(rounds):
         left = fc < fd  # the minimum lies in [a, d]
         b = np.where(left, d, b)
         a = np.where(left, a, c)

@@ -185,6 +185,9 @@ class ModelConfig:
     def __post_init__(self) -> None:
         _check_positive("inertia_scale", self.inertia_scale)
         _check_positive("damping_scale", self.damping_scale, allow_zero=True)
+        if self.gfm.p_limiter and not self.sizing.dispatch < self.gfm.Pmax:
+            raise ValueError(f"sizing.dispatch={self.sizing.dispatch} must be below gfm.Pmax={self.gfm.Pmax} (the "
+                             "set-point is a fraction of the rating, as Pmax is)")
 
     def replace(self, **changes: object) -> ModelConfig:
         """A copy with top-level fields or REGFM_A1 fields (by name) changed."""

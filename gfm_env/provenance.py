@@ -104,11 +104,20 @@ CODE_GROUPS: dict[str, tuple[str, ...]] = {
     "env": ("gfm_env/config.py", "gfm_env/env.py", "gfm_env/observation.py", "gfm_env/__init__.py"),
     # the tuners and the SB3 glue, training and its hyperparameters
     "agents": ("agents/*.py", "agents/hyperparams/*.yml", "gfm_env/experiments/training.py"),
+    # how the benchmark searches, rolls out and counts
+    "benchmark": ("gfm_env/experiments/benchmark.py", "gfm_env/experiments/tuners.py",
+                  "gfm_env/experiments/hpsearch.py", "gfm_env/experiments/tune.py", "gfm_env/experiments/rollouts.py"),
+    # the statistics, tables and figures drawn from result files
+    "report": ("gfm_env/experiments/benchmark_report.py", "gfm_env/experiments/statistics.py", "gfm_env/figures.py"),
 }
 #: What a simulated result depends on (a sweep, an oracle, a calibration).
 SIMULATION = ("physics", "scoring", "env")
 #: What an agent's result depends on besides (training runs, rollouts, benchmark rows).
 AGENT_RESULTS = (*SIMULATION, "agents")
+#: A benchmark step's results (search, training, evaluation, episode rows).
+BENCHMARK = (*AGENT_RESULTS, "benchmark")
+#: A report drawn from result files (its numbers depend on the statistics, not on the simulation).
+REPORT = ("report",)
 
 
 def _source_text(path: Path) -> bytes:

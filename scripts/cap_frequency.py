@@ -15,11 +15,11 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 import numpy as np  # noqa: E402
 
 from gfm_env.evaluate import TERM_CAP, score  # noqa: E402
-from gfm_env.experiments.benchmark import FULL, make_lists  # noqa: E402
+from gfm_env.experiments.benchmark import FULL, evaluation_lists  # noqa: E402
 from gfm_env.paper import MP_RANGE  # noqa: E402
 from gfm_env.simulator import get_system  # noqa: E402
 
-lists = make_lists(dataclasses.replace(FULL, scenarios=("random",))).plans["random"]
+lists = evaluation_lists(dataclasses.replace(FULL, scenarios=("random",)))["random"]
 events = [e for plan in lists.values() for e in plan]
 gains = (MP_RANGE[0], sum(MP_RANGE) / 2, MP_RANGE[1])
 n = capped = unstable = 0

@@ -25,6 +25,8 @@ import argparse
 import json
 import math
 import os
+import resource
+import signal
 import subprocess
 import sys
 import tempfile
@@ -153,7 +155,29 @@ def _names(message: str, path: str) -> bool:
     return leaf in message
 
 
-def probe_env(env_id: str, path: str, value: object) -> dict:
+class ProbeTimeout(Exception):
+    """A probe that ran past its time (a hang, for a bad input)."""
+
+
+def _alarm(signum: int, frame: object) -> None:
+    raise ProbeTimeout
+
+
+def probe_env(env_id: str, path: str, value: object, timeout: float = 60.0) -> dict:
+    """One env probe, under a time limit (a hang is an outcome, not the end of the probe run)."""
+    signal.signal(signal.SIGALRM, _alarm)
+    signal.alarm(int(math.ceil(timeout)))
+    try:
+        return _probe_env(env_id, path, value)
+    except ProbeTimeout:
+        return {"outcome": "late", "error": f"still running after {timeout:.0f} s (a hang)"}
+    except MemoryError:
+        return {"outcome": "late", "error": "MemoryError (the input asked for more memory than the probe allows)"}
+    finally:
+        signal.alarm(0)
+
+
+def _probe_env(env_id: str, path: str, value: object) -> dict:
     kwargs = _kwargs(path, value)
     if path.startswith("cost.weights"):
         kwargs = {"cost": {"weights": value}}
@@ -163,11 +187,15 @@ def probe_env(env_id: str, path: str, value: object) -> dict:
             env = gym.make(env_id, **kwargs)
     except (ValueError, TypeError) as err:
         return {"outcome": "clear" if _names(str(err), path) else "unclear", "error": f"{type(err).__name__}: {err}"}
+    except (ProbeTimeout, MemoryError):
+        raise
     except Exception as err:  # noqa: BLE001 - anything else is a traceback for the user
         return {"outcome": "unclear", "error": f"{type(err).__name__}: {err}"}
     try:
         env.reset(seed=0)
         _, reward, *_ = env.step(env.action_space.sample())
+    except (ProbeTimeout, MemoryError):
+        raise
     except Exception as err:  # noqa: BLE001
         return {"outcome": "late", "error": f"{type(err).__name__}: {err}"}
     key = (path, repr(value))
@@ -210,12 +238,14 @@ def main() -> None:
         parser.error(f"--ids: unknown env ids {unknown}")
     if not args.timeout > 0:
         parser.error(f"--timeout must be > 0 s, got {args.timeout}")
+    # A bad input may ask for any amount of memory: cap this process (8 GiB) so it is refused, not swapped.
+    resource.setrlimit(resource.RLIMIT_AS, (8 << 30, resource.getrlimit(resource.RLIMIT_AS)[1]))
     records = []
     for env_id in args.ids:
         for path, values in ENV_PROBES:
             for value in values:
                 records.append({"kind": "env", "id": env_id, "argument": path, "value": repr(value),
-                                **probe_env(env_id, path, value)})
+                                **probe_env(env_id, path, value, args.timeout)})
     if not args.no_cli:
         with tempfile.TemporaryDirectory() as tmp:
             for flag, argv in CLI_PROBES:

@@ -86,8 +86,8 @@ def test_bad_config_values():
 
 
 def test_dispatch_above_pmax_is_refused():
-    with pytest.raises(ValueError, match="Pset"):
-        System("S1", ModelConfig(sizing=GFMSizing(dispatch=1.1)))
+    with pytest.raises(ValueError, match="sizing.dispatch=1.1 must be below gfm.Pmax=1.0"):
+        ModelConfig(sizing=GFMSizing(dispatch=1.1))  # refused at construction, before any system is built
 
 
 def test_config_replace_routes_fields():

@@ -116,11 +116,11 @@ def _worker_pids(marker: str) -> list[int]:
 
 
 def _oracle_chunks():
-    from gfm_env.experiments.benchmark import QUICK, make_lists, scenario_config
+    from gfm_env.experiments.benchmark import QUICK, evaluation_lists, scenario_config
 
-    budget = dataclasses.replace(QUICK, scenarios=("random",), eval_lists=1)
+    budget = dataclasses.replace(QUICK, scenarios=("random",))
     cfg = scenario_config("random", budget.n_events)
-    events = make_lists(budget).plans["random"][1000]
+    events = evaluation_lists(budget)["random"][1000]
     gains = np.linspace(0.004, 0.02, 24)
     tasks = []
     for topology in sorted({e.topology for e in events}):
@@ -176,11 +176,18 @@ def test_ray_job_resumes_locally_through_the_stamps(tmp_path, ray_executor):
     from gfm_env.experiments.benchmark import QUICK, Benchmark
     from gfm_env.provenance import read_sidecar
 
-    budget = dataclasses.replace(QUICK, algos=("a2c",), train_seeds=1, scenarios=("case1", "random"), eval_lists=1)
+    budget = dataclasses.replace(QUICK, algos=("a2c",), tuners=("relay_esc",), train_seeds=1,
+                                 scenarios=("case1", "random"))
     bench = Benchmark(tmp_path, budget, executor=ray_executor)
+    steps = {s.name: s for s in bench.steps()}
     bench.out.mkdir(parents=True, exist_ok=True)
-    bench.oracle()
-    bench.train()
+    for name in ("lists", "constants", "oracle", "search", "training"):  # as the runner does, then "killed"
+        stamp = bench.stamp(steps[name])
+        steps[name].run()
+        for f in steps[name].outputs:
+            from gfm_env.provenance import seal
+
+            seal(tmp_path / f, stamp)
     oracle_mtime = (tmp_path / "oracle.csv").stat().st_mtime_ns
     run_dir = tmp_path / "rl" / "a2c_s0"
     ckpts = sorted((run_dir / "checkpoints").glob("*_steps.zip"), key=lambda p: read_sidecar(p)["events"])

@@ -15,7 +15,7 @@ from gfm_env.paper import WEIGHTS
 from gfm_env.scenarios import Disturbance, LineTrip, LoadChange, default_disturbance
 from gfm_env.simulator import get_system
 
-RANDOM_V1 = {"schedule": "random", "disturbance": "random", "penalty": "capped"}
+RANDOM_V1 = {"schedule": "random", "disturbance": "random", "penalty": "capped", "observe_progress": True}
 
 
 @pytest.fixture(scope="module")
@@ -108,11 +108,11 @@ def test_capped_penalty_always_worse_than_stable():
 def test_penalty_on_the_benchmark_lists():
     """On the quick benchmark's random lists, at every gain the oracle tried, each unstable
     event costs more than every stable event of its list and topology."""
-    from gfm_env.experiments.benchmark import QUICK, make_lists
+    from gfm_env.experiments.benchmark import QUICK, evaluation_lists
 
     cfg = make_config(**RANDOM_V1)
     table = CostTable(cfg, None)
-    for events in make_lists(QUICK).plans["random"].values():
+    for events in evaluation_lists(QUICK)["random"].values():
         table.optimum(events)
         for topology in {e.topology for e in events}:
             J = [j for e in events if e.topology == topology for j in table.evals[event_hash(e)].values()]

@@ -1,5 +1,6 @@
 """Provenance stamps: a result file is reused only when intact and made by the same job."""
 
+import dataclasses
 import json
 
 import numpy as np
@@ -92,13 +93,16 @@ def test_an_edited_metric_constant_makes_the_benchmark_redo_its_oracle(tmp_path,
     """The oracle's stamp and its cache key hold the code's hash: the edited constant stales
     both (the oracle is redone, its cache file is another); an edited README stales neither."""
     from gfm_env import provenance
-    from gfm_env.experiments.benchmark import QUICK, Benchmark, scenario_config, write_csv_stamped
+    from gfm_env.experiments.benchmark import QUICK, Benchmark, scenario_config
     from gfm_env.oracle import scoring_hash
 
     src = _copy_sources(tmp_path / "src")
     out = tmp_path / "bench"
-    bench = Benchmark(out, QUICK)
-    write_csv_stamped(out / "oracle.csv", [{"a": 1}], bench.stamp("oracle"))
+    out.mkdir()
+    bench = Benchmark(out, dataclasses.replace(QUICK, scenarios=("case1",)))
+    step = next(s for s in bench.steps() if s.name == "constants")
+    (out / "constants.csv").write_text("name\n")
+    provenance.seal(out / "constants.csv", bench.stamp(step))
     key = scoring_hash(scenario_config("random", 12))
 
     def with_root(edit):
@@ -106,7 +110,7 @@ def test_an_edited_metric_constant_makes_the_benchmark_redo_its_oracle(tmp_path,
         provenance.code_hash.cache_clear()
         monkeypatch.setattr(provenance, "source_root", lambda: src)
         try:
-            return status(out / "oracle.csv", bench.stamp("oracle")), scoring_hash(scenario_config("random", 12))
+            return status(out / "constants.csv", bench.stamp(step)), scoring_hash(scenario_config("random", 12))
         finally:
             monkeypatch.undo()
             provenance.code_hash.cache_clear()

@@ -25,9 +25,9 @@ def test_tiny_run_resumes_from_its_checkpoints(algo, tmp_path):
     updates = record["updates"]
     assert updates == ALGOS[algo].load(final, device="cpu")._n_updates > 0
     found = checkpoints(run / "checkpoints")
-    # Taken at the start of a rollout once 10 more events are done: PPO's rollouts are 20 events
-    # (10 steps x 2 envs), SAC's one vector step (2 events).
-    assert [e for e, _ in found] == ([20, 40] if algo == "ppo" else [10, 20, 30, 40, 50])
+    # The untrained policy at 0, then at the start of a rollout once 10 more events are done:
+    # PPO's rollouts are 20 events (10 steps x 2 envs), SAC's one vector step (2 events).
+    assert [e for e, _ in found] == ([0, 20, 40] if algo == "ppo" else [0, 10, 20, 30, 40, 50])
     if algo == "sac":  # the replay buffer is saved, and sealed, with each checkpoint
         for events, _ in found:
             assert status(run / "checkpoints" / f"sac_replay_buffer_{events}_steps.pkl") == "ok"
@@ -72,7 +72,7 @@ def test_a_damaged_checkpoint_of_a_finished_run_is_named_and_redone(tmp_path, ca
 
     hp = {"n_steps": 10, "batch_size": 20}
     final = train("ppo", "gfm_env/DroopTuning-v1", timesteps=60, seed=0, out_dir=tmp_path, hyperparams=hp, **TINY)
-    first, second = (p for _, p in checkpoints(tmp_path / "checkpoints"))
+    _, first, second = (p for _, p in checkpoints(tmp_path / "checkpoints"))
     second.write_bytes(second.read_bytes()[:100])
     with caplog.at_level(logging.WARNING):
         train("ppo", "gfm_env/DroopTuning-v1", timesteps=60, seed=0, out_dir=tmp_path, hyperparams=hp, **TINY)
@@ -87,7 +87,7 @@ def test_other_settings_start_afresh(tmp_path):
     train("ppo", "gfm_env/DroopTuning-v1", timesteps=40, seed=1, out_dir=tmp_path, hyperparams=hp, **TINY)
     assert read_sidecar(tmp_path / "final.zip")["stamp"]["seed"] == 1
     assert (tmp_path / "checkpoints" / "stale" / "ppo_20_steps.zip").exists()  # the seed-0 run's, set aside
-    assert [e for e, _ in checkpoints(tmp_path / "checkpoints")] == [20]
+    assert [e for e, _ in checkpoints(tmp_path / "checkpoints")] == [0, 20]
 
 
 def test_hyperparameters_keyed_by_env_id():

@@ -73,11 +73,11 @@ def oracle_payload() -> Any:
     """An oracle chunk task of the benchmark's full random lists (256 rows)."""
     import dataclasses
 
-    from gfm_env.experiments.benchmark import FULL, make_lists, scenario_config
+    from gfm_env.experiments.benchmark import FULL, evaluation_lists, scenario_config
 
-    budget = dataclasses.replace(FULL, scenarios=("random",), eval_lists=5)
+    budget = dataclasses.replace(FULL, scenarios=("random",), random_lists=5)
     cfg = scenario_config("random", budget.n_events)
-    events = [e for plan in make_lists(budget).plans["random"].values() for e in plan if e.topology == "S1"]
+    events = [e for plan in evaluation_lists(budget)["random"].values() for e in plan if e.topology == "S1"]
     events = (events * (256 // len(events) + 1))[:256]
     return (cfg, "S1", [e.disturbance for e in events], np.full(len(events), 0.0125), [e.refs for e in events])
 

@@ -1,98 +1,108 @@
-"""Benchmark: relay ESC and its variants against SB3 policies, on the same seeded event lists.
+"""Benchmark v3: does anything beat a well-chosen constant? Relay ESC, its variants, Bayesian
+optimisation and SB3 policies, with equal priors, against the baselines a reviewer asks for.
 
-Pipeline (``gfm-env benchmark``; every step sealed with a provenance stamp and skipped
-on a rerun only when its stamp matches, :mod:`gfm_env.provenance`):
+Protocol (``gfm-env benchmark``, a :class:`~gfm_env.experiments.study.Study`: every step
+stamped and resumable; the v3 env rules, so no progress clock in the observation):
 
-1. **Event lists.** Per scenario (paper cases 1-3 and the random mode, all on the v1
-   env rules), ``eval_lists`` episode lists seeded 1000, 1001, ... (training uses seeds
-   from 0 and the SB3 evaluation seeds from 10,000, so the lists are unseen). Events do
-   not depend on the actions (:func:`gfm_env.env.event_plan`).
-2. **Per-event oracle** (:mod:`gfm_env.oracle`): each event's own best gain over the
-   paper's range (21-point grid + golden section, batched, cached on disk), and per list
-   the best fixed gain in hindsight (the static oracle).
-3. **Training**: each algorithm of ``algos`` with ``train_seeds`` seeds, an equal budget
-   of ``train_events`` events each, on ``env_id``, checkpoints every
-   ``checkpoint_every`` events; ``jobs`` runs in parallel processes.
-4. **Evaluation**: every hand-written tuner, every final policy and every checkpoint on
-   every list, all policies of a scenario stepped in one batched vector env.
-5. **Report**: ``benchmark.csv`` (one row per agent, training seed, scenario and list),
-   ``benchmark_summary.csv`` (IQM and median with 95 % stratified-bootstrap CIs over
-   runs, :mod:`gfm_env.experiments.statistics`), ``benchmark_improvement.csv`` (P(agent
-   beats relay ESC)), ``learning_curve.csv``/``.png`` (regret vs training events with
-   CI bands), ``benchmark.md`` and ``benchmark_droop_cost.png``.
-
-Regret. J*_t is the lowest cost known for event t: the oracle's search, or any gain an
-agent played on that event if that was lower (the number of such events is reported;
-the search is global at the grid's 0.00095-pu spacing, so they are within round-off or
-from the fixed 0.0235, outside the range). Dynamic regret Σ_t (J_t - J*_t) is therefore
->= 0 by construction. Static regret Σ_t J_t - min_mp Σ_t J_t(mp) compares with the best
-fixed gain of the episode; an adaptive tuner can have it negative.
+1. **Lists** (``lists.csv``): the evaluation episodes. Per paper case one list (the case's
+   event is the paper's repeatable pulse, so every seed gives the same list: identical
+   lists are one task); in random mode ``random_lists`` lists seeded from
+   :data:`EVAL_SEED0` (>= 30 in the full run). Training (seeds from 0), SB3's own
+   evaluation (10,000) and the search's validation (20,000) never see them.
+2. **Constants** (``train_costs.csv``, ``constants.csv``): the training events (the first
+   episodes of ``fit_lists`` training lanes, the stream the SB3 runs train on) at the 21
+   grid gains; the *tuned constant* (the gain with the lowest total J on them, refined by
+   golden section), the *per-topology constant* (the same per topology; the policy sees the
+   topology), and the *reach*: the central 90 % of the training events' own best gains, the
+   gains a causal tuner, which sees an event only after it has chosen, could be led to play.
+3. **Oracle** (``oracle.csv``, ``static_oracle.csv``): every listed event's own best gain
+   (:mod:`gfm_env.oracle`) and each list's best fixed gain in hindsight; each event marked
+   ``stable_in_reach`` (stable at some grid gain inside the reach) and ``stable_somewhere``.
+   Events unstable at every gain in reach are reported apart.
+4. **Search** (``search.csv``, ``tuned.json``): every tuner's hyperparameters by the same
+   search with the same budget (:mod:`gfm_env.experiments.hpsearch`: ``search.trials``
+   random configurations, successive halving over ``search.rungs`` rounds to
+   ``search.events`` training events). Hand-written tuners (:mod:`gfm_env.experiments.tuners`)
+   are scored on training episodes; SB3 algorithms train on the training stream and are
+   scored on validation episodes (:func:`gfm_env.experiments.tune.search_rl`; gamma, 0
+   among its values, is searched like the rest).
+5. **Training** (``training.csv``): each algorithm's tuned configuration, ``train_seeds``
+   seeds x ``train_events`` events, checkpoints (0 events, the untrained policy, then
+   every ``checkpoint_every``) for the learning curve.
+6. **Evaluation** (``traces.csv``): every tuner on every distinct list, cold (untuned:
+   the paper's relay ESC, library defaults, the midpoint, the untrained policies) and warm
+   (tuned, fitted, trained).
+7. **Episodes** (``episodes.csv``): per agent, training seed, checkpoint, scenario and list:
+   ΣJ, the regret against the tuned constant (the headline: ΣJ - ΣJ of the tuned constant
+   on the same list), dynamic regret against each event's optimum, static regret against
+   the list's best fixed gain, each with and without the unavoidable events.
+8. **Report** (``summary.csv``, ``learning_curve.csv``, figures; then ``benchmark.md``):
+   IQM with 95 % two-level bootstrap CIs over lists and seeds
+   (:func:`gfm_env.experiments.statistics.replicated_estimates`), P(a run beats the tuned
+   constant on a list) with its CI, "with confidence" only where that CI excludes 0.5.
 
 Command line::
 
-    gfm-env benchmark --quick                    # smoke run, under 3 minutes
-    gfm-env benchmark --full                     # the headline run (wall time in the README)
-    gfm-env benchmark --full --train-events 50000 --jobs 32   # the same on a bigger machine
-    gfm-env benchmark --report [--readme README.md]           # tables and README from results
+    gfm-env benchmark --quick                      # smoke run, under 2 minutes
+    gfm-env benchmark --full                       # the headline run (benchmarks/v3/)
+    gfm-env benchmark --report --out benchmarks/v3 --readme README.md
+    gfm-env benchmark --add mypkg.tuners:MyTuner --out results/mine   # your tuner on the frozen lists
 """
 
 from __future__ import annotations
 
 import argparse
 import dataclasses
+import functools
 import json
 import logging
 import os
-import time
-from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from agents.base import Agent
 from gfm_env import executor as executors
 from gfm_env.config import EnvConfig, make_config
-from gfm_env.env import DroopTuningVectorEnv, PlannedEvent, event_plan
+from gfm_env.env import PlannedEvent, event_plan
 from gfm_env.evaluate import unstable_cost
-from gfm_env.executor import Executor, LocalExecutor
+from gfm_env.executor import Executor
 from gfm_env.experiments.flags import check_out, locked, require_positive
+from gfm_env.experiments.hpsearch import SearchBudget
+from gfm_env.experiments.statistics import MIN_TASKS
+from gfm_env.experiments.study import Step, Study
 from gfm_env.oracle import CostTable, event_hash
-from gfm_env.paper import MP_RANGE, N_EVENTS, REFERENCE_MP
-from gfm_env.provenance import (
-    AGENT_RESULTS,
-    SIMULATION,
-    ProvenanceError,
-    content_hash,
-    make_stamp,
-    read_sidecar,
-    seal,
-    up_to_date,
-    verified,
-    write_text,
-)
-from gfm_env.results import read_csv, replace_block, write_csv
+from gfm_env.paper import MP_RANGE, N_EVENTS
+from gfm_env.provenance import BENCHMARK, REPORT, SIMULATION, ProvenanceError, content_hash
+from gfm_env.results import read_csv
 
 logger = logging.getLogger(__name__)
 
-#: Benchmark scenarios: name -> env kwargs (on top of the v1 rules, :data:`RULES`).
-SCENARIOS: dict[str, dict[str, Any]] = {
-    "case1": {"schedule": "case", "case": 1},
-    "case2": {"schedule": "case", "case": 2},
-    "case3": {"schedule": "case", "case": 3},
-    "random": {"schedule": "random", "disturbance": "random"},
+#: Scenario -> (registered id, overrides): the paper's cases and the random mode, v3 rules.
+SCENARIOS: dict[str, tuple[str, dict[str, Any]]] = {
+    "case1": ("gfm_env/DroopTuningSwitching-v3", {"case": 1}),
+    "case2": ("gfm_env/DroopTuningSwitching-v3", {"case": 2}),
+    "case3": ("gfm_env/DroopTuningSwitching-v3", {"case": 3}),
+    "random": ("gfm_env/DroopTuningRandom-v3", {}),
 }
-#: The env rules every scenario is scored under (the v2 ids').
-RULES: dict[str, Any] = {"penalty": "capped", "observe_progress": True}
-#: Metrics the summary reports (benchmark.csv has all of :func:`episode_metrics`).
-SUMMARY_METRICS = ("dynamic_regret", "static_regret", "mean_cost", "unstable_events", "unstable_avoidable")
-BASELINE = "relay_esc"
+TRAIN_ID = "gfm_env/DroopTuningRandom-v3"
+EVAL_SEED0 = 1000
+#: Seeds of the training lanes the constants are fitted on (the stream SB3 trains on).
+FIT_SEED0 = 0
+#: The headline's baseline.
+BASELINE = "tuned_constant"
+#: Reach: the central 90 % of the training events' own best gains. A causal tuner chooses
+#: before it sees the event, so it plays where most events want it; 1 event in 20 wants a gain
+#: below the reach, 1 in 20 above (docs/benchmark.md gives the counts for a 98 % reach too).
+REACH_QUANTILES = (0.05, 0.95)
+#: Golden-section rounds of the constants' fits (the 21-point grid's bracket to 4e-5 pu).
+FIT_GOLDEN_ROUNDS = 8
 #: Policies per evaluation task (one vector env of policies x lists rows).
 POLICIES_PER_TASK = 8
-EVAL_SEED0 = 1000
-#: Parallel training processes by default: one per core, at most two (this project's machine).
+#: Parallel processes by default: one per core, at most two (this project's machine).
 DEFAULT_JOBS = min(2, os.cpu_count() or 1)
+ALGOS = ("ppo", "sac", "td3", "a2c", "ddpg")
 README_BEGIN = "<!-- benchmark:begin (generated by gfm-env benchmark --report --readme README.md) -->"
 README_END = "<!-- benchmark:end -->"
 
@@ -102,621 +112,531 @@ class BenchmarkBudget:
     """Sizes of one benchmark run (all of it goes into the stamps).
 
     Attributes:
-        train_events: Training events per run, equal for every algorithm.
-        train_seeds: Training seeds per algorithm.
-        eval_lists: Evaluation episode lists per scenario.
-        n_events: Events per evaluation episode.
-        checkpoint_every: Events between checkpoints (the learning curve's points).
+        train_events: Training events per SB3 run, equal for every algorithm.
+        train_seeds: SB3 training seeds per algorithm.
+        random_lists: Evaluation lists of the random mode (a bootstrap over lists needs >= 2).
+        search: The tuning budget every tuner gets (:class:`~gfm_env.experiments.hpsearch.SearchBudget`).
+        fit_lists: Training episodes the constants and the reach are fitted on.
+        checkpoint_every: Training events between the learning curve's points.
+        n_events: Events per episode.
+        val_lists: Validation episodes of the SB3 search (30 events each).
         algos: SB3 algorithms.
+        tuners: Hand-written tuners (:data:`gfm_env.experiments.tuners.TUNERS`).
         scenarios: Evaluation scenarios.
-        env_id: Training env.
-        hyperparams: Per-algorithm overrides of the YAML (the quick run's short rollouts).
+        hyperparams: Per-algorithm settings fixed for search and training (the quick run's
+            short rollouts), not searched.
     """
 
     train_events: int
     train_seeds: int
-    eval_lists: int
+    random_lists: int
+    search: SearchBudget
+    fit_lists: int
+    checkpoint_every: int
     n_events: int = N_EVENTS
-    checkpoint_every: int = 2_500
+    val_lists: int = 4
     algos: tuple[str, ...] = ("ppo", "sac", "td3", "a2c")
+    tuners: tuple[str, ...] = ("relay_esc", "adaptive_relay_esc", "perturbation_esc", "bayes_opt")
     scenarios: tuple[str, ...] = tuple(SCENARIOS)
-    env_id: str = "gfm_env/DroopTuningRandom-v2"
     hyperparams: dict[str, dict[str, Any]] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
-        for name in ("train_events", "train_seeds", "eval_lists", "n_events", "checkpoint_every"):
+        from gfm_env.experiments.tuners import check_tuners
+
+        for name in ("train_events", "train_seeds", "fit_lists", "checkpoint_every", "n_events", "val_lists"):
             value = getattr(self, name)
-            if not (isinstance(value, int) and value > 0):
+            if isinstance(value, bool) or not (isinstance(value, int) and value > 0):
                 raise ValueError(f"{name} must be a positive integer, got {value!r}")
+        if "random" in self.scenarios and not (isinstance(self.random_lists, int) and
+                                                self.random_lists >= MIN_TASKS):
+            raise ValueError(f"random_lists must be an integer >= {MIN_TASKS} (the bootstrap resamples lists), "
+                             f"got {self.random_lists!r}")
         unknown = sorted(set(self.scenarios) - set(SCENARIOS))
+        if unknown or not self.scenarios:
+            raise ValueError(f"scenarios must be among {sorted(SCENARIOS)}, got {unknown or 'none'}")
+        unknown = sorted(set(self.algos) - set(ALGOS))
         if unknown:
-            raise ValueError(f"scenarios must be among {sorted(SCENARIOS)}, got {unknown}")
+            raise ValueError(f"unknown algorithm(s) {unknown}; the SB3 algorithms are {list(ALGOS)}")
+        check_tuners(self.tuners)
+        if not isinstance(self.search, SearchBudget):
+            raise TypeError(f"search must be a SearchBudget, got {type(self.search).__name__}")
 
 
-_SHORT = {"ppo": {"n_steps": 8, "batch_size": 32}, "a2c": {"n_steps": 4},
-          "sac": {"learning_starts": 32}, "td3": {"learning_starts": 32}}
-QUICK = BenchmarkBudget(train_events=96, train_seeds=2, eval_lists=2, n_events=12, checkpoint_every=48,
-                        hyperparams={a: {"n_envs": 4, **hp} for a, hp in _SHORT.items()})
-FULL = BenchmarkBudget(train_events=15_000, train_seeds=5, eval_lists=10, checkpoint_every=5_000)
-
-
-def hand_written_agents() -> dict[str, Agent]:
-    """The tuners every benchmark compares, by their table names."""
-    from agents.esc import AdaptiveRelayESC, PerturbationESC, RelayESC
-    from agents.fixed import FixedGain
-
-    return {"relay_esc": RelayESC(), "adaptive_relay_esc": AdaptiveRelayESC(), "perturbation_esc": PerturbationESC(),
-            f"fixed_{REFERENCE_MP}": FixedGain(REFERENCE_MP, mp_range=(MP_RANGE[0], REFERENCE_MP))}
-
-
-@dataclass
-class Trace:
-    """Per-event record of one agent on one scenario: arrays (n_seeds, n_events)."""
-
-    mp: np.ndarray
-    J: np.ndarray
-    stable: np.ndarray
-    topology: np.ndarray
-
-
-Policy = Callable[[np.ndarray, np.ndarray], np.ndarray]
-
-
-def policy_of(agent: Any) -> Policy:
-    """(obs, episode_start) -> actions for a hand-written agent or an SB3 model."""
-    def act(obs: np.ndarray, starts: np.ndarray) -> np.ndarray:
-        if isinstance(agent, Agent):
-            return agent.predict(obs, episode_start=starts)[0]
-        return agent.predict(obs, deterministic=True)[0]
-    return act
-
-
-def run(policy: Policy, scenario: str, seeds: int, seed0: int = EVAL_SEED0, n_events: int = N_EVENTS,
-        **env_overrides: Any) -> Trace:
-    """One episode per seed (``seed0 + i``) of ``scenario``, all seeds in one batched env."""
-    return run_many({"agent": policy}, scenario, list(range(seed0, seed0 + seeds)), n_events, **env_overrides)["agent"]
+_SHORT = {"ppo": {"n_envs": 4, "n_steps": 8, "batch_size": 32}, "a2c": {"n_envs": 4, "n_steps": 4},
+          "sac": {"n_envs": 4, "learning_starts": 32}, "td3": {"n_envs": 4, "learning_starts": 32},
+          "ddpg": {"n_envs": 4, "learning_starts": 32}}
+QUICK = BenchmarkBudget(train_events=96, train_seeds=2, random_lists=2, n_events=12, checkpoint_every=48,
+                        search=SearchBudget(trials=2, events=48, rungs=2), fit_lists=2, val_lists=1,
+                        algos=("ppo", "sac"), hyperparams=_SHORT)
+FULL = BenchmarkBudget(train_events=5_000, train_seeds=5, random_lists=30, checkpoint_every=2_500,
+                       search=SearchBudget(trials=8, events=2_400, rungs=3), fit_lists=10)
 
 
 def scenario_config(scenario: str, n_events: int, **overrides: Any) -> EnvConfig:
-    return make_config(**{**SCENARIOS[scenario], **RULES, "n_events": n_events, **overrides})
+    """The env configuration of ``scenario`` (v3 rules)."""
+    from gfm_env.experiments.rollouts import env_kwargs
+
+    env_id, extra = SCENARIOS[scenario]
+    return make_config(**env_kwargs(env_id, **extra, **overrides, n_events=n_events))
 
 
-def run_many(policies: dict[str, Policy], scenario: str, seeds: Sequence[int], n_events: int,
-             **env_overrides: Any) -> dict[str, Trace]:
-    """Every policy on the episode of every seed, all in one batched vector env.
+def list_seeds(budget: BenchmarkBudget, scenario: str) -> list[int]:
+    """The distinct lists of a scenario: one per paper case (its lists are identical), else ``random_lists``."""
+    return [EVAL_SEED0] if scenario.startswith("case") else list(range(EVAL_SEED0, EVAL_SEED0 + budget.random_lists))
 
-    Sub-env ``p * len(seeds) + i`` runs policy p on seed ``seeds[i]``; the events depend
-    on the seed only, so each policy meets exactly the events of :func:`event_plan`.
+
+def evaluation_lists(budget: BenchmarkBudget) -> dict[str, dict[int, tuple[PlannedEvent, ...]]]:
+    """The evaluation lists of ``budget``: scenario -> list seed -> its planned events."""
+    return _lists(budget.scenarios, budget.random_lists, budget.n_events)
+
+
+@functools.lru_cache(maxsize=8)
+def _lists(scenarios: tuple[str, ...], random_lists: int, n_events: int
+           ) -> dict[str, dict[int, tuple[PlannedEvent, ...]]]:
+    seeds = {s: [EVAL_SEED0] if s.startswith("case") else list(range(EVAL_SEED0, EVAL_SEED0 + random_lists))
+             for s in scenarios}
+    return {s: {seed: tuple(event_plan(scenario_config(s, n_events), seed)) for seed in seeds[s]} for s in scenarios}
+
+
+def _fit_plans(budget: BenchmarkBudget) -> list[list[PlannedEvent]]:
+    cfg = make_config(**{**dict(SCENARIOS["random"][1]), **_train_kwargs(), "n_events": budget.n_events})
+    return [event_plan(cfg, seed) for seed in range(FIT_SEED0, FIT_SEED0 + budget.fit_lists)]
+
+
+def _train_kwargs() -> dict[str, Any]:
+    from gfm_env.experiments.rollouts import env_kwargs
+
+    return env_kwargs(TRAIN_ID)
+
+
+class Benchmark(Study):
+    """One benchmark run in ``out`` with ``budget`` (the module docstring's steps).
+
+    Every step's work is a list of independent tasks on the executor (the oracle's
+    simulation chunks, one task per search trial and round, per training run, per chunk of
+    :data:`POLICIES_PER_TASK` policies and scenario); results do not depend on the executor,
+    and the stamps do not name it, so a run interrupted on one resumes on another.
     """
-    names = list(policies)
-    n = len(seeds)
-    venv = DroopTuningVectorEnv(num_envs=n * len(names), **{**SCENARIOS[scenario], **RULES, "n_events": n_events,
-                                                            **env_overrides})
-    obs, _ = venv.reset(seed=[int(s) for _ in names for s in seeds])
-    starts = np.ones(n, bool)
-    rec = {k: np.zeros((len(names) * n, n_events)) for k in ("mp", "J", "stable")}
-    topo = np.empty((len(names) * n, n_events), dtype=object)
-    for t in range(n_events):
-        actions = np.concatenate([np.asarray(policies[name](obs[p * n:(p + 1) * n], starts), dtype=float)
-                                  .reshape(n, -1) for p, name in enumerate(names)])
-        obs, _, _, _, info = venv.step(actions)
-        starts[:] = False
-        for k in rec:
-            rec[k][:, t] = info[k]
-        topo[:, t] = info["topology"]
-    return {name: Trace(mp=rec["mp"][p * n:(p + 1) * n], J=rec["J"][p * n:(p + 1) * n],
-                        stable=rec["stable"][p * n:(p + 1) * n].astype(bool), topology=topo[p * n:(p + 1) * n])
-            for p, name in enumerate(names)}
 
+    def __init__(self, out: Path, budget: BenchmarkBudget, force: bool = False, executor: Executor | None = None,
+                 jobs: int = DEFAULT_JOBS):
+        super().__init__(Path(out), force=force, executor=executor, jobs=jobs)
+        self.kind = "benchmark-v3"
+        self.budget = budget
 
-def episode_metrics(mp: np.ndarray, J: np.ndarray, stable: np.ndarray, topology: Sequence[str], J_star: np.ndarray,
-                    J_static: float, band: float = 0.02, tail: int = 10) -> dict[str, float]:
-    """The benchmark metrics of one episode.
+    # -- what defines it -----------------------------------------------------------------------
+    @property
+    def plans(self) -> dict[str, dict[int, tuple[PlannedEvent, ...]]]:
+        return evaluation_lists(self.budget)
 
-    - ``dynamic_regret``: Σ_t (J_t - J*_t) against each event's own optimum (>= 0).
-    - ``static_regret``: Σ_t J_t minus the best fixed gain's total on the same events.
-    - ``mean_cost``: mean J over the episode.
-    - ``unstable_events``: count.
-    - ``events_to_2pct``: first event with J_t <= (1 + band) J*_t (n_events if never).
-    - ``tracking_lag``: mean, over topology switches, of events until J is back within the
-      band (NaN without a switch).
-    - ``droop_oscillation``: mean over topology segments of the peak-to-peak gain over the
-      segment's last ``tail`` events [pu].
-    """
-    n = len(J)
-    within = J <= (1 + band) * J_star
-    first = int(np.argmax(within)) if within.any() else n
-    switches = [t for t in range(1, n) if topology[t] != topology[t - 1]]
-    lags = []
-    for t0 in switches:
-        ok = np.flatnonzero(within[t0:])
-        lags.append(float(ok[0]) if len(ok) else float(n - t0))
-    bounds = [0, *switches, n]
-    osc = [np.ptp(mp[max(a, b - tail):b]) for a, b in zip(bounds[:-1], bounds[1:])]
-    return {"dynamic_regret": float(np.sum(J - J_star)), "static_regret": float(np.sum(J) - J_static),
-            "mean_cost": float(np.mean(J)), "unstable_events": float(np.sum(~stable)),
-            "events_to_2pct": float(first), "tracking_lag": float(np.mean(lags)) if lags else float("nan"),
-            "droop_oscillation": float(np.mean(osc))}
-
-
-# -- the pipeline ------------------------------------------------------------------------
-@dataclass
-class Lists:
-    """The evaluation episodes: per scenario, per list seed, the planned events."""
-
-    plans: dict[str, dict[int, list[PlannedEvent]]]
-
-    def hash(self) -> str:
+    def lists_hash(self) -> str:
         return content_hash([[s, seed, [event_hash(e) for e in plan]] for s in sorted(self.plans)
                              for seed, plan in sorted(self.plans[s].items())])
 
-
-def make_lists(budget: BenchmarkBudget) -> Lists:
-    seeds = range(EVAL_SEED0, EVAL_SEED0 + budget.eval_lists)
-    return Lists({s: {seed: event_plan(scenario_config(s, budget.n_events), seed) for seed in seeds}
-                  for s in budget.scenarios})
-
-
-class Benchmark:
-    """One benchmark run in ``out`` with ``budget`` (see the module docstring).
-
-    Every step is a list of independent tasks for ``executor`` (default: a
-    :class:`~gfm_env.executor.LocalExecutor` of ``jobs`` processes): the oracle's
-    simulation chunks, one training run per (algorithm, seed), one rollout per chunk of
-    :data:`POLICIES_PER_TASK` policies and scenario. The results do not depend on the
-    executor, and the stamps do not name it, so a run interrupted on one resumes on another.
-    """
-
-    def __init__(self, out: Path, budget: BenchmarkBudget, jobs: int = DEFAULT_JOBS, force: bool = False,
-                 executor: Executor | None = None):
-        if isinstance(jobs, bool) or not (isinstance(jobs, int) and jobs > 0):
-            raise ValueError(f"jobs must be a positive integer, got {jobs!r}")
-        self.out, self.budget, self.force = Path(out), budget, force
-        self.executor = executor if executor is not None else LocalExecutor(jobs)
-        self._owns_executor = executor is None
-        self.jobs = self.executor.workers
-        self.budget_stamp = dataclasses.asdict(budget)
-        self._lists: Lists | None = None
-
-    # -- stamps ------------------------------------------------------------------------------
-    @property
-    def lists(self) -> Lists:
-        if self._lists is None:
-            self._lists = make_lists(self.budget)
-        return self._lists
-
-    def stamp(self, kind: str, **extra: Any) -> dict[str, Any]:
+    def _scoring(self) -> str:
         cfg = scenario_config("random", self.budget.n_events)
-        code = SIMULATION if kind == "oracle" else AGENT_RESULTS
-        return make_stamp(kind, code=code, budget=self.budget_stamp, event_lists=self.lists.hash(),
-                          scoring=content_hash(cfg.model, cfg.cost, cfg.t_end, RULES), **extra)
+        return content_hash(cfg.model, cfg.cost, cfg.t_end, cfg.penalty)
 
-    def _fresh(self, path: Path, stamp: dict[str, Any], what: str) -> bool:
-        return not self.force and up_to_date(path, stamp, what)
+    def record_fields(self) -> dict[str, Any]:
+        return {"budget": _plain_budget(self.budget), "train_id": TRAIN_ID}
 
-    # -- steps ---------------------------------------------------------------------------
+    def steps(self) -> list[Step]:
+        b = self.budget
+        sizes = {"n_events": b.n_events, "scenarios": list(b.scenarios), "random_lists": b.random_lists}
+        return [
+            Step("lists", ("lists.csv",), self.write_lists, lambda: {**sizes, "lists": self.lists_hash()}),
+            Step("constants", ("train_costs.csv", "constants.csv"), self.fit_constants,
+                 lambda: {"fit_lists": b.fit_lists, "n_events": b.n_events, "scoring": self._scoring(),
+                          "reach_quantiles": list(REACH_QUANTILES), "golden_rounds": FIT_GOLDEN_ROUNDS},
+                 code=(*SIMULATION, "benchmark")),
+            Step("oracle", ("oracle.csv", "static_oracle.csv"), self.oracle, lambda: {"scoring": self._scoring()},
+                 reads=("lists.csv", "constants.csv"), code=(*SIMULATION, "benchmark")),
+            Step("search", ("search.csv", "tuned.json", *(f"tuned_{a}.yml" for a in b.algos)), self.search,
+                 lambda: {"search": dataclasses.asdict(b.search), "tuners": list(b.tuners), "algos": list(b.algos),
+                          "val_lists": b.val_lists, "n_events": b.n_events, "hyperparams": b.hyperparams,
+                          "train_id": TRAIN_ID}, code=BENCHMARK),
+            Step("training", ("training.csv",), self.train,
+                 lambda: {"train_events": b.train_events, "train_seeds": b.train_seeds,
+                          "checkpoint_every": b.checkpoint_every, "hyperparams": b.hyperparams}, reads=("tuned.json",),
+                 code=BENCHMARK),
+            Step("evaluation", ("traces.csv",), self.evaluate, lambda: {"n_events": b.n_events},
+                 reads=("lists.csv", "constants.csv", "tuned.json", "training.csv"), code=BENCHMARK),
+            Step("episodes", ("episodes.csv", "case_traces.csv"), self.episodes, dict,
+                 reads=("traces.csv", "oracle.csv", "static_oracle.csv"), code=REPORT),
+            Step("report", ("summary.csv", "learning_curve.csv", "learning_curve.png", "benchmark_droop_cost.png"),
+                 self.report, dict, reads=("episodes.csv", "case_traces.csv"), code=REPORT),
+        ]
+
+    def run(self) -> dict[str, Any]:
+        record = super().run()
+        from gfm_env.experiments.benchmark_report import write_markdown
+
+        write_markdown(self.out)
+        return record
+
+    # -- 1. lists --------------------------------------------------------------------------------
+    def write_lists(self) -> None:
+        rows = [{"scenario": s, "list_seed": seed, "event": t, "topology": e.topology,
+                 "disturbance": e.disturbance.name, "event_hash": event_hash(e),
+                 **{f"ref_{k}": v for k, v in e.refs.items()}}
+                for s, plans in self.plans.items() for seed, plan in plans.items() for t, e in enumerate(plan)]
+        self.write_csv("lists.csv", rows)
+
+    # -- 2. constants ------------------------------------------------------------------------------
+    def fit_constants(self) -> None:
+        cfg = scenario_config("random", self.budget.n_events)
+        table = CostTable(cfg, self.out / "oracle_cache", executor=self.executor)
+        lists = _fit_plans(self.budget)
+        events = [e for plan in lists for e in plan]
+        grid = table.grid()
+        J = table.cost((e, mp) for e in events for mp in grid).reshape(len(events), len(grid))
+        rows = []
+        for seed, plan in zip(range(FIT_SEED0, FIT_SEED0 + len(lists)), lists):
+            for t, e in enumerate(plan):
+                rows.append({"list_seed": seed, "event": t, "topology": e.topology, "disturbance": e.disturbance.name,
+                             "event_hash": event_hash(e)})
+        for row, costs in zip(rows, J):
+            row.update({f"J@{mp:.6f}": float(j) for mp, j in zip(grid, costs)})
+        self.write_csv("train_costs.csv", rows)
+        tuned = table.best_fixed_gains([events], golden_rounds=FIT_GOLDEN_ROUNDS)[0]
+        by_topology = {t: [e for e in events if e.topology == t] for t in sorted({e.topology for e in events})}
+        per_topology = table.best_fixed_gains(list(by_topology.values()), golden_rounds=FIT_GOLDEN_ROUNDS)
+        penalty = unstable_cost(cfg.cost.weights)
+        best = np.array([grid[int(np.argmin(row))] for row in J if row.min() < penalty])
+        low, high = (float(np.quantile(best, q, method="lower" if q < 0.5 else "higher")) for q in REACH_QUANTILES)
+        out = [{"name": BASELINE, "topology": "all", "mp": tuned.mp, "J_total": tuned.J, "n_events": len(events),
+                "quantile": ""}]
+        out += [{"name": "topology_constant", "topology": t, "mp": o.mp, "J_total": o.J, "n_events": len(evs),
+                 "quantile": ""} for (t, evs), o in zip(by_topology.items(), per_topology)]
+        out += [{"name": name, "topology": "all", "mp": mp, "J_total": "", "n_events": len(best), "quantile": q}
+                for name, mp, q in (("reach_low", low, REACH_QUANTILES[0]), ("reach_high", high, REACH_QUANTILES[1]))]
+        self.write_csv("constants.csv", out)
+        logger.info("constants: tuned %.5f, per topology %s, reach [%.5f, %.5f] (%d simulations)", tuned.mp,
+                    {t: round(o.mp, 5) for t, o in zip(by_topology, per_topology)}, low, high, table.n_simulated)
+
+    # -- 3. oracle -------------------------------------------------------------------------------------
     def oracle(self) -> None:
-        """Per-event optimum of every listed event and the static optimum of every list."""
-        path, stamp = self.out / "oracle.csv", self.stamp("oracle")
-        static_path = self.out / "static_oracle.csv"
-        if self._fresh(path, stamp, "the oracle") and self._fresh(static_path, stamp, "the static oracle"):
-            return
-        t0 = time.perf_counter()
-        table = CostTable(scenario_config("random", self.budget.n_events), self.out / "oracle_cache",
-                          executor=self.executor)
-        # Every scenario's events in one search, so each round's chunks run side by side.
-        table.optimum([e for plans in self.lists.plans.values() for s in sorted(plans) for e in plans[s]])
+        cfg = scenario_config("random", self.budget.n_events)
+        table = CostTable(cfg, self.out / "oracle_cache", executor=self.executor)
+        flat = [e for plans in self.plans.values() for plan in plans.values() for e in plan]
+        table.optimum(flat)  # every scenario's events in one search, so each round's chunks run side by side
+        low, high = reach(self.path("constants.csv"))
+        penalty = unstable_cost(cfg.cost.weights)
         rows, static_rows = [], []
-        for scenario, plans in self.lists.plans.items():
+        for scenario, plans in self.plans.items():
             seeds = sorted(plans)
-            flat = [e for s in seeds for e in plans[s]]
-            optima = table.optimum(flat)
-            static = table.best_fixed_gains([plans[s] for s in seeds])
-            k = 0
+            static = table.best_fixed_gains([list(plans[s]) for s in seeds])
             for s, st in zip(seeds, static):
                 static_rows.append({"scenario": scenario, "list_seed": s, "mp_fixed": st.mp, "J_total": st.J})
-                for t, e in enumerate(plans[s]):
+                for t, (e, o) in enumerate(zip(plans[s], table.optimum(list(plans[s])))):
+                    seen = table.evals[event_hash(e)]
                     rows.append({"scenario": scenario, "list_seed": s, "event": t, "topology": e.topology,
-                                 "disturbance": e.disturbance.name, "event_hash": event_hash(e),
-                                 "mp_star": optima[k].mp, "J_star": optima[k].J})
-                    k += 1
-        write_csv_stamped(path, rows, stamp)
-        write_csv_stamped(static_path, static_rows, stamp)
-        logger.info("oracle: %d events, %d simulations, %.1f s", len(rows), table.n_simulated,
-                    time.perf_counter() - t0)
+                                 "disturbance": e.disturbance.name, "event_hash": event_hash(e), "mp_star": o.mp,
+                                 "J_star": o.J, "stable_somewhere": any(j < penalty for j in seen.values()),
+                                 "stable_in_reach": stable_in_reach(seen, low, high, penalty)})
+        self.write_csv("oracle.csv", rows)
+        self.write_csv("static_oracle.csv", static_rows)
+        logger.info("oracle: %d events, %d simulations", len(rows), table.n_simulated)
 
+    # -- 4. search -------------------------------------------------------------------------------------
+    def search(self) -> None:
+        from gfm_env.experiments.hpsearch import sample_configs, successive_halving
+        from gfm_env.experiments.tune import search_rl
+        from gfm_env.experiments.tuners import TUNERS, as_plain, round_task
+
+        b = self.budget
+        rows, tuned = [], {}
+        for name in b.tuners:
+            configs = [as_plain(c) for c in sample_configs(TUNERS[name].space, b.search.trials, b.search.seed)]
+            best, trials = successive_halving(configs, b.search, round_task, self.executor, accumulate=True,
+                                              wrap=lambda a, name=name: (a, name, TRAIN_ID, b.n_events, {}))
+            rows += [{"tuner": name, **_flat_config(r)} for r in trials]
+            tuned[name] = {"config": configs[best], "trial": best, "score": _final_score(trials, best)}
+            logger.info("search %s: trial %d %s", name, best, configs[best])
+        for algo in b.algos:
+            config, trials = search_rl(algo, TRAIN_ID, b.search, self.out / "search" / algo, self.executor,
+                                       b.val_lists, 30, b.hyperparams.get(algo, {}))
+            best = min((r for r in trials if r["rung"] == b.search.rungs), key=lambda r: (r["score"], r["trial"]))
+            rows += [{"tuner": algo, **_flat_config(r)} for r in trials]
+            tuned[algo] = {"config": config, "trial": best["trial"], "score": best["score"]}
+            logger.info("search %s: trial %d %s", algo, best["trial"], config)
+        self.write_csv("search.csv", rows)
+        self.path("tuned.json").write_text(json.dumps({"search": dataclasses.asdict(b.search),
+                                                       "events_per_tuner": b.search.total_events(),
+                                                       "tuned": tuned}, indent=1))
+        write_zoo_yamls(self.out, b, tuned)
+
+    def tuned(self) -> dict[str, Any]:
+        return json.loads(self.path("tuned.json").read_text())["tuned"]
+
+    # -- 5. training -----------------------------------------------------------------------------------
     def run_dirs(self) -> list[tuple[str, int, Path]]:
-        return [(algo, seed, self.out / "rl" / f"{algo}_s{seed}")
-                for algo in self.budget.algos for seed in range(self.budget.train_seeds)]
+        return [(algo, seed, self.out / "rl" / f"{algo}_s{seed}") for algo in self.budget.algos
+                for seed in range(self.budget.train_seeds)]
 
     def train(self) -> None:
-        """Every (algorithm, seed) run; finished runs are kept, interrupted ones resume."""
-        tasks = [(algo, seed, str(path), self.budget.train_events, self.budget.env_id, self.budget.checkpoint_every,
-                  self.budget.hyperparams.get(algo, {}), self.force) for algo, seed, path in self.run_dirs()]
-        for done in self.executor.map(_train_task, tasks):
-            logger.info("trained %s", done)
+        from gfm_env.experiments.training import checkpoints, train_task
+        from gfm_env.provenance import read_sidecar
 
-    def policies(self) -> list[tuple[str, int, int, Any]]:
-        """(agent, train_seed, train_events, policy) of every tuner, final model and checkpoint
-        (``train_events`` -1 for a tuner or a final model, ``train_seed`` -1 for a tuner); an
-        SB3 policy is the path of its verified zip, loaded where it runs (:func:`_rollout_task`)."""
+        b, tuned = self.budget, self.tuned()
+        tasks = [(algo, seed, str(path), b.train_events, TRAIN_ID, b.checkpoint_every,
+                  {**tuned[algo]["config"], **b.hyperparams.get(algo, {})}, self.force)
+                 for algo, seed, path in self.run_dirs()]
+        list(self.executor.map(train_task, tasks))
+        rows = []
+        for algo, seed, path in self.run_dirs():
+            record = read_sidecar(path / "final.zip") or {}
+            points = [(e, read_sidecar(p)["sha256"]) for e, p in checkpoints(path / "checkpoints")]
+            rows.append({"algo": algo, "train_seed": seed, "events": record.get("events"),
+                         "updates": record.get("updates"), "final_sha256": record.get("sha256"),
+                         "checkpoints": json.dumps(points)})
+        self.write_csv("training.csv", rows)
+
+    # -- 6. evaluation ---------------------------------------------------------------------------------
+    def roster(self) -> list[Entry]:
+        """Every tuner the benchmark evaluates (:class:`Entry`): the baselines, each
+        hand-written tuner cold and tuned, and each SB3 run's checkpoints and final model."""
+        from agents import FixedGain, Oracle
+        from gfm_env.experiments.rollouts import ModelRef
         from gfm_env.experiments.training import checkpoints
+        from gfm_env.experiments.tuners import cold, tuned
+        from gfm_env.provenance import read_sidecar, verified
 
-        out: list[tuple[str, int, int, Any]] = [(name, -1, -1, agent) for name, agent in hand_written_agents().items()]
+        constants = read_csv(self.path("constants.csv"))
+        mp_tc = next(float(r["mp"]) for r in constants if r["name"] == BASELINE)
+        per_topology = {r["topology"]: float(r["mp"]) for r in constants if r["name"] == "topology_constant"}
+        for t in ("S1", "S2", "S3", "S4"):
+            per_topology.setdefault(t, mp_tc)  # a topology the training events never met keeps the tuned gain
+        roster = [Entry("midpoint", FixedGain(0.5 * sum(MP_RANGE)), cold=True),
+                  Entry(BASELINE, FixedGain(mp_tc)),
+                  Entry("topology_constant", Oracle(per_topology), overrides={"observe_topology": True})]
+        found = self.tuned()
+        for name in self.budget.tuners:
+            roster.append(Entry(name, cold(name), cold=True))
+            roster.append(Entry(f"{name}_tuned", tuned(name, found[name]["config"])))
         for algo, seed, path in self.run_dirs():
             final = verified(path / "final.zip")
             for events, ckpt in checkpoints(path / "checkpoints"):
-                out.append((algo, seed, events, ckpt))
-            out.append((algo, seed, -1, final))  # -1: the final model
-        return out
+                roster.append(Entry(algo, ModelRef(algo, str(verified(ckpt))), train_seed=seed, train_events=events,
+                                    cold=events == 0))
+            roster.append(Entry(algo, ModelRef(algo, str(final)), train_seed=seed,
+                                train_events=int(read_sidecar(final)["events"]), final=True))
+        return roster
 
     def evaluate(self) -> None:
-        """Every policy on every list (``traces.csv``)."""
-        path = self.out / "traces.csv"
-        runs = [(a, s, verified(p / "final.zip")) for a, s, p in self.run_dirs()]
-        stamp = self.stamp("evaluate", models=[[a, s, read_sidecar(p)["sha256"]] for a, s, p in runs])
-        if self._fresh(path, stamp, "the evaluation"):
-            return
-        t0 = time.perf_counter()
-        policies = self.policies()
-        tasks, where = [], []
-        for scenario, plans in self.lists.plans.items():
-            run_seeds, _ = distinct_lists(plans)
-            groups: dict[tuple[float, float], list[tuple[str, Any]]] = {}
-            for k, (name, *_, agent) in enumerate(policies):
-                rng = MP_RANGE if isinstance(agent, Path) else getattr(agent, "mp_range", MP_RANGE)
-                groups.setdefault(tuple(rng), []).append((str(k), (name, str(agent)) if isinstance(agent, Path)
-                                                          else agent))
-            for rng, group in groups.items():
-                extra = {} if rng == tuple(MP_RANGE) else {"mp_range": rng}
-                for start in range(0, len(group), POLICIES_PER_TASK):
-                    tasks.append((group[start:start + POLICIES_PER_TASK], scenario, run_seeds, self.budget.n_events,
-                                  extra))
-                    where.append(scenario)
-        traces: dict[str, dict[str, Trace]] = {s: {} for s in self.lists.plans}
-        for scenario, result in zip(where, self.executor.map(_rollout_task, tasks)):
-            traces[scenario].update(result)
-        rows = []
-        for scenario, plans in self.lists.plans.items():
-            _, row_of = distinct_lists(plans)
-            for seed, plan in sorted(plans.items()):
-                i = row_of[seed]
-                for k, (name, train_seed, events, _) in enumerate(policies):
-                    tr = traces[scenario][str(k)]
-                    for t, e in enumerate(plan):
-                        rows.append({"agent": name, "train_seed": train_seed, "train_events": events,
-                                     "scenario": scenario, "list_seed": seed, "event": t,
-                                     "topology": tr.topology[i, t], "event_hash": event_hash(e),
-                                     "mp": tr.mp[i, t], "J": tr.J[i, t], "stable": bool(tr.stable[i, t])})
-        write_csv_stamped(path, rows, stamp)
-        logger.info("evaluation: %d policies in %d tasks, %.1f s", len(policies), len(tasks), time.perf_counter() - t0)
+        rows = evaluate_roster(self.roster(), self.plans, self.budget.n_events, self.executor)
+        self.write_csv("traces.csv", rows)
+
+    # -- 7-8. episodes and report ------------------------------------------------------------------
+    def episodes(self) -> None:
+        from gfm_env.experiments.benchmark_report import episode_rows
+
+        self.write_csv("episodes.csv", episode_rows(self.out, penalty=unstable_cost(
+            scenario_config("random", 1).cost.weights)))
 
     def report(self) -> None:
-        """benchmark.csv, the summaries, the learning curve, benchmark.md and the figures."""
+        from gfm_env.experiments.benchmark_report import write_report
+
         write_report(self.out)
 
-    def run(self) -> None:
-        """Every step; worker processes this benchmark started are stopped at the end."""
-        t0 = time.perf_counter()
-        self.out.mkdir(parents=True, exist_ok=True)
-        steps = [("oracle", self.oracle), ("training", self.train), ("evaluation", self.evaluate),
-                 ("report", self.report)]
-        step_s = run_steps(steps, self.executor if self._owns_executor else None, "benchmark")
-        wall = time.perf_counter() - t0
-        run = {"wall_time_s": wall, "step_s": step_s, "jobs": self.jobs, "executor": self.executor.name,
-               "cpus": os.cpu_count()}
-        write_text(self.out / "run.json", json.dumps(run, indent=2), self.stamp("run"))
-        logger.info("benchmark: %.1f s", wall)
 
+@dataclass
+class Entry:
+    """One tuner of the evaluation.
 
-def run_steps(steps: Sequence[tuple[str, Callable[[], None]]], close: Executor | None, label: str
-              ) -> dict[str, float]:
-    """Run a job's steps in order, logging and returning the seconds of each; ``close`` (the
-    executor the job started itself, if any) is closed at the end, whatever happens. A step
-    whose stamped results were up to date takes well under a second."""
-    seconds = {}
-    try:
-        for name, step in steps:
-            t = time.perf_counter()
-            step()
-            seconds[name] = time.perf_counter() - t
-            logger.info("%s %s: %.1f s", label, name, seconds[name])
-    finally:
-        if close is not None:
-            close.close()
-    return seconds
-
-
-def distinct_lists(plans: dict[int, list[PlannedEvent]]) -> tuple[list[int], dict[int, int]]:
-    """The seeds of the lists with distinct events, and each list's row among them: lists
-    with identical events (the paper cases' repeatable event) are simulated once."""
-    first: dict[str, int] = {}
-    key = {seed: content_hash([event_hash(e) for e in plan]) for seed, plan in sorted(plans.items())}
-    for seed, k in key.items():
-        first.setdefault(k, seed)
-    run_seeds = sorted(first.values())
-    return run_seeds, {seed: run_seeds.index(first[k]) for seed, k in key.items()}
-
-
-def write_csv_stamped(path: Path, rows: Sequence[dict[str, Any]], stamp: dict[str, Any]) -> None:
-    """:func:`gfm_env.results.write_csv` (atomic), then its provenance seal."""
-    write_csv(path, rows)
-    seal(path, stamp)
-
-
-def _rollout_task(task: tuple) -> dict[str, Trace]:
-    """:func:`run_many` of ``(policies, scenario, seeds, n_events, env_overrides)``; a policy is a
-    hand-written agent or ``(algo, path)`` of an SB3 zip, loaded here."""
-    from gfm_env.experiments.training import ALGOS
-
-    group, scenario, seeds, n_events, extra = task
-    policies = {k: policy_of(ALGOS[p[0]].load(p[1], device="cpu") if isinstance(p, tuple) else p) for k, p in group}
-    return run_many(policies, scenario, seeds, n_events, **extra)
-
-
-def _train_task(task: tuple) -> str:
-    """Train one run: ``(algo, seed, path, events, env_id, checkpoint_every, hyperparams, force[, env_overrides])``."""
-    from gfm_env.experiments.training import set_aside, train
-
-    algo, seed, path, events, env_id, every, hp, force, *rest = task
-    overrides = dict(rest[0]) if rest else {}
-    hp = dict(hp)
-    n_envs = hp.pop("n_envs", None)
-    path = Path(path)
-    if force:  # redo: neither the final model nor a checkpoint of the earlier run is reused
-        if (path / "final.zip").exists():
-            (path / "final.zip").unlink()
-        set_aside(path / "checkpoints")
-    train(algo, env_id, events, seed=seed, out_dir=path, n_envs=n_envs, eval_freq=0, progress=False,
-          hyperparams=hp, checkpoint_every=every, **overrides)
-    return str(path)
-
-
-# -- the report (from the result files alone) ----------------------------------------------
-def episode_rows(out: Path) -> list[dict[str, Any]]:
-    """benchmark.csv's rows: the metrics of every (agent, training seed, checkpoint, scenario, list).
-
-    Besides :func:`episode_metrics`: ``unstable_avoidable``, the unstable events of the
-    episode that some gain keeps stable (the others are unstable at every gain the oracle
-    tried, so no tuner could avoid them), and ``oracle_improved_events``, the events where
-    an agent's gain beat the oracle's search.
+    Attributes:
+        agent: Its table name.
+        policy: The tuner (an :class:`agents.base.Agent`, or a
+            :class:`~gfm_env.experiments.rollouts.ModelRef` to an SB3 zip).
+        train_seed: The SB3 training seed (-1: a tuner that does not train).
+        train_events: Training events behind it: an SB3 checkpoint's (0: untrained), -1 for
+            a hand-written tuner.
+        final: An SB3 run's final model.
+        cold: Untuned: no training event shaped it.
+        overrides: Env arguments it needs (the per-topology constant observes the topology).
     """
-    traces = read_csv(verified(out / "traces.csv"))
-    oracle = read_csv(verified(out / "oracle.csv"))
-    static = {(r["scenario"], int(r["list_seed"])): float(r["J_total"])
-              for r in read_csv(verified(out / "static_oracle.csv"))}
-    best = {}
-    for r in oracle:
-        best[r["event_hash"]] = min(best.get(r["event_hash"], np.inf), float(r["J_star"]))
-    searched = dict(best)
-    for r in traces:
-        best[r["event_hash"]] = min(best[r["event_hash"]], float(r["J"]))
-    improved = {h for h in best if best[h] < searched[h]}
-    penalty = unstable_cost(scenario_config("random", 1).cost.weights)
-    episodes: dict[tuple, list[dict[str, str]]] = {}
-    for r in traces:
-        episodes.setdefault((r["agent"], int(r["train_seed"]), int(r["train_events"]), r["scenario"],
-                             int(r["list_seed"])), []).append(r)
+
+    agent: str
+    policy: Any
+    train_seed: int = -1
+    train_events: int = -1
+    final: bool = False
+    cold: bool = False
+    overrides: dict[str, Any] = field(default_factory=dict)
+
+
+def evaluate_roster(roster: list[Entry], plans: dict[str, dict[int, tuple[PlannedEvent, ...]]], n_events: int,
+                    executor: Executor | None) -> list[dict[str, Any]]:
+    """traces.csv's rows: every entry on every list of every scenario, in tasks of
+    :data:`POLICIES_PER_TASK` policies (entries that need the same env arguments together)."""
+    from gfm_env.executor import mapper
+    from gfm_env.experiments.rollouts import rollout_task
+
+    tasks, index = [], []
+    for scenario, scenario_plans in plans.items():
+        env_id, extra = SCENARIOS[scenario]
+        groups: dict[str, list[int]] = {}
+        for k, entry in enumerate(roster):
+            groups.setdefault(json.dumps(entry.overrides, sort_keys=True), []).append(k)
+        for key, members in groups.items():
+            for start in range(0, len(members), POLICIES_PER_TASK):
+                chunk = members[start:start + POLICIES_PER_TASK]
+                tasks.append(({str(k): roster[k].policy for k in chunk}, env_id, sorted(scenario_plans), n_events,
+                              {**extra, **json.loads(key)}))
+                index.append((scenario, chunk))
     rows = []
-    for (agent, seed, events, scenario, list_seed), ev in episodes.items():
-        ev.sort(key=lambda r: int(r["event"]))
-        J = np.array([float(r["J"]) for r in ev])
-        m = episode_metrics(np.array([float(r["mp"]) for r in ev]), J, np.array([r["stable"] == "True" for r in ev]),
-                            [r["topology"] for r in ev], np.array([best[r["event_hash"]] for r in ev]),
-                            static[(scenario, list_seed)])
-        avoidable = sum(r["stable"] != "True" and best[r["event_hash"]] < penalty for r in ev)
-        rows.append({"agent": agent, "train_seed": seed, "train_events": events, "scenario": scenario,
-                     "list_seed": list_seed, **m, "unstable_avoidable": float(avoidable),
-                     "oracle_improved_events": sum(r["event_hash"] in improved for r in ev)})
+    for (scenario, chunk), traces in zip(index, mapper(executor)(rollout_task, tasks)):
+        seeds = sorted(plans[scenario])
+        for k in chunk:
+            entry, tr = roster[k], traces[str(k)]
+            for i, list_seed in enumerate(seeds):
+                for t in range(n_events):
+                    rows.append({"agent": entry.agent, "train_seed": entry.train_seed,
+                                 "train_events": entry.train_events, "final": entry.final, "cold": entry.cold,
+                                 "scenario": scenario, "list_seed": list_seed, "event": t,
+                                 "topology": tr.topology[i, t],
+                                 "event_hash": event_hash(plans[scenario][list_seed][t]), "mp": tr.mp[i, t],
+                                 "J": tr.J[i, t], "stable": bool(tr.stable[i, t])})
+    logger.info("evaluation: %d policies in %d tasks", len(roster), len(tasks))
     return rows
 
 
-def score_matrix(rows: Sequence[dict[str, Any]], agent: str, scenario: str, metric: str,
-                 train_events: int = -1) -> np.ndarray:
-    """(runs, lists) scores of one agent on one scenario (runs: training seeds)."""
-    sel = [r for r in rows if r["agent"] == agent and r["scenario"] == scenario and r["train_events"] == train_events]
-    seeds = sorted({r["train_seed"] for r in sel})
-    lists = sorted({r["list_seed"] for r in sel})
-    table = {(r["train_seed"], r["list_seed"]): r[metric] for r in sel}
-    return np.array([[table[(s, ls)] for ls in lists] for s in seeds], dtype=float)
+def write_zoo_yamls(out: Path, budget: BenchmarkBudget, tuned: dict[str, Any]) -> None:
+    """``tuned_<algo>.yml``: each SB3 algorithm's searched configuration in the rl-baselines3-zoo
+    layout, keyed by the training id (``python -m rl_zoo3.train -conf tuned_ppo.yml`` reads it)."""
+    import yaml
+
+    from gfm_env.experiments.training import load_hyperparams
+
+    for algo in budget.algos:
+        entry = {**load_hyperparams(algo, TRAIN_ID), **budget.hyperparams.get(algo, {}), **tuned[algo]["config"],
+                 "n_timesteps": budget.train_events}
+        header = (f"# rl-baselines3-zoo layout, written by gfm-env benchmark: {algo} on {TRAIN_ID}, the best of "
+                  f"{budget.search.trials} configurations (successive halving to {budget.search.events:,} training "
+                  f"events; validation cost {tuned[algo]['score']:.4g}).\n")
+        (Path(out) / f"tuned_{algo}.yml").write_text(header + yaml.safe_dump({TRAIN_ID: entry}, sort_keys=False))
 
 
-def write_report(out: Path) -> None:
-    from gfm_env.experiments.statistics import interval_estimates, probability_of_improvement
-    from gfm_env.figures import plot_benchmark, plot_learning_curves
-
-    out = Path(out)
-    rows = episode_rows(out)
-    final = [r for r in rows if r["train_events"] <= 0]
-    write_csv_stamped(out / "benchmark.csv", [{k: v for k, v in r.items() if k != "train_events"} for r in final],
-                      _report_stamp(out))
-    agents = list(dict.fromkeys(r["agent"] for r in final))
-    scenarios = list(dict.fromkeys(r["scenario"] for r in final))
-    summary, improvement = [], []
-    for scenario in scenarios:
-        for metric in SUMMARY_METRICS:
-            est = interval_estimates({a: score_matrix(final, a, scenario, metric) for a in agents})
-            summary += [{"agent": a, "scenario": scenario, "metric": metric, **est[a]} for a in agents]
-        base = score_matrix(final, BASELINE, scenario, "dynamic_regret")
-        for a in agents:
-            if a != BASELINE:
-                p = probability_of_improvement(score_matrix(final, a, scenario, "dynamic_regret"), base)
-                improvement.append({"agent": a, "scenario": scenario, "metric": "dynamic_regret", **p})
-    write_csv_stamped(out / "benchmark_summary.csv", summary, _report_stamp(out))
-    write_csv_stamped(out / "benchmark_improvement.csv", improvement, _report_stamp(out))
-    curve = []
-    for algo in dict.fromkeys(r["agent"] for r in rows if r["train_events"] > 0):
-        for events in sorted({r["train_events"] for r in rows if r["agent"] == algo and r["train_events"] > 0}):
-            for scenario in scenarios:
-                m = score_matrix(rows, algo, scenario, "dynamic_regret", events)
-                curve.append({"agent": algo, "train_events": events, "scenario": scenario,
-                              **interval_estimates({algo: m})[algo]})
-    for scenario in scenarios:  # relay ESC does not train: its level, at 0 events
-        base = {BASELINE: score_matrix(final, BASELINE, scenario, "dynamic_regret")}
-        curve.append({"agent": BASELINE, "train_events": 0, "scenario": scenario,
-                      **interval_estimates(base)[BASELINE]})
-    write_csv_stamped(out / "learning_curve.csv", curve, _report_stamp(out))
-    plot_learning_curves(out / "learning_curve.csv", out / "learning_curve.png")
-    md = benchmark_markdown(out)
-    (out / "benchmark.md").write_text(md)
-    _plot_traces(out)
-    plot_benchmark(out / "benchmark_traces.csv", out)
+def reach(constants_csv: Path) -> tuple[float, float]:
+    """The reach interval [pu] a constants file holds."""
+    rows = {r["name"]: float(r["mp"]) for r in read_csv(constants_csv) if r["name"].startswith("reach_")}
+    return rows["reach_low"], rows["reach_high"]
 
 
-def _report_stamp(out: Path) -> dict[str, Any]:
-    src = read_sidecar(out / "traces.csv") or {}
-    return make_stamp("report", code=AGENT_RESULTS, traces_sha256=src.get("sha256"), traces_stamp=src.get("stamp"))
+def stable_in_reach(evals: dict[float, float], low: float, high: float, penalty: float) -> bool:
+    """Whether any gain tried within [low, high] kept the event stable (cost below ``penalty``).
+
+    The oracle's grid has a point every 0.00095 pu, so a reach of a grid step or more holds
+    at least one tried gain; a narrower one is judged at its nearest tried gain.
+    """
+    inside = [j for m, j in evals.items() if low <= m <= high]
+    if not inside:
+        inside = [min(evals.items(), key=lambda kv: min(abs(kv[0] - low), abs(kv[0] - high)))[1]]
+    return any(j < penalty for j in inside)
 
 
-def _plot_traces(out: Path) -> None:
-    """benchmark_traces.csv: the final policies' first list per scenario, for the droop/cost figure."""
-    traces = read_csv(out / "traces.csv")
-    oracle = {(r["scenario"], r["list_seed"], r["event"]): r for r in read_csv(out / "oracle.csv")}
-    first = {}
-    for r in traces:
-        first.setdefault(r["scenario"], r["list_seed"])
-    rows = []
-    for r in traces:
-        if int(r["train_events"]) > 0 or r["list_seed"] != first[r["scenario"]] or int(r["train_seed"]) > 0:
-            continue
-        o = oracle[(r["scenario"], r["list_seed"], r["event"])]
-        rows.append({"agent": r["agent"], "scenario": r["scenario"], "seed": r["list_seed"], "event": r["event"],
-                     "mp": r["mp"], "J": r["J"], "J_oracle": o["J_star"], "mp_oracle": o["mp_star"],
-                     "topology": r["topology"]})
-    write_csv(out / "benchmark_traces.csv", rows)
+def _flat_config(row: dict[str, Any]) -> dict[str, Any]:
+    config = {k.split("/", 1)[1]: v for k, v in row.items() if k.startswith("config/")}
+    return {k: v for k, v in row.items() if not k.startswith("config/")} | {"config": json.dumps(config,
+                                                                                               sort_keys=True)}
 
 
-def benchmark_markdown(out: Path) -> str:
-    """The ESC-vs-RL table and the sentences that read it, from the result files alone."""
-    summary = read_csv(verified(out / "benchmark_summary.csv"))
-    improvement = read_csv(verified(out / "benchmark_improvement.csv"))
-    stamp = (read_sidecar(out / "traces.csv") or {}).get("stamp", {})
-    budget = stamp.get("budget", {})
-    run = json.loads((out / "run.json").read_text()) if (out / "run.json").exists() else {}
-    scenarios = list(dict.fromkeys(r["scenario"] for r in summary))
-    agents = list(dict.fromkeys(r["agent"] for r in summary))
-    cell = {(r["agent"], r["scenario"], r["metric"]): r for r in summary}
-    label = {a: a for a in agents}
-    for a in agents:
-        if a in budget.get("algos", ()):
-            label[a] = f"{a.upper()} ({budget.get('train_seeds')} seeds x {budget.get('train_events'):,} events)"
-
-    def fmt(r: dict[str, str]) -> str:
-        return f"{float(r['iqm']):.1f} [{float(r['ci_low']):.1f}, {float(r['ci_high']):.1f}]"
-
-    lines = [f"Dynamic regret Σ(J - J*) per {budget.get('n_events')}-event episode against each event's own "
-             "optimum, IQM over "
-             "training seeds x evaluation lists [95 % stratified-bootstrap CI over seeds]; "
-             f"{budget.get('eval_lists')} unseen lists per scenario, "
-             f"trained on `{budget.get('env_id')}`. Lower is better.", "",
-             "| agent | " + " | ".join(scenarios) + " |", "|---|" + "---|" * len(scenarios)]
-    best = {s: min(agents, key=lambda a: float(cell[(a, s, "dynamic_regret")]["iqm"])) for s in scenarios}
-    for a in agents:
-        cells = []
-        for s in scenarios:
-            text = fmt(cell[(a, s, "dynamic_regret")])
-            cells.append(f"**{text}**" if best[s] == a else text)
-        lines.append(f"| {label[a]} | " + " | ".join(cells) + " |")
-    lines += ["", "Probability of a lower regret than relay ESC on the same list (P, [95 % CI]):", "",
-              "| agent | " + " | ".join(scenarios) + " |", "|---|" + "---|" * len(scenarios)]
-    imp = {(r["agent"], r["scenario"]): r for r in improvement}
-    for a in agents:
-        if a == BASELINE:
-            continue
-        lines.append(f"| {label[a]} | " + " | ".join(
-            f"{float(imp[(a, s)]['p_improve']):.2f} [{float(imp[(a, s)]['ci_low']):.2f}, "
-            f"{float(imp[(a, s)]['ci_high']):.2f}]" for s in scenarios) + " |")
-    unstable: dict[str, tuple[float, float, int]] = {}
-    lines += ["", "Reading it: " + "; ".join(
-        f"in {s} the lowest regret is {label[best[s]]}'s ({float(cell[(best[s], s, 'dynamic_regret')]['iqm']):.1f}"
-        f" vs relay ESC {float(cell[(BASELINE, s, 'dynamic_regret')]['iqm']):.1f})" for s in scenarios) + "."]
-    beats = [f"{label[a]} in {s}" for a in agents if a != BASELINE for s in scenarios
-             if float(imp[(a, s)]["ci_low"]) > 0.5]
-    lines.append("Better than relay ESC with confidence (the CI of P above 0.5): "
-                 + (", ".join(beats) if beats else "none") + ".")
-    bench = read_csv(verified(out / "benchmark.csv"))
-    for a in agents:
-        sel = [r for r in bench if r["agent"] == a]
-        n_unstable = sum(float(r["unstable_events"]) for r in sel)
-        n_avoidable = sum(float(r.get("unstable_avoidable", "nan")) for r in sel)
-        unstable[a] = (n_unstable, n_avoidable, len(sel) * int(budget.get("n_events", 0)))
-    lines.append("Unstable events, all runs and lists: " + ", ".join(
-        f"{label[a]} {u:.0f} of {n:,} ({v:.0f} avoidable by some gain)" for a, (u, v, n) in unstable.items()) + ".")
-    lines += _curve_sentences(out, label)
-    if run:
-        workers = "Ray workers" if run.get("executor") == "ray" else "training processes"
-        lines.append(f"Wall time of this run: {run['wall_time_s'] / 60:.0f} min on {run['cpus']} CPUs "
-                     f"({run['jobs']} {workers}); commit {stamp.get('commit', '?')[:12]}.")
-    return "\n".join(lines) + "\n"
+def _final_score(rows: list[dict[str, Any]], trial: int) -> float:
+    return float([r for r in rows if r["trial"] == trial][-1]["rank_score"])
 
 
-def _curve_sentences(out: Path, label: dict[str, str]) -> list[str]:
-    """Per algorithm: from which checkpoint its regret (IQM) is below relay ESC's, per scenario."""
-    curve = read_csv(verified(out / "learning_curve.csv"))
-    base = {r["scenario"]: float(r["iqm"]) for r in curve if r["agent"] == BASELINE}
-    lines = []
-    for algo in dict.fromkeys(r["agent"] for r in curve if r["agent"] != BASELINE):
-        parts = []
-        for scenario, level in base.items():
-            points = sorted((int(r["train_events"]), float(r["iqm"])) for r in curve
-                            if r["agent"] == algo and r["scenario"] == scenario)
-            below = [f"{e:,}" for e, v in points if v < level]
-            best_e, best_v = min(points, key=lambda p: p[1])
-            parts.append(f"{scenario}: below at {', '.join(below) if below else 'no checkpoint'} "
-                         f"(best {best_v:.1f} at {best_e:,})")
-        lines.append(f"Learning curve, {label.get(algo, algo)}, checkpoints against relay ESC: " + "; ".join(parts)
-                     + ".")
-    return lines
+def _plain_budget(budget: BenchmarkBudget) -> dict[str, Any]:
+    return json.loads(json.dumps(dataclasses.asdict(budget)))
 
 
-def write_readme(out: Path, readme: Path) -> None:
-    """Replace the README's generated benchmark block with :func:`benchmark_markdown`."""
-    replace_block(readme, README_BEGIN, README_END, benchmark_markdown(out))
-
-
+# -- the command line ----------------------------------------------------------------------------
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(prog="gfm-env benchmark", description=__doc__.splitlines()[0])
     size = parser.add_mutually_exclusive_group()
-    size.add_argument("--quick", action="store_true", help="smoke run (2 seeds x 96 events, 2 lists of 12 events)")
-    size.add_argument("--full", action="store_true", help=f"the headline run ({FULL.train_seeds} seeds x "
-                      f"{FULL.train_events:,} events per algorithm, {FULL.eval_lists} lists; the default)")
-    parser.add_argument("--train-events", type=int, help="training events per run (overrides the size)")
-    parser.add_argument("--train-seeds", type=int)
-    parser.add_argument("--eval-lists", type=int)
-    parser.add_argument("--algos", nargs="*", choices=["ppo", "sac", "td3", "a2c", "ddpg"])
-    parser.add_argument("--scenarios", nargs="*", choices=list(SCENARIOS))
-    parser.add_argument("--jobs", type=int, default=DEFAULT_JOBS, help="local worker processes")
-    executors.add_arguments(parser, jobs=None)
+    size.add_argument("--quick", action="store_true", help="smoke run (all steps, tiny budgets; under 2 minutes)")
+    size.add_argument("--full", action="store_true", help="the headline run (the default)")
+    parser.add_argument("--train-events", type=int, help="training events per SB3 run")
+    parser.add_argument("--train-seeds", type=int, help="SB3 training seeds per algorithm")
+    parser.add_argument("--random-lists", type=int, help=f"random-mode evaluation lists (>= {MIN_TASKS})")
+    parser.add_argument("--trials", type=int, help="configurations every tuner's search draws")
+    parser.add_argument("--search-events", type=int, help="training events of a configuration that survives "
+                        "every round of the search")
+    parser.add_argument("--fit-lists", type=int, help="training episodes the constants are fitted on")
+    parser.add_argument("--algos", nargs="*", metavar="ALGO", help=f"SB3 algorithms, among {list(ALGOS)}")
+    parser.add_argument("--tuners", nargs="*", metavar="TUNER", help="hand-written tuners")
+    parser.add_argument("--scenarios", nargs="*", metavar="SCENARIO", help=f"among {list(SCENARIOS)}")
+    executors.add_arguments(parser, jobs=DEFAULT_JOBS)
     parser.add_argument("--out", type=Path, default=Path("results/benchmark"))
     parser.add_argument("--force", action="store_true", help="redo every step")
     parser.add_argument("--report", action="store_true", help="only the tables and figures, from the result files")
     parser.add_argument("--readme", type=Path, help="also rewrite the generated block of this README")
+    parser.add_argument("--add", nargs="+", metavar="TUNER", help="evaluate these tuners on the frozen lists of "
+                        "--from beside its results: 'module:Class' or an SB3 zip ('[algo:]path.zip')")
+    parser.add_argument("--from", dest="source", type=Path, default=Path("benchmarks/v3"),
+                        help="the benchmark whose lists and rows --add compares against (default benchmarks/v3)")
     args = parser.parse_args(argv)
-    require_positive(parser, args, "train_events", "train_seeds", "eval_lists", "jobs")
+    require_positive(parser, args, "train_events", "train_seeds", "trials", "search_events", "fit_lists", "jobs")
+    if args.random_lists is not None and args.random_lists < MIN_TASKS:
+        parser.error(f"--random-lists must be an integer >= {MIN_TASKS} (the bootstrap resamples lists), "
+                     f"got {args.random_lists}")
+    for flag, given, known in (("--algos", args.algos, ALGOS), ("--scenarios", args.scenarios, SCENARIOS)):
+        if given is not None and (not given or set(given) - set(known)):
+            parser.error(f"{flag} takes names among {list(known)}, got {given}")
+    if args.tuners is not None:
+        from gfm_env.experiments.tuners import TUNERS
+
+        if set(args.tuners) - set(TUNERS):
+            parser.error(f"--tuners takes names among {sorted(TUNERS)}, got {args.tuners}")
     check_out(parser, args.out)
-    if args.report and not args.out.is_dir():
-        parser.error(f"--out: {args.out} holds no benchmark to report on (run gfm-env benchmark first)")
     if args.readme is not None and not args.readme.is_file():
         parser.error(f"--readme must be an existing README with the generated block, got {args.readme}")
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(message)s")
+    if args.add:
+        from gfm_env.experiments.byo import run_added
+
+        with locked(parser, args.out):
+            try:
+                run_added(args.add, args.source, args.out, jobs=args.jobs)
+            except (ValueError, ProvenanceError) as err:
+                parser.error(f"--add: {err}")
+        print((args.out / "benchmark.md").read_text())
+        return
     if not args.report:
         budget = QUICK if args.quick else FULL
-        changes = {k: getattr(args, k) for k in ("train_events", "train_seeds", "eval_lists") if getattr(args, k)}
-        if args.algos:
-            changes["algos"] = tuple(args.algos)
-        if args.scenarios:
-            changes["scenarios"] = tuple(args.scenarios)
-        budget = dataclasses.replace(budget, **changes)
+        search = budget.search
+        if args.trials or args.search_events:
+            search = dataclasses.replace(search, trials=args.trials or search.trials,
+                                         events=args.search_events or search.events)
+        changes: dict[str, Any] = {k: getattr(args, k) for k in ("train_events", "train_seeds", "random_lists",
+                                                                 "fit_lists") if getattr(args, k)}
+        for k in ("algos", "tuners", "scenarios"):
+            if getattr(args, k) is not None:
+                changes[k] = tuple(getattr(args, k))
+        try:
+            budget = dataclasses.replace(budget, search=search, **changes)
+        except ValueError as err:
+            parser.error(str(err))
         with locked(parser, args.out), executors.from_args(parser, args) as executor:
             Benchmark(args.out, budget, force=args.force, executor=executor).run()
     else:
+        from gfm_env.experiments.benchmark_report import write_markdown, write_report
+
+        if not args.out.is_dir():
+            parser.error(f"--out: {args.out} holds no benchmark to report on (run gfm-env benchmark first)")
         try:
             write_report(args.out)
+            write_markdown(args.out)
         except ProvenanceError as err:
             parser.error(f"--out: {err}")
     if args.readme:
+        from gfm_env.experiments.benchmark_report import write_readme
+
         try:
             write_readme(args.out, args.readme)
         except ValueError as err:
             parser.error(f"--readme: {err}")
     print((args.out / "benchmark.md").read_text())
+
+
+__all__ = ["SCENARIOS", "BenchmarkBudget", "Benchmark", "Entry", "QUICK", "FULL", "scenario_config", "list_seeds",
+           "reach", "stable_in_reach", "evaluate_roster", "main"]

@@ -24,13 +24,16 @@ executor (:mod:`gfm_env.executor`) with the same rows.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
 from gfm_env import executor as executors
+from gfm_env.experiments.study import Step, Study
 from gfm_env.paper import FIG5_DAMPED_MP, MP_RANGE, OPTIMA, REFERENCE_MP, TOPOLOGIES
 
 
@@ -178,6 +181,40 @@ def parse_grid(items: list[str]) -> list[Variant]:
             for combo in itertools.product(*knobs.values())]
 
 
+class Calibration(Study):
+    """The calibration as a study of one stamped step (the variants' CSV), keyed on the
+    variants, the gains, the base preset and the code."""
+
+    def __init__(self, out: Path, variants: list[Variant], gains: np.ndarray, base: str = "default",
+                 executor: Any = None, force: bool = False):
+        super().__init__(Path(out).parent, force=force, executor=executor)
+        self.kind, self.file, self.variants, self.gains, self.base = "calibrate", Path(out).name, variants, gains, base
+        self.record_name = f"{Path(out).stem}_run.json"
+
+    def steps(self) -> list[Step]:
+        from gfm_env.results import write_csv
+
+        def run() -> None:
+            write_csv(self.path(self.file), self.executor.map(study_task, [(v, self.gains, self.base)
+                                                                            for v in self.variants]))
+
+        def fields() -> dict[str, Any]:
+            return {"variants": [dataclasses.asdict(v) for v in self.variants], "gains": self.gains.tolist(),
+                    "base": self.base}
+
+        return [Step("variants", (self.file,), run, fields)]
+
+
+def _parse(value: str) -> Any:
+    """A CSV cell back as the number or flag it was written from."""
+    if value in ("True", "False"):
+        return value == "True"
+    try:
+        return float(value)
+    except ValueError:
+        return value
+
+
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(prog="gfm-env calibrate", description=__doc__.splitlines()[0])
     parser.add_argument("--step", type=float, default=0.001, help="gain step [pu]")
@@ -186,6 +223,7 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--grid", nargs="+", metavar="KNOB=V1,V2", help="every combination of these model knobs "
                         "instead of the list of variants")
     parser.add_argument("--out", type=Path, default=Path("results/calibration.csv"))
+    parser.add_argument("--force", action="store_true", help="redo the variants even if their file is up to date")
     executors.add_arguments(parser)
     args = parser.parse_args(argv)
     from gfm_env.experiments.flags import check_out, locked
@@ -212,10 +250,10 @@ def main(argv: list[str] | None = None) -> None:
         parser.error(f"--grid: {err}" if args.grid else str(err))
     t0 = time.perf_counter()
     with locked(parser, args.out.parent), executors.from_args(parser, args) as executor:
-        rows = executor.map(study_task, [(v, gains, args.base) for v in variants])
-    from gfm_env.results import write_csv
+        Calibration(args.out, variants, gains, args.base, executor, force=args.force).run()
+    from gfm_env.results import read_csv
 
-    write_csv(args.out, rows)
+    rows = [{k: _parse(v) for k, v in r.items() if v != ""} for r in read_csv(args.out)]
     print(f"{len(rows)} variants in {time.perf_counter() - t0:.0f} s -> {args.out}")
     w = max(len(r["variant"]) for r in rows)
     for r in rows:

@@ -1,18 +1,17 @@
 """Reproduce the paper end to end: Fig. 3, Fig. 4, Fig. 5, the agent benchmark, a report.
 
-Each step writes its result files atomically and seals them with a stamp of the budget;
-a step is skipped only when its files are intact and carry the same stamp, so an
+A :class:`~gfm_env.experiments.study.Study` of three stamped steps (the sweep, the ESC
+tracking, the Fig. 5 response), then the benchmark (a study of its own in
+``<out>/benchmark``), then the figures and ``report.md``, drawn from the result files only.
+A step is skipped only when its files are intact and carry the stamp it would write, so an
 interrupted run resumes where it stopped and a full run after ``--quick`` redoes
-everything (``force=True`` redoes it anyway). Figures and the report are drawn from the
-result files only.
+everything (``force=True`` redoes it anyway).
 """
 
 from __future__ import annotations
 
 import dataclasses
 import logging
-import time
-from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -22,10 +21,11 @@ from gfm_env.evaluate import FIG5_DAMPED_PP_HZ, FIG5_OSCILLATING_PP_HZ
 from gfm_env.executor import Executor
 from gfm_env.experiments.benchmark import FULL as BENCH_FULL
 from gfm_env.experiments.benchmark import QUICK as BENCH_QUICK
-from gfm_env.experiments.benchmark import Benchmark, BenchmarkBudget
+from gfm_env.experiments.benchmark import SCENARIOS, Benchmark, BenchmarkBudget
+from gfm_env.experiments.study import Step, Study
 from gfm_env.experiments.sweep import QUICK_STEP, STEP
 from gfm_env.paper import COST_LEVELS, ESC_BANDS, FIG5_DAMPED_MP, FIG5_LATE, FIG5_T_END, MP_RANGE, OPTIMA, REFERENCE_MP
-from gfm_env.provenance import make_stamp, seal, up_to_date
+from gfm_env.provenance import AGENT_RESULTS
 from gfm_env.results import read_csv, write_csv
 
 logger = logging.getLogger(__name__)
@@ -59,13 +59,15 @@ def run_sweep(out: Path, step: float, executor: Executor | None = None) -> None:
 def run_esc_tracking(out: Path) -> None:
     """Fig. 4 data: relay ESC gain and cost per iteration in paper cases 1-3 (``esc_tracking.csv``)."""
     from agents import Oracle, RelayESC
-    from gfm_env.experiments.benchmark import policy_of, run
+    from gfm_env.experiments.rollouts import run_policies
+    from gfm_env.paper import N_EVENTS
 
     best = _optima(out)
     rows = []
     for case in (1, 2, 3):
-        esc = run(policy_of(RelayESC()), f"case{case}", 1)
-        oracle = run(policy_of(Oracle(best)), f"case{case}", 1, observe_topology=True)
+        env_id, extra = SCENARIOS[f"case{case}"]
+        esc = run_policies({"esc": RelayESC()}, env_id, [0], N_EVENTS, **extra)["esc"]
+        oracle = run_policies({"o": Oracle(best)}, env_id, [0], N_EVENTS, **extra, observe_topology=True)["o"]
         for t in range(esc.J.shape[1]):
             rows.append({"case": case, "iteration": t, "mp": esc.mp[0, t], "J": esc.J[0, t],
                          "topology": esc.topology[0, t], "mp_oracle": oracle.mp[0, t], "J_oracle": oracle.J[0, t]})
@@ -97,11 +99,6 @@ def run_fig5(out: Path) -> None:
     write_csv(out / "fig5.csv", rows)
 
 
-def run_benchmark(out: Path, budget: Budget, force: bool = False, executor: Executor | None = None) -> None:
-    """Train the SB3 baselines and benchmark every agent (``benchmark/``, its own resumable steps)."""
-    Benchmark(out / "benchmark", budget.benchmark, force=force, executor=executor).run()
-
-
 def _optima(out: Path) -> dict[str, float]:
     from agents.fixed import optima_from_sweep
 
@@ -124,7 +121,8 @@ def write_report(out: Path) -> None:
     best = _optima(out)
     sweep = read_csv(out / "sweep.csv")
     lines = ["# gfm_env reproduction report", "",
-             "Model: `ModelConfig()` defaults, the v2 env ids (docs/calibration.md); event: +10 % load pulse 0-5 s, "
+             "Model: `ModelConfig()` defaults, the v2 and v3 env ids (docs/calibration.md); event: +10 % load pulse "
+             "0-5 s, "
              "10-s window; "
              f"cost on the SG centre-of-inertia frequency, references at mp = {REFERENCE_MP}.", "",
              "![Fig. 3](fig3_cost_vs_droop.png)", "", "| quantity | paper | ours | note |", "|---|---|---|---|"]
@@ -185,41 +183,45 @@ def _spatial_section(out: Path) -> list[str]:
             "![learning curves, MIMO modes](spatial/spatial_learning_curve.png)", ""]
 
 
+class Reproduction(Study):
+    """The paper's figures in ``out``: the sweep, the ESC tracking and the Fig. 5 response
+    as stamped steps (:class:`~gfm_env.experiments.study.Study`)."""
+
+    def __init__(self, out: Path, budget: Budget, force: bool = False, executor: Executor | None = None,
+                 jobs: int = 1):
+        super().__init__(Path(out), force=force, executor=executor, jobs=jobs)
+        self.kind = "reproduce"
+        self.record_name = "reproduce_run.json"
+        self.budget = budget
+
+    def record_fields(self) -> dict:
+        return {"sweep_step": self.budget.sweep_step}
+
+    def steps(self) -> list[Step]:
+        out, step = self.out, self.budget.sweep_step
+        return [Step("sweep", ("sweep.csv",), lambda: run_sweep(out, step, self.executor),
+                     lambda: {"sweep_step": step}),
+                Step("esc tracking", ("esc_tracking.csv",), lambda: run_esc_tracking(out), reads=("sweep.csv",),
+                     code=AGENT_RESULTS),
+                Step("fig5", ("fig5.csv",), lambda: run_fig5(out), reads=("esc_tracking.csv",))]
+
+
 def reproduce(out: Path = Path("results"), quick: bool = False, force: bool = False,
               executor: Executor | None = None) -> Path:
-    """Run every step whose results are missing or were made with another budget or
-    version, then draw the figures and the report; returns report.md.
+    """Run every step whose results are missing or were made with another budget, version or
+    code, then the benchmark, then draw the figures and the report; returns report.md.
 
     ``executor`` runs the sweep's and the benchmark's tasks (default: the benchmark's
     local processes, :data:`~gfm_env.experiments.benchmark.DEFAULT_JOBS`).
-
-    Each step's files are sealed with a stamp of the budget (:mod:`gfm_env.provenance`),
-    so a full run after a quick one in the same folder redoes every step, and a truncated
-    file is redone rather than trusted.
     """
-    budget = QUICK if quick else FULL
-    out.mkdir(parents=True, exist_ok=True)
-    steps: list[tuple[str, Callable[[], None], tuple[str, ...]]] = [
-        ("Fig. 3 sweep", lambda: run_sweep(out, budget.sweep_step, executor), ("sweep.csv",)),
-        ("Fig. 4 ESC tracking", lambda: run_esc_tracking(out), ("esc_tracking.csv",)),
-        ("Fig. 5 frequency response", lambda: run_fig5(out), ("fig5.csv",)),
-    ]
-    from tqdm import tqdm
+    from gfm_env.experiments.benchmark import DEFAULT_JOBS
+    from gfm_env.results import folder_lock
 
-    stamp = make_stamp("reproduce", sweep_step=budget.sweep_step)
-    for name, step, files in tqdm(steps, desc="reproduce", unit="step"):
-        if not force and all(up_to_date(out / f, stamp, name) for f in files):
-            logger.info("%s: results present, skipped", name)
-            continue
-        t0 = time.perf_counter()
-        step()
-        for f in files:
-            seal(out / f, stamp)
-        logger.info("%s: %.1f s", name, time.perf_counter() - t0)
-    t0 = time.perf_counter()
-    run_benchmark(out, budget, force, executor)
-    logger.info("benchmark: %.1f s", time.perf_counter() - t0)
-    draw(out)
+    budget = QUICK if quick else FULL
+    with folder_lock(out):
+        Reproduction(out, budget, force=force, executor=executor, jobs=DEFAULT_JOBS).run()
+        Benchmark(out / "benchmark", budget.benchmark, force=force, executor=executor).run()
+        draw(out)
     return out / "report.md"
 
 

@@ -31,6 +31,8 @@ from scipy import stats
 
 CONFIDENCE = 0.95
 REPS = 2000
+#: The fewest tasks (evaluation lists) a bootstrap over tasks is run on.
+MIN_TASKS = 2
 
 
 def iqm(x: np.ndarray) -> float:
@@ -104,3 +106,50 @@ def probability_of_improvement(agent: np.ndarray, baseline: np.ndarray, reps: in
     rng = np.random.default_rng(seed)
     lo, hi = _percentile_interval(_p_lower(_resample(agent, rng, reps), _resample(baseline, rng, reps)))
     return {"p_improve": float(_p_lower(agent, baseline)), "ci_low": lo, "ci_high": hi}
+
+
+# -- replicated statistics: a two-level bootstrap over tasks and runs ---------------------------
+def two_level_resample(s: np.ndarray, rng: np.random.Generator, reps: int) -> np.ndarray:
+    """``reps`` two-level bootstrap samples (reps, n_runs, n_tasks): tasks (evaluation lists)
+    drawn with replacement, then, within each drawn task, runs (training seeds) drawn with
+    replacement. It replicates over both sources of variation: another set of lists and
+    another set of seeds. With one run (a deterministic tuner) only the lists vary; with one
+    list only the seeds do."""
+    n_runs, n_tasks = s.shape
+    tasks = rng.integers(n_tasks, size=(reps, 1, n_tasks))
+    runs = rng.integers(n_runs, size=(reps, n_runs, n_tasks))
+    return s[runs, tasks]
+
+
+def replicated_estimates(regret: np.ndarray, reps: int = REPS, seed: int = 0) -> dict[str, float]:
+    """IQM and mean of a (n_runs, n_tasks) matrix of regrets against a baseline (lower is
+    better, 0 the baseline's level), and P(regret < 0), with 95 % two-level bootstrap CIs.
+
+    Returns:
+        ``iqm``, ``ci_low``, ``ci_high``, ``mean``, ``mean_ci_low``, ``mean_ci_high``,
+        ``p_better`` (chance that a run beats the baseline on a list, ties half),
+        ``p_ci_low``, ``p_ci_high``, ``n_runs``, ``n_tasks``, and ``has_interval`` (False
+        when there is neither a second run nor a second task to resample: one number).
+    """
+    s = _check("regret", regret)
+    sample = two_level_resample(s, np.random.default_rng(seed), reps)
+    flat = sample.reshape(reps, -1)
+    lo, hi = _percentile_interval(stats.trim_mean(flat, 0.25, axis=1))
+    mlo, mhi = _percentile_interval(flat.mean(axis=1))
+    better = (flat < 0).mean(axis=1) + 0.5 * (flat == 0).mean(axis=1)
+    plo, phi = _percentile_interval(better)
+    return {"iqm": iqm(s), "ci_low": lo, "ci_high": hi, "mean": float(s.mean()), "mean_ci_low": mlo,
+            "mean_ci_high": mhi, "p_better": float((s < 0).mean() + 0.5 * (s == 0).mean()), "p_ci_low": plo,
+            "p_ci_high": phi, "n_runs": int(s.shape[0]), "n_tasks": int(s.shape[1]),
+            "has_interval": bool(s.shape[0] > 1 or s.shape[1] > 1)}
+
+
+def verdict(p_low: float, p_high: float, has_interval: bool) -> str:
+    """``"better"`` / ``"worse"`` with confidence (the interval of P excludes 0.5), else ``"unclear"``."""
+    if not has_interval:
+        return "unclear"
+    if p_low > 0.5:
+        return "better"
+    if p_high < 0.5:
+        return "worse"
+    return "unclear"

@@ -23,6 +23,7 @@ import numpy as np
 from gfm_env import executor as executors
 from gfm_env.executor import Executor
 from gfm_env.experiments.flags import check_out, locked
+from gfm_env.experiments.study import Step, Study
 from gfm_env.paper import MP_RANGE, REFERENCE_MP
 
 logger = logging.getLogger(__name__)
@@ -55,6 +56,21 @@ def run_sweep(out: Path, step: float = STEP, config: str = "default", executor: 
     return path
 
 
+class Sweep(Study):
+    """The sweep as a study of one stamped step (``sweep.csv``), so a rerun with the same
+    step, preset and code reuses it."""
+
+    def __init__(self, out: Path, step: float = STEP, config: str = "default", executor: Executor | None = None,
+                 force: bool = False):
+        super().__init__(Path(out), force=force, executor=executor)
+        self.kind, self.step, self.config = "sweep", step, config
+        self.record_name = "sweep_run.json"
+
+    def steps(self) -> list[Step]:
+        return [Step("sweep", ("sweep.csv",), lambda: run_sweep(self.out, self.step, self.config, self.executor),
+                     lambda: {"sweep_step": self.step, "config": self.config})]
+
+
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(prog="gfm-env sweep", description=__doc__.splitlines()[0])
     parser.add_argument("--step", type=float, default=STEP, help=f"gain step over {MP_RANGE} [pu]")
@@ -62,6 +78,7 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--config", default="default", help="model preset: default, bare or limited")
     parser.add_argument("--out", type=Path, default=Path("results"))
     parser.add_argument("--plot-only", action="store_true", help="redraw sweep.png from sweep.csv")
+    parser.add_argument("--force", action="store_true", help="redo the sweep even if its file is up to date")
     executors.add_arguments(parser)
     args = parser.parse_args(argv)
     check_out(parser, args.out)
@@ -82,7 +99,7 @@ def main(argv: list[str] | None = None) -> None:
             parser.error(f"--step: {err}")
         with locked(parser, args.out), executors.from_args(parser, args) as executor:
             t0 = time.perf_counter()
-            run_sweep(args.out, step, args.config, executor)
+            Sweep(args.out, step, args.config, executor, force=args.force).run()
         rows = read_csv(csv_path)
         print(f"{len(rows)} events in {time.perf_counter() - t0:.1f} s -> {csv_path}")
         for topology in dict.fromkeys(r["scenario"] for r in rows):

@@ -12,7 +12,7 @@ rerunning resumes only a run made with the same settings and never retrains a fi
 
 Command line (``gfm-env train`` or ``python scripts/train.py``)::
 
-    gfm-env train --algo ppo [--timesteps 20000] [--env gfm_env/DroopTuningRandom-v2] [--seed 0]
+    gfm-env train --algo ppo [--timesteps 20000] [--env gfm_env/DroopTuningRandom-v3] [--seed 0]
 """
 
 from __future__ import annotations
@@ -46,7 +46,7 @@ ALGOS: dict[str, type[BaseAlgorithm]] = {"ppo": PPO, "sac": SAC, "td3": TD3, "a2
 HYPERPARAMS = resources.files("agents") / "hyperparams"
 #: Zoo keys that configure the run rather than the algorithm.
 RUN_KEYS = ("n_timesteps", "n_envs", "policy", "noise_type", "noise_std")
-DEFAULT_ENV = "gfm_env/DroopTuningRandom-v2"
+DEFAULT_ENV = "gfm_env/DroopTuningRandom-v3"
 INFO_KEYWORDS = ("J", "mp", "E_avg_norm", "R_mean_norm", "R_max_norm", "F_final_norm", "stable")
 
 
@@ -152,7 +152,9 @@ def _resume_point(algo: str, folder: Path, stamp: dict[str, Any], env: Any
                   ) -> tuple[BaseAlgorithm, dict[str, Any]] | None:
     """The newest checkpoint that is intact, made by this run and loads (with its replay
     buffer); older ones are tried in turn when the newest is truncated."""
-    for _, path in reversed(checkpoints(folder)):
+    for events, path in reversed(checkpoints(folder)):
+        if events == 0:  # the untrained policy: starting afresh is the same run (same seed, same init)
+            return None
         if status(path, stamp) != "ok":
             logger.warning("checkpoint %s is %s; trying an older one", path, status(path, stamp))
             continue
@@ -248,6 +250,7 @@ def train(algo: str, env_id: str = DEFAULT_ENV, timesteps: int | None = None, se
     else:
         set_aside(ckpt_dir)
         model = _model(algo, env, hp, seed)
+        save_checkpoint(model, ckpt_dir, algo, ckpt_stamp, monitor)  # 0 events: the untrained policy
     env.results_writer = ResultsWriter(str(monitor), header={"t_start": env.t_start, "env_id": env_id},
                                        extra_keys=INFO_KEYWORDS, override_existing=resumed is None)
     remaining = timesteps - model.num_timesteps
@@ -265,6 +268,25 @@ def train(algo: str, env_id: str = DEFAULT_ENV, timesteps: int | None = None, se
     model.save(final)
     seal(final, stamp, {"events": int(model.num_timesteps), "updates": int(getattr(model, "_n_updates", 0))})
     return final
+
+
+def train_task(task: tuple) -> str:
+    """One training run as an executor task: ``(algo, seed, path, events, env_id,
+    checkpoint_every, hyperparams, force[, env_overrides])``; ``hyperparams`` may hold the
+    zoo key ``n_envs``. ``force`` redoes the run: neither its final model nor a checkpoint is
+    reused. Returns the run folder."""
+    algo, seed, path, events, env_id, every, hp, force, *rest = task
+    overrides = dict(rest[0]) if rest else {}
+    hp = dict(hp)
+    n_envs = hp.pop("n_envs", None)
+    path = Path(path)
+    if force:
+        if (path / "final.zip").exists():
+            (path / "final.zip").unlink()
+        set_aside(path / "checkpoints")
+    train(algo, env_id, events, seed=seed, out_dir=path, n_envs=n_envs, eval_freq=0, progress=False,
+          hyperparams=hp, checkpoint_every=every, **overrides)
+    return str(path)
 
 
 def set_aside(folder: Path, files: list[Path] | None = None) -> None:

@@ -1,5 +1,14 @@
-"""Hyperparameter search for the SB3 baselines with Ray Tune and ASHA; the best configuration
-is written back in the rl-baselines3-zoo YAML layout.
+"""Hyperparameter search for the SB3 baselines; the best configuration is written back in the
+rl-baselines3-zoo YAML layout.
+
+Two schedulers over the same search space and the same trial (train a configuration,
+score its deterministic policy on validation episodes):
+
+- ``--scheduler sha`` (the benchmark's): synchronous successive halving on the project's
+  executor (:mod:`gfm_env.experiments.hpsearch`, :func:`search_rl`), the budget every
+  tuner of the benchmark gets, hand-written ones included; deterministic, so a search
+  gives the same configuration on any executor;
+- ``--scheduler asha`` (the default): Ray Tune's ASHA, described below.
 
 Each trial trains one configuration on the env id for ``train_events`` events, in
 ``rungs`` equal slices; after every slice it scores the deterministic policy on
@@ -49,6 +58,8 @@ from gfm_env.results import write_csv
 
 logger = logging.getLogger(__name__)
 
+#: The schedulers of ``--scheduler``.
+SCHEDULERS = ("asha", "sha")
 #: Seeds of the validation episodes (training uses 0.., SB3's evaluation 10,000.., the
 #: benchmark's lists 1000..).
 VAL_SEED0 = 20_000
@@ -108,14 +119,78 @@ def _tune_space(space: dict[str, tuple]) -> dict[str, Any]:
     return out
 
 
-def validation_cost(model: Any, env_kwargs: dict[str, Any], lists: int, n_events: int) -> float:
-    """Mean charged J of ``model``'s deterministic policy on ``lists`` validation episodes."""
-    from gfm_env.experiments.benchmark import policy_of, run_many
+def validation_cost(model: Any, env_id: str, lists: int, n_events: int, **overrides: Any) -> float:
+    """Mean charged J of ``model``'s deterministic policy on ``lists`` validation episodes of ``env_id``."""
+    from gfm_env.experiments.rollouts import run_policies
 
-    kwargs = {k: v for k, v in env_kwargs.items() if k != "n_events"}
-    trace = run_many({"m": policy_of(model)}, "random", list(range(VAL_SEED0, VAL_SEED0 + lists)), n_events,
-                     **kwargs)["m"]
+    trace = run_policies({"m": model}, env_id, list(range(VAL_SEED0, VAL_SEED0 + lists)), n_events, **overrides)["m"]
     return float(np.mean(trace.J))
+
+
+def rl_round_task(task: tuple) -> float:
+    """One successive-halving round of an SB3 configuration: train it on from where the last
+    round stopped (model, replay buffer and the training lanes' generators kept on disk, so
+    the round continues the same event stream), then score it on the validation episodes.
+
+    ``task``: ((trial, configuration, events before, events after), algo, env id, fixed
+    hyperparameters, trial folder, seed, validation lists, validation events).
+    """
+    import json
+
+    from agents.sb3 import BatchedVecEnv
+    from gfm_env.experiments.rollouts import env_kwargs
+    from gfm_env.experiments.training import ALGOS, _model, load_hyperparams
+
+    (trial, config, before, after), algo, env_id, fixed, folder, seed, val_lists, val_events = task
+    hp = {**load_hyperparams(algo, env_id), **fixed, **config}
+    env = BatchedVecEnv(int(hp.get("n_envs", 8)), **env_kwargs(env_id))
+    path = Path(folder) / f"trial_{trial}.zip"
+    lanes, buffer = path.with_suffix(".lanes.json"), path.with_suffix(".buffer.pkl")
+    if before == 0:
+        env.seed(seed)
+        model = _model(algo, env, hp, seed)
+    else:
+        model = ALGOS[algo].load(path, env=env, device="cpu")
+        states = json.loads(lanes.read_text())
+        rngs = [np.random.default_rng() for _ in states]
+        for rng, state in zip(rngs, states):
+            rng.bit_generator.state = state
+        env.venv.set_attr("np_random", rngs)
+        if buffer.exists():
+            model.load_replay_buffer(buffer)
+    model.learn(max(1, after - model.num_timesteps), reset_num_timesteps=before == 0)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    model.save(path)
+    lanes.write_text(json.dumps([rng.bit_generator.state for rng in env.venv.get_attr("np_random")]))
+    if getattr(model, "replay_buffer", None) is not None:
+        model.save_replay_buffer(buffer)
+    env.close()
+    return validation_cost(model, env_id, val_lists, val_events)
+
+
+def search_rl(algo: str, env_id: str, budget: Any, folder: Path, executor: Any = None, val_lists: int = 4,
+              val_events: int = 30, fixed: dict[str, Any] | None = None) -> tuple[dict[str, Any], list[dict[str, Any]]]:
+    """Synchronous successive halving of ``algo``'s configurations (:data:`SPACES`) on ``env_id``.
+
+    Args:
+        budget: A :class:`gfm_env.experiments.hpsearch.SearchBudget`.
+        folder: Where the trials' models live between rounds.
+        executor: Runs each round's trials (one task each).
+        fixed: Hyperparameters set for every trial and not searched.
+
+    Returns:
+        The best configuration (its searched keys) and one row per trial and round.
+    """
+    from gfm_env.experiments.hpsearch import sample_configs, successive_halving
+    from gfm_env.experiments.training import load_hyperparams
+
+    entry = {**load_hyperparams(algo, env_id), **(fixed or {})}
+    space = {k: v for k, v in search_space(algo, entry).items() if k not in (fixed or {})}
+    configs = [{k: _plain(v) for k, v in c.items()} for c in sample_configs(space, budget.trials, budget.seed)]
+    best, rows = successive_halving(
+        configs, budget, rl_round_task, executor,
+        wrap=lambda a: (a, algo, env_id, dict(fixed or {}), str(folder), budget.seed, val_lists, val_events))
+    return configs[best], rows
 
 
 def trial(config: dict[str, Any], *, algo: str, env_id: str, fixed: dict[str, Any], train_events: int, rungs: int,
@@ -136,16 +211,19 @@ def trial(config: dict[str, Any], *, algo: str, env_id: str, fixed: dict[str, An
     step = math.ceil(train_events / rungs)
     for rung in range(1, rungs + 1):
         model.learn(min(step, train_events - model.num_timesteps), reset_num_timesteps=rung == 1)
-        tune.report({"mean_cost": validation_cost(model, kwargs, val_lists, val_events),
+        tune.report({"mean_cost": validation_cost(model, env_id, val_lists, val_events),
                      "events": int(model.num_timesteps), "rung": rung})
     env.close()
 
 
-def run_tune(algo: str, trials: int, out: Path, env_id: str = "gfm_env/DroopTuningRandom-v2",
+def run_tune(algo: str, trials: int, out: Path, env_id: str = "gfm_env/DroopTuningRandom-v3",
              train_events: int = 4_000, rungs: int = 4, seed: int = 0, val_lists: int = 4, val_events: int = 30,
              reduction_factor: int = 2, address: str | None = None, num_cpus: int | None = None,
-             fixed: dict[str, Any] | None = None, force: bool = False) -> Path:
-    """Search ``trials`` configurations of ``algo`` with ASHA; returns the written ``<algo>.yml``.
+             fixed: dict[str, Any] | None = None, force: bool = False, scheduler: str = "asha",
+             jobs: int = 1) -> Path:
+    """Search ``trials`` configurations of ``algo`` with ASHA (or ``scheduler="sha"``:
+    synchronous successive halving on ``jobs`` local processes, or on the Ray cluster at
+    ``address``); returns the written ``<algo>.yml``.
 
     ``fixed`` replaces YAML entries for every trial without searching them (a tiny run's
     ``n_envs``, say); they are written to the YAML with the best configuration. A search
@@ -165,16 +243,38 @@ def run_tune(algo: str, trials: int, out: Path, env_id: str = "gfm_env/DroopTuni
 
     entry = {**load_hyperparams(algo, env_id), **(fixed or {})}
     space = {k: v for k, v in search_space(algo, entry).items() if k not in (fixed or {})}
+    if scheduler not in SCHEDULERS:
+        raise ValueError(f"scheduler must be one of {SCHEDULERS}, got {scheduler!r}")
     budget = {"trials": trials, "train_events": train_events, "rungs": rungs, "seed": seed, "val_lists": val_lists,
               "val_events": val_events, "reduction_factor": reduction_factor}
     stamp = make_stamp("tune", code=AGENT_RESULTS, algo=algo, env_id=env_id, budget=budget, space=space,
-                       yaml_entry=entry)
+                       yaml_entry=entry, **({"scheduler": scheduler} if scheduler != "asha" else {}))
     out = Path(out).resolve()
     path, table = out / f"{algo}.yml", out / f"tune_{algo}.csv"
     if not force and up_to_date(path, stamp, "the search") and up_to_date(table, stamp, "the trials"):
         logger.info("tune %s: results present, not redone (--force redoes)", algo)
         return path
     out.mkdir(parents=True, exist_ok=True)
+    if scheduler == "sha":
+        from gfm_env.experiments.hpsearch import SearchBudget
+
+        search = SearchBudget(trials, train_events, rungs, reduction_factor, seed)
+        executor = executors.make_executor("ray" if address else "local", jobs=jobs, address=address,
+                                           num_cpus=num_cpus)
+        with executor:
+            best_config, rows = search_rl(algo, env_id, search, out / "trials" / algo, executor, val_lists,
+                                          val_events, fixed)
+        final = [r for r in rows if r["rung"] == rungs]
+        best = min(final, key=lambda r: (r["score"], r["trial"]))
+        write_csv(table, rows)
+        seal(table, stamp)
+        header = (f"# rl-baselines3-zoo layout, written by gfm-env tune --scheduler sha: best of {trials} trials of "
+                  f"{algo} on {env_id}\n# (successive halving: {rungs} rounds to {train_events} events, keeping "
+                  f"1/{reduction_factor}; validation cost {best['score']:.4g} on {val_lists} x {val_events} events). "
+                  f"Trials: {table.name}.\n")
+        write_text(path, header + yaml.safe_dump({env_id: {**entry, **best_config}}, sort_keys=False), stamp)
+        logger.info("tune %s (sha): best trial %d (cost %.4g) -> %s", algo, best["trial"], best["score"], path)
+        return path
 
     from ray import tune
     from ray.tune.schedulers import ASHAScheduler
@@ -221,7 +321,11 @@ def _plain(value: Any) -> Any:
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(prog="gfm-env tune", description=__doc__.splitlines()[0])
     parser.add_argument("--algo", default="ppo", choices=sorted(SPACES))
-    parser.add_argument("--env", default="gfm_env/DroopTuningRandom-v2", help="registered env id")
+    parser.add_argument("--env", default="gfm_env/DroopTuningRandom-v3", help="registered env id")
+    parser.add_argument("--scheduler", default="asha", choices=SCHEDULERS,
+                        help="asha (Ray Tune) or sha (synchronous successive halving, the benchmark's)")
+    parser.add_argument("--jobs", type=int, default=1, help="local processes of --scheduler sha without "
+                        "--ray-address")
     parser.add_argument("--trials", type=int, default=16, help="configurations sampled")
     parser.add_argument("--train-events", type=int, default=4_000, help="events of a trial that runs to the end")
     parser.add_argument("--rungs", type=int, default=4, help="slices of a trial (ASHA's rungs)")
@@ -234,7 +338,7 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--out", type=Path, default=Path("results/tune"))
     parser.add_argument("--force", action="store_true", help="redo a search whose results are present")
     args = parser.parse_args(argv)
-    require_positive(parser, args, "trials", "train_events", "rungs", "val_lists", "val_events", "num_cpus")
+    require_positive(parser, args, "trials", "train_events", "rungs", "val_lists", "val_events", "num_cpus", "jobs")
     if args.reduction_factor < 2:
         parser.error(f"--reduction-factor must be an integer >= 2, got {args.reduction_factor}")
     from gfm_env import ENV_IDS
@@ -253,7 +357,7 @@ def main(argv: list[str] | None = None) -> None:
         try:
             path = run_tune(args.algo, args.trials, args.out, args.env, args.train_events, args.rungs, args.seed,
                             args.val_lists, args.val_events, args.reduction_factor, args.ray_address, args.num_cpus,
-                            force=args.force)
+                            force=args.force, scheduler=args.scheduler, jobs=args.jobs)
         except executors.ClusterUnreachable as err:
             parser.error(f"--ray-address: {err}")
     print(f"best configuration -> {path}")

@@ -1,0 +1,205 @@
+"""The study runner: a job as a list of stamped, resumable steps in one results folder.
+
+A :class:`Study` declares its :class:`Step` s; each names the files it writes, the files
+of earlier steps it reads, the fields that define it (budgets, configuration and event
+hashes, computed when the step comes up) and the code groups that shape its numbers. The
+runner owns what every job needs and no step repeats:
+
+- **Freshness and resume.** A step is skipped when every output is intact and sealed
+  with the stamp the step would write now (:func:`gfm_env.provenance.up_to_date`): its
+  fields, the hash of every file it reads and the hash of its code. Otherwise it runs and
+  the runner seals its outputs. An interrupted study therefore resumes at the first step
+  whose outputs are missing, damaged or made by other inputs, and a change upstream
+  (another budget, another oracle, edited code) redoes everything downstream of it.
+- **One writer.** The folder is locked for the run (:func:`gfm_env.results.folder_lock`).
+- **The executor's lifetime.** A study that made its own executor closes it at the end,
+  at once if a step raised.
+- **The run record** (``run.json``, or the study's ``record_name``): every invocation
+  (start, end, wall time, the seconds of each step or ``"reused"``, executor, host, commit), and the wall time summed
+  over them, so a study finished across interruptions reports what it really took. A
+  record that is damaged is set aside (named) and a new one begun.
+
+Steps write their files with :meth:`Study.write_csv` (atomic) or any writer of their own;
+the runner seals them afterwards.
+"""
+
+from __future__ import annotations
+
+import datetime
+import json
+import logging
+import os
+import platform
+import time
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from gfm_env.executor import Executor, LocalExecutor
+from gfm_env.provenance import SIMULATION, commit, make_stamp, read_sidecar, seal, status, up_to_date, verified
+from gfm_env.results import folder_lock, write_csv
+
+logger = logging.getLogger(__name__)
+
+RUN_RECORD = "run.json"
+
+
+@dataclass(frozen=True)
+class Step:
+    """One step of a study.
+
+    Attributes:
+        name: The step's name (in logs, the stamp's kind and the run record).
+        outputs: Files the step writes, relative to the study's folder.
+        run: Does the work; called with no arguments.
+        fields: Returns what defines the step besides its inputs' hashes and its code
+            (budgets, configuration and event-list hashes); called only when the step
+            comes up, so it may read earlier steps' files.
+        reads: Files of earlier steps the step reads; their hashes enter its stamp.
+        code: Code groups that shape the step's numbers (:data:`gfm_env.provenance.CODE_GROUPS`).
+    """
+
+    name: str
+    outputs: tuple[str, ...]
+    run: Callable[[], None]
+    fields: Callable[[], Mapping[str, Any]] = dict
+    reads: tuple[str, ...] = ()
+    code: tuple[str, ...] = SIMULATION
+
+
+@dataclass
+class Study:
+    """A job in the folder ``out``: subclasses define :meth:`steps` (and usually ``kind``).
+
+    Args:
+        out: The results folder.
+        force: Redo every step, whatever is on disk.
+        executor: Runs the steps' tasks; default a :class:`~gfm_env.executor.LocalExecutor`
+            of ``jobs`` processes, made when first needed and closed by :meth:`run`.
+        jobs: Processes of that default executor.
+    """
+
+    out: Path
+    force: bool = False
+    executor: Executor | None = None
+    jobs: int = 1
+    kind: str = field(default="study", init=False)
+    #: The run record's file name (a folder can hold the records of several studies).
+    record_name: str = field(default=RUN_RECORD, init=False)
+    _owned: bool = field(default=False, init=False, repr=False)
+
+    def __post_init__(self) -> None:
+        self.out = Path(self.out)
+        if isinstance(self.jobs, bool) or not (isinstance(self.jobs, int) and self.jobs > 0):
+            raise ValueError(f"jobs must be a positive integer, got {self.jobs!r}")
+        if self.executor is None:
+            self.executor = LocalExecutor(self.jobs)
+            self._owned = True
+
+    # -- what a study defines ------------------------------------------------------------------
+    def steps(self) -> Sequence[Step]:
+        raise NotImplementedError
+
+    def record_fields(self) -> dict[str, Any]:
+        """What the run record says about this study besides its invocations (its budget)."""
+        return {}
+
+    # -- helpers for steps ---------------------------------------------------------------------
+    def path(self, name: str) -> Path:
+        return self.out / name
+
+    def write_csv(self, name: str, rows: Sequence[dict[str, Any]]) -> Path:
+        """Write ``rows`` to the study's file ``name`` atomically (the runner seals it)."""
+        path = self.path(name)
+        write_csv(path, rows)
+        return path
+
+    def stamp(self, step: Step) -> dict[str, Any]:
+        """The stamp ``step`` seals its outputs with: its fields, its inputs' hashes, its code."""
+        inputs = {}
+        for name in step.reads:
+            record = read_sidecar(verified(self.path(name)))
+            inputs[name] = record["sha256"]
+        return make_stamp(f"{self.kind}:{step.name}", code=step.code, **dict(step.fields()), inputs=inputs)
+
+    def fresh(self, step: Step, stamp: dict[str, Any]) -> bool:
+        return not self.force and all(up_to_date(self.path(o), stamp, f"{self.kind} {step.name}")
+                                      for o in step.outputs)
+
+    # -- the runner ------------------------------------------------------------------------------
+    def run(self) -> dict[str, Any]:
+        """Every step in order (see the module docstring); returns this invocation's record."""
+        self.out.mkdir(parents=True, exist_ok=True)
+        started = time.time()
+        seconds: dict[str, float | str] = {}
+        ok = False
+        with folder_lock(self.out):
+            try:
+                for step in self.steps():
+                    stamp = self.stamp(step)
+                    if self.fresh(step, stamp):
+                        seconds[step.name] = "reused"
+                        logger.info("%s %s: up to date", self.kind, step.name)
+                        continue
+                    t0 = time.perf_counter()
+                    step.run()
+                    for name in step.outputs:
+                        if not self.path(name).exists():
+                            raise RuntimeError(f"{self.kind} step {step.name!r} did not write {name}")
+                        seal(self.path(name), stamp)
+                    seconds[step.name] = time.perf_counter() - t0
+                    logger.info("%s %s: %.1f s", self.kind, step.name, seconds[step.name])
+                ok = True
+            finally:
+                if self._owned and self.executor is not None:
+                    self.executor.close(wait=ok)
+                    self.executor = LocalExecutor(self.jobs)  # a later run() gets a fresh one
+            return self._record(started, seconds)
+
+    def _record(self, started: float, seconds: dict[str, float | str]) -> dict[str, Any]:
+        path = self.path(self.record_name)
+        previous: list[dict[str, Any]] = []
+        if path.exists():
+            if status(path) == "ok":
+                try:
+                    previous = list(json.loads(path.read_text())["invocations"])
+                except (ValueError, KeyError, TypeError):
+                    previous = []
+            else:
+                aside = path.with_name(path.name + ".damaged")
+                os.replace(path, aside)
+                logger.warning("%s does not match its seal (edited or damaged); set aside as %s, a new record "
+                               "begun", path, aside.name)
+        finished = time.time()
+        invocation = {
+            "started": datetime.datetime.fromtimestamp(started, datetime.UTC).isoformat(timespec="seconds"),
+            "finished": datetime.datetime.fromtimestamp(finished, datetime.UTC).isoformat(timespec="seconds"),
+            "wall_time_s": round(finished - started, 1), "steps_s": seconds,
+            "executor": self.executor.name if self.executor is not None else "none",
+            "workers": self.executor.workers if self.executor is not None else 0,
+            "host": platform.node(), "cpus": os.cpu_count(), "commit": commit()}
+        invocations = [*previous, invocation]
+        step_totals: dict[str, float] = {}
+        for inv in invocations:
+            for name, s in inv["steps_s"].items():
+                if isinstance(s, (int, float)):
+                    step_totals[name] = step_totals.get(name, 0.0) + s
+        record = {"kind": self.kind, **self.record_fields(),
+                  "wall_time_s": round(sum(inv["wall_time_s"] for inv in invocations), 1),
+                  "step_time_s": {k: round(v, 1) for k, v in step_totals.items()},
+                  "invocations": invocations}
+        tmp = path.with_name(path.name + ".tmp")
+        tmp.write_text(json.dumps(record, indent=1))
+        os.replace(tmp, path)
+        seal(path, make_stamp(f"{self.kind}:run", code=()))
+        return record
+
+
+def read_run_record(path: Path) -> dict[str, Any]:
+    """A study's ``run.json``, verified against its seal.
+
+    Raises:
+        gfm_env.provenance.ProvenanceError: The record is missing or damaged (named).
+    """
+    return json.loads(verified(Path(path)).read_text())
