@@ -20,7 +20,6 @@ against its seal.
 
 from __future__ import annotations
 
-import json
 import logging
 import re
 import shutil
@@ -96,9 +95,8 @@ def run_added(specs: list[str], source: Path, out: Path, jobs: int = 1) -> Path:
         gfm_env.provenance.ProvenanceError: A source file missing or damaged (named).
     """
     from gfm_env.executor import LocalExecutor
-    from gfm_env.experiments.benchmark import BenchmarkBudget, Entry, evaluate_roster, evaluation_lists
+    from gfm_env.experiments.benchmark import Entry, budget_of, evaluate_roster, evaluation_lists
     from gfm_env.experiments.benchmark_report import BASELINE, episodes_from, write_markdown, write_report
-    from gfm_env.experiments.hpsearch import SearchBudget
 
     source, out = Path(source), Path(out)
     if source.resolve() == out.resolve():
@@ -109,12 +107,7 @@ def run_added(specs: list[str], source: Path, out: Path, jobs: int = 1) -> Path:
     names = [n for n, _ in added]
     if len(set(names)) != len(names):
         raise ValueError(f"two tuners would share a row name: {names}")
-    run = json.loads((source / "run.json").read_text())
-    b = dict(run["budget"])
-    b["search"] = SearchBudget(**b["search"])
-    for key in ("algos", "tuners", "scenarios"):
-        b[key] = tuple(b[key])
-    budget = BenchmarkBudget(**b)
+    budget = budget_of(source)
     plans = evaluation_lists(budget)
     check_lists(plans, source / "lists.csv")
     with LocalExecutor(jobs) as executor:
