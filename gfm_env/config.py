@@ -28,6 +28,7 @@ from typing import Any, Literal
 
 import numpy as np
 
+from gfm_env.actions import action_kind, check_action
 from gfm_env.areas import AREAS, check_area
 from gfm_env.devices import PRESETS, ModelConfig, preset
 from gfm_env.metrics import ROCOF_WINDOW_S, CostSpec
@@ -63,9 +64,12 @@ class EnvConfig:
         n_events: Events per episode, the only source of the episode length: the env
             truncates after this many steps (registration sets no other time limit).
         mp_range: Gain range the action [-1, 1] maps onto [pu].
-        per_gfm: One gain per GFM (35 actions) instead of one shared gain.
+        action: The action kind (:data:`gfm_env.actions.ACTION_KINDS`): ``"common"`` (one
+            gain), ``"zonal"``, ``"per_gfm"``, or one registered with
+            :func:`gfm_env.actions.register_action`.
+        per_gfm: One gain per GFM (35 actions): the same as ``action="per_gfm"``.
         zonal: One gain per area (5 actions, :data:`gfm_env.areas.AREAS` order), shared by
-            the area's GFMs; exclusive with ``per_gfm``.
+            the area's GFMs: the same as ``action="zonal"``; exclusive with ``per_gfm``.
         tune_mq: Add one action, the Q-V droop ``mq`` of every GFM, mapped onto ``mq_range``
             (last action).
         mq_range: Range of ``mq`` under ``tune_mq`` [pu V / pu Q]; positive and increasing.
@@ -105,6 +109,7 @@ class EnvConfig:
     disturbance: Literal["paper", "random"] = "paper"
     n_events: int = N_EVENTS
     mp_range: tuple[float, float] = MP_RANGE
+    action: str = "common"
     per_gfm: bool = False
     zonal: bool = False
     tune_mq: bool = False
@@ -144,6 +149,12 @@ class EnvConfig:
             raise ValueError(f"n_events must be at most {MAX_EVENTS:,}, got {self.n_events!r}")
         if self.per_gfm and self.zonal:
             raise ValueError("per_gfm and zonal are exclusive: one gain per GFM or one per area")
+        check_action(self.action)
+        for flag in ("per_gfm", "zonal"):
+            if getattr(self, flag):
+                if self.action not in ("common", flag):
+                    raise ValueError(f"{flag}=True asks for action={flag!r}, not action={self.action!r}")
+                object.__setattr__(self, "action", flag)
         lo, hi = self.mq_range
         if not (math.isfinite(lo) and math.isfinite(hi) and 0 < lo < hi):
             raise ValueError(f"mq_range must be positive and increasing (0 < low < high) [pu V / pu Q], "
@@ -162,12 +173,12 @@ class EnvConfig:
 
     @property
     def n_gains(self) -> int:
-        """Droop-gain actions: 35 per GFM, 5 per area, or 1 shared."""
-        return 35 if self.per_gfm else len(AREAS) if self.zonal else 1
+        """Droop-gain actions: 35 per GFM, 5 per area, 1 shared (or the kind's)."""
+        return action_kind(self).n_gains
 
     @property
     def n_actions(self) -> int:
-        return self.n_gains + int(self.tune_mq)
+        return action_kind(self).n_actions
 
 
 def make_config(**kwargs: Any) -> EnvConfig:

@@ -17,7 +17,8 @@ import numpy as np
 from gymnasium import spaces
 from gymnasium.vector import AutoresetMode, VectorEnv
 
-from gfm_env.areas import AREAS, gfm_area_index
+from gfm_env.actions import action_kind
+from gfm_env.areas import AREAS
 from gfm_env.config import EnvConfig, make_config
 from gfm_env.evaluate import charged_cost, event_references, reference_terms, score
 from gfm_env.metrics import TERMS
@@ -59,23 +60,12 @@ def check_model(cfg: EnvConfig) -> None:
 def gains_of(cfg: EnvConfig, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray | None]:
     """The droop gains and the Q-V droop an env with ``cfg`` applies for actions (B, n_actions).
 
-    Actions are clipped to [-1, 1] and mapped linearly onto ``mp_range`` (and the last onto
-    ``mq_range`` under ``tune_mq``). Returns ``mp``: (B,) for a common gain, (B, 35) per
-    GFM or per area (each GFM takes its area's gain, :func:`gfm_env.areas.gfm_area_index`);
-    and ``mq`` (B,) or None.
+    Actions are clipped to [-1, 1] and mapped by the env's action kind
+    (:func:`gfm_env.actions.action_kind`). Returns ``mp``: (B,) for a common gain, (B, 35)
+    per GFM or per area (each GFM takes its area's gain); and ``mq`` (B,) or None.
     """
-    a = np.clip(np.asarray(actions, dtype=float), -1.0, 1.0)
-    lo, hi = cfg.mp_range
-    mp = lo + 0.5 * (a[:, :cfg.n_gains] + 1.0) * (hi - lo)
-    if cfg.zonal:
-        mp = mp[:, gfm_area_index()]
-    elif not cfg.per_gfm:
-        mp = mp[:, 0]
-    mq = None
-    if cfg.tune_mq:
-        q_lo, q_hi = cfg.mq_range
-        mq = q_lo + 0.5 * (a[:, -1] + 1.0) * (q_hi - q_lo)
-    return mp, mq
+    settings = action_kind(cfg).settings(actions)
+    return settings.mp, settings.overrides.get("mq")
 
 
 @dataclass(frozen=True)
@@ -94,7 +84,7 @@ def event_plan(cfg: EnvConfig, seed: int, n_events: int | None = None) -> list[P
 
     Events and topology switches depend on the seed alone, never on the actions, so every
     agent run on that seed meets exactly these events (what the per-event oracle of
-    :mod:`gfm_env.oracle` is computed for). The references take one batched simulation per
+    :mod:`gfm_env.experiments.oracle` is computed for). The references take one batched simulation per
     topology under ``normalise="event"``.
     """
     ep = _Episodes(cfg, 1)
@@ -129,6 +119,7 @@ class _Episodes:
         self.last_score = None
         self.limit = cfg.n_events
         self.layout = layout_of(cfg)
+        self.kind = action_kind(cfg)
 
     # -- topology and events ---------------------------------------------------------
     def _topology_for_event(self, i: int) -> str:
@@ -195,18 +186,19 @@ class _Episodes:
         cfg = self.cfg
         clipped = np.any((actions < -1.0) | (actions > 1.0), axis=1)
         a = np.clip(actions, -1.0, 1.0)
-        mp, mq = gains_of(cfg, a)
+        settings = self.kind.settings(a)
+        mp = settings.mp
         areas = [self.area[i] for i in rows]
         plan = [(r, i, *self.draw(i)) for r, i in enumerate(rows)]
         infos: list[dict[str, Any]] = [{} for _ in rows]
         for topology in dict.fromkeys(p[2] for p in plan):
             group = [p for p in plan if p[2] == topology]
             gains = np.array([mp[r] for r, *_ in group])
-            extra = {} if mq is None else {"mq": np.array([mq[r] for r, *_ in group])}
+            extra = {name: np.array([v[r] for r, *_ in group]) for name, v in settings.overrides.items()}
             events = [p[3] for p in group]
             refs, fallback = self.references(topology, events)
             sc = score(get_system(topology, cfg.model), events, gains, spec=cfg.cost, t_end=cfg.t_end, refs=refs,
-                       **extra)
+                       **({"gfm": extra} if extra else {}))
             charged = charged_cost(sc, cfg.cost.weights, cfg.penalty, cfg.unstable_penalty)
             self.last_score = sc
             for g, (r, i, _, ev) in enumerate(group):
@@ -224,13 +216,7 @@ class _Episodes:
                     **{f"{k}_norm": float(sc.normalised[k][g]) for k in TERMS},
                     **{k: float(sc.raw[k][g]) for k in ("nadir_hz", "rocof_hz_s", "settling_time")},
                 }
-                if cfg.per_gfm or cfg.zonal:
-                    infos[r]["mp_per_gfm"] = mp[r].copy()
-                if cfg.zonal:
-                    lo, hi = cfg.mp_range
-                    infos[r]["mp_per_area"] = lo + 0.5 * (a[r, :cfg.n_gains] + 1.0) * (hi - lo)
-                if mq is not None:
-                    infos[r]["mq"] = float(mq[r])
+                infos[r].update(self.kind.info(a, settings, r))
                 if cfg.event_area is not None:
                     infos[r]["area"] = areas[r]
         for i in rows:
@@ -373,7 +359,7 @@ class DroopTuningEnv(gym.Env):
         self.render_mode = render_mode
         self.config = make_config(**kwargs)
         check_model(self.config)
-        self.action_space = spaces.Box(-1.0, 1.0, (self.config.n_actions,), dtype=np.float32)
+        self.action_space = action_kind(self.config).space()
         self.observation_space = observation_space(self.config)
         self._ep = _Episodes(self.config, 1)
 
@@ -422,7 +408,7 @@ class DroopTuningVectorEnv(VectorEnv):
         self.num_envs = int(num_envs)
         self.config = make_config(**kwargs)
         check_model(self.config)
-        self.single_action_space = spaces.Box(-1.0, 1.0, (self.config.n_actions,), dtype=np.float32)
+        self.single_action_space = action_kind(self.config).space()
         self.single_observation_space = observation_space(self.config)
         self.action_space = gym.vector.utils.batch_space(self.single_action_space, self.num_envs)
         self.observation_space = gym.vector.utils.batch_space(self.single_observation_space, self.num_envs)

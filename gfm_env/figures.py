@@ -114,7 +114,7 @@ def plot_regret_curves(curve_csv: Path, summary_csv: Path, png_path: Path) -> No
     algos = list(dict.fromkeys(r["agent"] for r in curve))
     flat = [k for k in ("relay_esc_tuned", "adaptive_relay_esc_tuned", "perturbation_esc_tuned", "bayes_opt_tuned",
                         "topology_constant", "relay_esc") if any(r["row"] == k for r in summary)]
-    fig, axes = plt.subplots(1, len(scenarios), figsize=(3.6 * len(scenarios), 3.4), squeeze=False)
+    fig, axes = plt.subplots(1, len(scenarios), figsize=(3.6 * len(scenarios), 3.9), squeeze=False)
     for c, sc in enumerate(scenarios):
         ax = axes[0, c]
         for a, algo in enumerate(algos):
@@ -135,8 +135,9 @@ def plot_regret_curves(curve_csv: Path, summary_csv: Path, png_path: Path) -> No
         ax.set_xlabel("training events")
         ax.grid(alpha=0.3)
     axes[0, 0].set_ylabel("ΣJ - ΣJ(tuned constant) per episode")
-    axes[0, -1].legend(fontsize=6, loc="upper right")
-    fig.tight_layout()
+    handles, labels = axes[0, 0].get_legend_handles_labels()
+    fig.legend(handles, labels, loc="lower center", ncol=min(6, len(labels)), fontsize=7, frameon=False)
+    fig.tight_layout(rect=(0, 0.12, 1, 1))
     png_path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(png_path, dpi=110)
     plt.close(fig)
@@ -158,8 +159,9 @@ def plot_benchmark_cases(csv_path: Path, png_path: Path) -> None:
             sel = sorted((r for r in rows if r["scenario"] == sc and r["agent"] == agent),
                          key=lambda r: int(r["event"]))
             ev = [int(r["event"]) for r in sel]
-            axes[0, c].plot(ev, [float(r["mp"]) for r in sel], lw=1, color=f"C{a % 10}", label=agent)
-            axes[1, c].plot(ev, [float(r["J"]) for r in sel], lw=1, color=f"C{a % 10}")
+            color = plt.cm.tab20(a % 20)
+            axes[0, c].plot(ev, [float(r["mp"]) for r in sel], lw=1, color=color, label=agent)
+            axes[1, c].plot(ev, [float(r["J"]) for r in sel], lw=1, color=color)
         sel = sorted((r for r in rows if r["scenario"] == sc and r["agent"] == agents[0]),
                      key=lambda r: int(r["event"]))
         axes[1, c].plot([int(r["event"]) for r in sel], [float(r["J_star"]) for r in sel], "k--", lw=1,
@@ -316,4 +318,45 @@ def plot_zonal_network(oracle_csv: Path, png_path: Path) -> None:
     axes[0, 0].legend(fontsize=6, loc="lower left", markerscale=0.7)
     fig.colorbar(sc, ax=axes[0].tolist(), shrink=0.8, label="zonal optimal mp [pu] (median)")
     fig.savefig(png_path, dpi=110, bbox_inches="tight")
+    plt.close(fig)
+
+
+def plot_weights(pareto_csv: Path, samples_csv: Path, png_path: Path, relay_step: float) -> None:
+    """Per topology: the four normalised terms against the gain with the Pareto front shaded
+    and the reference weights' optimum marked (top), and where the optimum goes under the
+    drawn weights, with the relay step either side of it (bottom)."""
+    from gfm_env.metrics import TERMS
+
+    pareto, samples = read_csv(pareto_csv), read_csv(samples_csv)
+    topologies = list(dict.fromkeys(r["topology"] for r in pareto))
+    fig, axes = plt.subplots(2, len(topologies), figsize=(3.4 * len(topologies), 5.6), squeeze=False,
+                             sharex="col")
+    for c, t in enumerate(topologies):
+        rows = [r for r in pareto if r["topology"] == t]
+        mp = np.array([float(r["mp"]) for r in rows])
+        ax = axes[0, c]
+        for k, term in enumerate(TERMS):
+            ax.plot(mp, [float(r[term]) for r in rows], color=f"C{k}", lw=1.2, label=term)
+        front = [float(r["mp"]) for r in rows if r["on_front"] == "True"]
+        ax.axvspan(min(front), max(front), color="0.85", lw=0, label="Pareto front")
+        sel = [r for r in samples if r["topology"] == t]
+        m0 = float(sel[0]["mp_star_reference"])
+        ax.axvline(m0, color="k", lw=1, ls="--", label="optimum, these weights")
+        ax.set_yscale("log")
+        ax.set_title(t, fontsize=9)
+        ax.grid(alpha=0.3)
+        ax2 = axes[1, c]
+        m = np.array([float(r["mp_star"]) for r in sel])
+        ax2.hist(m, bins=40, color="C0", alpha=0.8)
+        ax2.axvline(m0, color="k", lw=1, ls="--")
+        ax2.axvspan(m0 - relay_step, m0 + relay_step, color="C1", alpha=0.15, lw=0, label="± relay step K")
+        ax2.set_xlabel("droop gain mp [pu]")
+        ax2.set_xlim(mp.min(), mp.max())
+    axes[0, 0].set_ylabel("normalised term")
+    axes[1, 0].set_ylabel("optimum under drawn weights")
+    axes[0, 0].legend(fontsize=6)
+    axes[1, 0].legend(fontsize=6)
+    fig.tight_layout()
+    png_path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(png_path, dpi=110)
     plt.close(fig)

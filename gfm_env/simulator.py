@@ -19,7 +19,7 @@ from typing import Literal
 import numpy as np
 
 from gfm_env.case68 import F_NOM_HZ
-from gfm_env.devices import MQ
+from gfm_env.devices import KIPMAX, KIQMAX, KIV, KPPMAX, KPQMAX, KPV, MQ, TPF, TQF, TVF
 from gfm_env.integrate import SolverState, SolverStats, dopri5_segment
 from gfm_env.scenarios import Disturbance, default_disturbance
 from gfm_env.solver import ANGLE_LIMIT, OMEGA_LIMIT, ensure_compiled, integrate_batch
@@ -122,6 +122,7 @@ def simulate(
     fixed_step: float | None = None,
     record: Literal["frequency", "full"] = "frequency",
     engine: Literal["numba", "numpy"] = "numba",
+    gfm: dict[str, float | np.ndarray] | None = None,
     mq: float | np.ndarray | None = None,
 ) -> Trajectory:
     """Simulate B disturbance events from equilibrium, in one batched integration.
@@ -143,16 +144,19 @@ def simulate(
             (fast; a batch row equals its single run exactly); ``"numpy"``: a numpy
             Dormand-Prince with one step shared by the batch, on the same compiled
             right-hand side (limiter modes from each state, no switch location).
-        mq: Q-V droop gain of every GFM [pu V / pu Q]: scalar or one per row (B,);
-            default the configuration's ``mq``. The equilibrium does not depend on it
-            (Qf = Qset there), so the rows share the system's initial state. Needs
-            ``engine="numba"``.
+        gfm: Per-row values of REGFM_A1 scalars, by name (:data:`ROW_SCALARS`: ``mq``,
+            the filter time constants, the voltage-PI and limiter gains), each a scalar or
+            one per row (B,); default the configuration's. None of them moves the
+            equilibrium (their blocks sit at rest there), so the rows share the system's
+            initial state. Needs ``engine="numba"``.
+        mq: The same as ``gfm={"mq": mq}`` (the keyword before ``gfm`` existed).
 
     Returns:
         The trajectory. Divergence never raises: the row gets ``stable=False``.
 
     Raises:
-        ValueError: Bad window, sampling, tolerance, gain (mp, mq) or disturbance.
+        ValueError: Bad window, sampling, tolerance, gain (mp), per-row scalar (its name
+            and range) or disturbance.
     """
     if not (np.isfinite(t_end) and t_end > 0):
         raise ValueError(f"t_end (window) must be finite and > 0 s, got {t_end!r}")
@@ -168,21 +172,17 @@ def simulate(
         raise ValueError(f"engine must be 'numba' or 'numpy', got {engine!r}")
     events, mp_arr = _as_batch(system, disturbance, mp)
     B = len(events)
-    mq_arr = None
+    overrides = dict(gfm or {})
     if mq is not None:
-        if engine != "numba":
-            raise ValueError("mq per call needs engine='numba' (the numpy engine takes the configuration's mq)")
-        mq_arr = np.asarray(mq, dtype=float)
-        mq_arr = np.full(B, float(mq_arr)) if mq_arr.ndim == 0 else mq_arr
-        if mq_arr.shape != (B,):
-            raise ValueError(f"mq must be a scalar or one value per row ({B}), got shape {np.shape(mq)}")
-        if not np.all(np.isfinite(mq_arr) & (mq_arr > 0)):
-            raise ValueError(f"mq must be finite and > 0 pu (typical 0.01-0.1); got {mq_arr[:5]}")
+        if "mq" in overrides:
+            raise ValueError("give mq or gfm={'mq': ...}, not both")
+        overrides["mq"] = mq
+    rows = _row_scalars(overrides, B, engine)
     n_t = int(round(t_end / dt_out)) + 1
     t_out = np.linspace(0.0, (n_t - 1) * dt_out, n_t)
     if engine == "numba":
         rec, alive, t_fail, stats = _run_numba(system, events, mp_arr, t_out, rtol, atol, fixed_step, record == "full",
-                                               mq_arr)
+                                               rows)
     else:
         rec, alive, t_fail, stats = _run_numpy(system, events, mp_arr, t_out, rtol, atol, fixed_step, record == "full")
     M = system.sg.M
@@ -233,11 +233,41 @@ def _empty_record(B: int, n_t: int, system: System, full: bool) -> dict[str, np.
     return rec
 
 
+#: The REGFM_A1 scalars ``simulate(gfm=...)`` sets per row, their index in the packed scalar
+#: vector, and the least value each takes (every one leaves the equilibrium where it is).
+ROW_SCALARS: dict[str, tuple[int, float, bool]] = {
+    "mq": (MQ, 0.0, False), "TPf": (TPF, 0.0, False), "TQf": (TQF, 0.0, False), "TVf": (TVF, 0.0, False),
+    "kpv": (KPV, 0.0, True), "kiv": (KIV, 0.0, True), "kppmax": (KPPMAX, 0.0, True), "kipmax": (KIPMAX, 0.0, True),
+    "kpqmax": (KPQMAX, 0.0, True), "kiqmax": (KIQMAX, 0.0, True)}
+
+
+def _row_scalars(overrides: dict[str, float | np.ndarray], B: int, engine: str) -> dict[int, np.ndarray]:
+    """The per-row scalar overrides as {index: (B,) values}, checked."""
+    out = {}
+    for name, value in overrides.items():
+        if name not in ROW_SCALARS:
+            raise ValueError(f"gfm: {name!r} is not a per-row REGFM_A1 scalar; those are {sorted(ROW_SCALARS)}")
+        if engine != "numba":
+            raise ValueError(f"gfm: per-row {name} needs engine='numba' (the numpy engine takes the configuration's)")
+        index, least, zero_ok = ROW_SCALARS[name]
+        arr = np.asarray(value, dtype=float)
+        arr = np.full(B, float(arr)) if arr.ndim == 0 else arr
+        if arr.shape != (B,):
+            raise ValueError(f"gfm: {name} must be a scalar or one value per row ({B}), got shape {np.shape(value)}")
+        ok = np.isfinite(arr) & ((arr >= least) if zero_ok else (arr > least))
+        if not np.all(ok):
+            hint = " (typical 0.01-0.1)" if name == "mq" else ""
+            raise ValueError(f"{name} must be finite and {'>=' if zero_ok else '>'} {least:g}{hint}; got "
+                             f"{arr[~ok][:5]}")
+        out[index] = arr
+    return out
+
+
 def _run_numba(system: System, events: tuple[Disturbance, ...], mp: np.ndarray, t_out: np.ndarray,
-               rtol: float, atol: float, fixed_step: float | None, full: bool, mq: np.ndarray | None = None
+               rtol: float, atol: float, fixed_step: float | None, full: bool, rows: dict[int, np.ndarray] | None = None
                ) -> tuple[dict[str, np.ndarray], np.ndarray, np.ndarray, SolverStats]:
-    """Per-row compiled integration (rows in parallel, each on its own breakpoints; ``mq``
-    per row replaces the configuration's in each row's scalar parameters)."""
+    """Per-row compiled integration (rows in parallel, each on its own breakpoints; ``rows``
+    replace the configuration's scalar parameters, by index, per row)."""
     ensure_compiled()
     B, n_t = len(mp), len(t_out)
     seg = _Segments(system, events, float(t_out[-1]))
@@ -249,8 +279,8 @@ def _run_numba(system: System, events: tuple[Disturbance, ...], mp: np.ndarray, 
     x0 = np.ascontiguousarray(np.repeat(system.x0[None, :], B, axis=0))
     sgp, gp, sc = system.params
     sc_rows = np.ascontiguousarray(np.repeat(sc[None, :], B, axis=0))
-    if mq is not None:
-        sc_rows[:, MQ] = mq
+    for index, values in (rows or {}).items():
+        sc_rows[:, index] = values
     integrate_batch(x0, np.ascontiguousarray(np.stack(seg.mats)), seg.idx, seg.end, seg.count,
                     mp, sgp, gp, sc_rows, t_out, rtol, atol, -1.0 if fixed_step is None else fixed_step, full,
                     OMEGA_LIMIT, ANGLE_LIMIT, o_sg, o_g, o_net, counters, t_fail)

@@ -60,7 +60,7 @@ import gymnasium as gym
 import gfm_env
 from gfm_env.reference import reference_events
 from gfm_env.simulator import get_system, simulate
-from gfm_env.oracle import CostTable
+from gfm_env.experiments.oracle import CostTable
 from gfm_env.config import make_config
 from gfm_env.env import event_plan
 

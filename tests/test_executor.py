@@ -30,8 +30,9 @@ def _cli(*args: str, cwd: Path | None = None) -> subprocess.CompletedProcess:
 
 
 def test_import_gfm_env_does_not_import_ray():
-    code = ("import sys, gfm_env, gfm_env.env, gfm_env.oracle, gfm_env.executor, gfm_env.experiments.benchmark, "
-            "gfm_env.experiments.sweep, gfm_env.experiments.cli; assert 'ray' not in sys.modules, 'ray imported'")
+    code = ("import sys, gfm_env, gfm_env.env, gfm_env.experiments.oracle, gfm_env.executor, "
+            "gfm_env.experiments.benchmark, gfm_env.experiments.sweep, gfm_env.experiments.cli; "
+            "assert 'ray' not in sys.modules, 'ray imported'")
     subprocess.run([sys.executable, "-c", code], check=True, timeout=300)
 
 
@@ -137,7 +138,7 @@ def _oracle_chunks():
 def test_killed_worker_task_is_retried_with_the_same_result(ray_executor):
     """SIGKILL a Ray worker while it simulates an oracle chunk: Ray retries the task on a
     new worker, and the job's J equal those of the same chunks run here."""
-    from gfm_env.oracle import charged_chunk
+    from gfm_env.experiments.oracle import charged_chunk
 
     tasks = _oracle_chunks()
     assert len(tasks) >= 4

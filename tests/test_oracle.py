@@ -9,8 +9,8 @@ import pytest
 from gfm_env.config import make_config
 from gfm_env.env import DroopTuningVectorEnv, event_plan
 from gfm_env.evaluate import TERM_CAP, charged_cost, reference_terms, score, unstable_cost
+from gfm_env.experiments.oracle import CostTable, event_hash
 from gfm_env.metrics import CostSpec
-from gfm_env.oracle import CostTable, event_hash
 from gfm_env.paper import WEIGHTS
 from gfm_env.scenarios import Disturbance, LineTrip, LoadChange, default_disturbance
 from gfm_env.simulator import get_system

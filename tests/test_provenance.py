@@ -94,7 +94,7 @@ def test_an_edited_metric_constant_makes_the_benchmark_redo_its_oracle(tmp_path,
     both (the oracle is redone, its cache file is another); an edited README stales neither."""
     from gfm_env import provenance
     from gfm_env.experiments.benchmark import QUICK, Benchmark, scenario_config
-    from gfm_env.oracle import scoring_hash
+    from gfm_env.experiments.oracle import scoring_hash
 
     src = _copy_sources(tmp_path / "src")
     out = tmp_path / "bench"

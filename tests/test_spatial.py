@@ -180,7 +180,7 @@ def test_multivariable_esc_rejects_bad_parameters():
 def local_events():
     from gfm_env.config import make_config
     from gfm_env.env import event_plan
-    from gfm_env.oracle import CostTable
+    from gfm_env.experiments.oracle import CostTable
 
     kwargs = {**gfm_env.ENV_IDS["gfm_env/DroopTuningLocal-v2"], "n_events": 4}
     cfg = make_config(**kwargs)
@@ -192,7 +192,7 @@ def local_events():
 
 def test_zonal_oracle_starts_at_the_common_optimum_and_never_rises(local_events, tmp_path):
     from gfm_env.config import make_config
-    from gfm_env.mimo_oracle import VectorCostTable
+    from gfm_env.experiments.mimo_oracle import VectorCostTable
 
     kwargs, plan, best, a0 = local_events
     cfg = make_config(**{**kwargs, "zonal": True})
@@ -210,7 +210,7 @@ def test_zonal_oracle_starts_at_the_common_optimum_and_never_rises(local_events,
     assert all(f.J <= j0 for f, j0 in zip(found, J0))
     # Every evaluation it made is at least its optimum (it keeps the best it saw).
     for ev, f in zip(plan, found):
-        from gfm_env.oracle import event_hash
+        from gfm_env.experiments.oracle import event_hash
 
         seen = [j for k, j in table.evals.items() if k.startswith(event_hash(ev) + "|")]
         assert min(seen) == f.J
@@ -220,7 +220,7 @@ def test_zonal_oracle_starts_at_the_common_optimum_and_never_rises(local_events,
 
 def test_mimo_oracle_cache_that_does_not_parse_is_set_aside(local_events, tmp_path):
     from gfm_env.config import make_config
-    from gfm_env.mimo_oracle import VectorCostTable
+    from gfm_env.experiments.mimo_oracle import VectorCostTable
 
     kwargs, plan, _, a0 = local_events
     cfg = make_config(**{**kwargs, "tune_mq": True})
@@ -234,8 +234,8 @@ def test_mimo_oracle_cache_that_does_not_parse_is_set_aside(local_events, tmp_pa
 
 def test_mimo_oracle_rejects_bad_arguments(local_events):
     from gfm_env.config import make_config
-    from gfm_env.mimo_oracle import VectorCostTable
-    from gfm_env.oracle import CostTable
+    from gfm_env.experiments.mimo_oracle import VectorCostTable
+    from gfm_env.experiments.oracle import CostTable
 
     kwargs, plan, _, _ = local_events
     cfg = make_config(**{**kwargs, "zonal": True})

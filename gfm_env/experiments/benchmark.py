@@ -16,7 +16,7 @@ stamped and resumable; the v3 env rules, so no progress clock in the observation
    topology), and the *reach*: the central 90 % of the training events' own best gains, the
    gains a causal tuner, which sees an event only after it has chosen, could be led to play.
 3. **Oracle** (``oracle.csv``, ``static_oracle.csv``): every listed event's own best gain
-   (:mod:`gfm_env.oracle`) and each list's best fixed gain in hindsight; each event marked
+   (:mod:`gfm_env.experiments.oracle`) and each list's best fixed gain in hindsight; each event marked
    ``stable_in_reach`` (stable at some grid gain inside the reach) and ``stable_somewhere``.
    Events unstable at every gain in reach are reported apart.
 4. **Search** (``search.csv``, ``tuned.json``): every tuner's hyperparameters by the same
@@ -70,9 +70,9 @@ from gfm_env.evaluate import unstable_cost
 from gfm_env.executor import Executor
 from gfm_env.experiments.flags import check_out, locked, require_positive
 from gfm_env.experiments.hpsearch import SearchBudget
+from gfm_env.experiments.oracle import CostTable, event_hash
 from gfm_env.experiments.statistics import MIN_TASKS
 from gfm_env.experiments.study import Step, Study
-from gfm_env.oracle import CostTable, event_hash
 from gfm_env.paper import MP_RANGE, N_EVENTS
 from gfm_env.provenance import BENCHMARK, REPORT, SIMULATION, ProvenanceError, content_hash
 from gfm_env.results import read_csv
@@ -375,12 +375,12 @@ class Benchmark(Study):
                 for seed in range(self.budget.train_seeds)]
 
     def train(self) -> None:
-        from gfm_env.experiments.training import checkpoints, train_task
+        from gfm_env.experiments.training import TrainRun, checkpoints, train_task
         from gfm_env.provenance import read_sidecar
 
         b, tuned = self.budget, self.tuned()
-        tasks = [(algo, seed, str(path), b.train_events, TRAIN_ID, b.checkpoint_every,
-                  {**tuned[algo]["config"], **b.hyperparams.get(algo, {})}, self.force)
+        tasks = [TrainRun(algo, seed, str(path), b.train_events, TRAIN_ID, b.checkpoint_every,
+                          {**tuned[algo]["config"], **b.hyperparams.get(algo, {})}, self.force)
                  for algo, seed, path in self.run_dirs()]
         list(self.executor.map(train_task, tasks))
         rows = []
@@ -470,7 +470,7 @@ def evaluate_roster(roster: list[Entry], plans: dict[str, dict[int, tuple[Planne
     """traces.csv's rows: every entry on every list of every scenario, in tasks of
     :data:`POLICIES_PER_TASK` policies (entries that need the same env arguments together)."""
     from gfm_env.executor import mapper
-    from gfm_env.experiments.rollouts import rollout_task
+    from gfm_env.experiments.rollouts import Rollout, rollout_task
 
     tasks, index = [], []
     for scenario, scenario_plans in plans.items():
@@ -481,8 +481,8 @@ def evaluate_roster(roster: list[Entry], plans: dict[str, dict[int, tuple[Planne
         for key, members in groups.items():
             for start in range(0, len(members), POLICIES_PER_TASK):
                 chunk = members[start:start + POLICIES_PER_TASK]
-                tasks.append(({str(k): roster[k].policy for k in chunk}, env_id, sorted(scenario_plans), n_events,
-                              {**extra, **json.loads(key)}))
+                tasks.append(Rollout({str(k): roster[k].policy for k in chunk}, env_id, tuple(sorted(scenario_plans)),
+                                     n_events, {**extra, **json.loads(key)}))
                 index.append((scenario, chunk))
     rows = []
     for (scenario, chunk), traces in zip(index, mapper(executor)(rollout_task, tasks)):
@@ -499,6 +499,37 @@ def evaluate_roster(roster: list[Entry], plans: dict[str, dict[int, tuple[Planne
                                  "J": tr.J[i, t], "stable": bool(tr.stable[i, t])})
     logger.info("evaluation: %d policies in %d tasks", len(roster), len(tasks))
     return rows
+
+
+def budget_of(out: Path) -> BenchmarkBudget:
+    """The budget a finished benchmark's run record holds.
+
+    Raises:
+        gfm_env.provenance.ProvenanceError: The run record is missing or damaged.
+    """
+    from gfm_env.experiments.study import read_run_record
+
+    b = dict(read_run_record(Path(out) / "run.json")["budget"])
+    b["search"] = SearchBudget(**b["search"])
+    for key in ("algos", "tuners", "scenarios"):
+        b[key] = tuple(b[key])
+    return BenchmarkBudget(**b)
+
+
+def rebuild_report(out: Path) -> Path:
+    """The report step again, from the result files alone (the episodes and the case traces),
+    its outputs sealed as the run seals them, then ``benchmark.md``; returns it. What
+    ``gfm-env benchmark --report`` does: no simulation, no training."""
+    from gfm_env.experiments.benchmark_report import write_markdown
+    from gfm_env.provenance import seal
+
+    bench = Benchmark(Path(out), budget_of(out))
+    step = next(s for s in bench.steps() if s.name == "report")
+    stamp = bench.stamp(step)
+    step.run()
+    for name in step.outputs:
+        seal(bench.path(name), stamp)
+    return write_markdown(out)
 
 
 def write_zoo_yamls(out: Path, budget: BenchmarkBudget, tuned: dict[str, Any]) -> None:
@@ -619,14 +650,11 @@ def main(argv: list[str] | None = None) -> None:
         with locked(parser, args.out), executors.from_args(parser, args) as executor:
             Benchmark(args.out, budget, force=args.force, executor=executor).run()
     else:
-        from gfm_env.experiments.benchmark_report import write_markdown, write_report
-
         if not args.out.is_dir():
             parser.error(f"--out: {args.out} holds no benchmark to report on (run gfm-env benchmark first)")
         try:
-            write_report(args.out)
-            write_markdown(args.out)
-        except ProvenanceError as err:
+            rebuild_report(args.out)
+        except (ProvenanceError, KeyError, TypeError, ValueError) as err:
             parser.error(f"--out: {err}")
     if args.readme:
         from gfm_env.experiments.benchmark_report import write_readme

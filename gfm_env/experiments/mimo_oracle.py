@@ -1,6 +1,6 @@
 """Per-event oracle for a multi-dimensional action (zonal, P+Q, per-GFM), by batched coordinate search.
 
-The scalar oracle (:mod:`gfm_env.oracle`) gives each event's best common gain; this one
+The scalar oracle (:mod:`gfm_env.experiments.oracle`) gives each event's best common gain; this one
 gives its best action vector, for an env whose action has ``n`` channels, searching the
 box [-1, 1]^n of action units (the env maps each channel onto its gain range).
 
@@ -26,7 +26,7 @@ the true per-event optimum, tighter with more passes (the number is recorded).
 Cache: ``<cache_dir>/mimo_oracle_<hash>.json`` (hash of the model, cost, window, penalty,
 action mode, search settings and the code that shapes J), evaluations keyed by event hash
 and action vector, the optima by event hash and start, every entry sealed
-(:class:`gfm_env.oracle.SealedCache`: an edited one is named, set aside and recomputed);
+(:class:`gfm_env.experiments.oracle.SealedCache`: an edited one is named, set aside and recomputed);
 a cache that does not parse is set aside and rebuilt.
 """
 
@@ -40,11 +40,12 @@ from pathlib import Path
 
 import numpy as np
 
+from gfm_env.actions import action_kind
 from gfm_env.config import EnvConfig
-from gfm_env.env import PlannedEvent, gains_of
+from gfm_env.env import PlannedEvent
 from gfm_env.evaluate import charged_cost, score
 from gfm_env.executor import Executor, mapper
-from gfm_env.oracle import MAX_BATCH, SealedCache, event_hash
+from gfm_env.experiments.oracle import MAX_BATCH, SealedCache, event_hash
 from gfm_env.provenance import SIMULATION, code_hash, content_hash
 from gfm_env.simulator import get_system
 
@@ -64,9 +65,10 @@ class VectorOptimum:
 def action_chunk(task: tuple[EnvConfig, str, list, np.ndarray, list]) -> np.ndarray:
     """J the env charges for one batch ``(cfg, topology, disturbances, actions (B, n), refs)``."""
     cfg, topology, disturbances, actions, refs = task
-    mp, mq = gains_of(cfg, actions)
-    extra = {} if mq is None else {"mq": mq}
-    sc = score(get_system(topology, cfg.model), disturbances, mp, spec=cfg.cost, t_end=cfg.t_end, refs=refs, **extra)
+    settings = action_kind(cfg).settings(actions)
+    extra = {"gfm": settings.overrides} if settings.overrides else {}
+    sc = score(get_system(topology, cfg.model), disturbances, settings.mp, spec=cfg.cost, t_end=cfg.t_end, refs=refs,
+               **extra)
     return charged_cost(sc, cfg.cost.weights, cfg.penalty, cfg.unstable_penalty)
 
 

@@ -57,7 +57,7 @@ def scoring_hash(cfg: EnvConfig) -> str:
     """Hash of everything besides the event that sets an event's J (model, cost, window, penalty)."""
     if cfg.n_actions != 1:
         raise ValueError("the scalar oracle needs a common gain and no mq action (per_gfm, zonal, tune_mq off); "
-                         "gfm_env.mimo_oracle searches the others")
+                         "gfm_env.experiments.mimo_oracle searches the others")
     return content_hash("oracle-v2", GRID_POINTS, GOLDEN_ITERATIONS, cfg.model, cfg.cost, cfg.t_end, cfg.penalty,
                         cfg.unstable_penalty, code_hash(SIMULATION))
 

@@ -13,7 +13,7 @@ loaded where the rollout runs (:func:`load_policy`).
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -116,7 +116,28 @@ def run_policies(policies: dict[str, Any], env_id: str, seeds: Sequence[int], n_
             for p, name in enumerate(names)}
 
 
-def rollout_task(task: tuple[dict[str, Any], str, Sequence[int], int, dict[str, Any]]) -> dict[str, Trace]:
-    """:func:`run_policies` of ``(policies, env_id, seeds, n_events, overrides)``: an executor task."""
-    policies, env_id, seeds, n_events, overrides = task
-    return run_policies(policies, env_id, seeds, n_events, **overrides)
+@dataclass(frozen=True)
+class Rollout:
+    """One executor task: ``policies`` on the episodes of ``seeds`` of ``env_id``.
+
+    Attributes:
+        policies: Name -> policy (an agent, or a :class:`ModelRef` loaded where the task runs).
+        env_id: The registered env.
+        seeds: One episode per seed.
+        n_events: Events per episode.
+        overrides: Env arguments on top of the id's.
+    """
+
+    policies: dict[str, Any]
+    env_id: str
+    seeds: tuple[int, ...]
+    n_events: int
+    overrides: dict[str, Any] = field(default_factory=dict)
+
+
+def rollout_task(task: Rollout | tuple) -> dict[str, Trace]:
+    """:func:`run_policies` of one :class:`Rollout` (or of a tuple of its fields, in order:
+    what the tasks were before the dataclass)."""
+    if isinstance(task, tuple):
+        task = Rollout(*task)
+    return run_policies(task.policies, task.env_id, task.seeds, task.n_events, **task.overrides)

@@ -7,8 +7,8 @@ rerun when its stamp matches):
 1. **Event lists**: ``lists`` episodes of ``n_events`` localised random events (the
    ``DroopTuningLocal-v3`` rules: random topology, each event confined to an area drawn
    before it), seeded from :data:`LIST_SEED0`, unseen by training (seeds from 0).
-2. **Oracles** per event: the best common gain (:class:`gfm_env.oracle.CostTable`), and
-   from it, by batched coordinate search (:class:`gfm_env.mimo_oracle.VectorCostTable`),
+2. **Oracles** per event: the best common gain (:class:`gfm_env.experiments.oracle.CostTable`), and
+   from it, by batched coordinate search (:class:`gfm_env.experiments.mimo_oracle.VectorCostTable`),
    the best zonal gains (5), the best common gain with the best common ``mq`` (P+Q), and
    on the first ``per_gfm_lists`` lists the best per-GFM gains (35; a cheaper search:
    grid 5, 3 golden rounds, one pass). Each search starts at the common optimum, so it is
@@ -51,8 +51,8 @@ from gfm_env.config import MQ_RANGE, make_config
 from gfm_env.env import event_plan
 from gfm_env.executor import Executor
 from gfm_env.experiments.flags import check_out, locked, require_positive
+from gfm_env.experiments.oracle import CostTable, event_hash
 from gfm_env.experiments.study import Step, Study
-from gfm_env.oracle import CostTable, event_hash
 from gfm_env.provenance import AGENT_RESULTS, REPORT, SIMULATION, ProvenanceError, content_hash, read_sidecar, verified
 from gfm_env.results import read_csv, replace_block
 
@@ -164,7 +164,7 @@ class SpatialStudy(Study):
 
     # -- steps ---------------------------------------------------------------------------
     def oracle(self) -> None:
-        from gfm_env.mimo_oracle import VectorCostTable
+        from gfm_env.experiments.mimo_oracle import VectorCostTable
 
         cache = self.out / "oracle_cache"
         common_cfg = mode_config("common", self.budget.n_events)
@@ -201,11 +201,11 @@ class SpatialStudy(Study):
                 for algo in self.budget.algos for seed in range(self.budget.train_seeds)]
 
     def train(self) -> None:
-        from gfm_env.experiments.training import train_task
+        from gfm_env.experiments.training import TrainRun, train_task
 
-        tasks = [(algo, seed, str(path), self.budget.train_events, MODES[mode]["env_id"], self.budget.checkpoint_every,
-                  self.budget.hyperparams.get(algo, {}), self.force, MODES[mode]["kwargs"])
-                 for mode, algo, seed, path in self.run_dirs()]
+        tasks = [TrainRun(algo, seed, str(path), self.budget.train_events, MODES[mode]["env_id"],
+                          self.budget.checkpoint_every, self.budget.hyperparams.get(algo, {}), self.force,
+                          MODES[mode]["kwargs"]) for mode, algo, seed, path in self.run_dirs()]
         list(self.executor.map(train_task, tasks))
         self.write_csv("spatial_training.csv", [
             {"mode": m, "algo": a, "train_seed": s, "final_sha256": read_sidecar(verified(p / "final.zip"))["sha256"]}
@@ -214,12 +214,12 @@ class SpatialStudy(Study):
     def evaluate(self) -> None:
         from agents.esc import RelayESC
         from agents.mimo import CoordinateRelayESC, MultiPerturbationESC
-        from gfm_env.experiments.rollouts import ModelRef, rollout_task
+        from gfm_env.experiments.rollouts import ModelRef, Rollout, rollout_task
         from gfm_env.experiments.training import checkpoints
 
         tasks, meta = [], []
         env_id, extra = env_of("common")
-        tasks.append(({"0": RelayESC()}, env_id, sorted(self.plans), self.budget.n_events, extra))
+        tasks.append(Rollout({"0": RelayESC()}, env_id, tuple(sorted(self.plans)), self.budget.n_events, extra))
         meta.append([("common", "relay_esc", -1, -1)])
         for mode in self.budget.modes:
             n = mode_config(mode, 1).n_actions
@@ -236,12 +236,13 @@ class SpatialStudy(Study):
             keys = list(group)
             env_id, extra = env_of(mode)
             for start in range(0, len(keys), 8):
-                tasks.append(({k: group[k] for k in keys[start:start + 8]}, env_id, self.lists_of(mode),
-                              self.budget.n_events, extra))
+                tasks.append(Rollout({k: group[k] for k in keys[start:start + 8]}, env_id, tuple(self.lists_of(mode)),
+                                     self.budget.n_events, extra))
                 meta.append(names[start:start + 8])
         rows = []
-        for (group, _, seeds, _, _), names, traces in zip(tasks, meta, self.executor.map(rollout_task, tasks)):
-            for key, (mode, agent, seed, events) in zip(group, names):
+        for task, names, traces in zip(tasks, meta, self.executor.map(rollout_task, tasks)):
+            seeds = task.seeds
+            for key, (mode, agent, seed, events) in zip(task.policies, names):
                 tr = traces[key]
                 for i, list_seed in enumerate(seeds):
                     for t in range(self.budget.n_events):

@@ -21,6 +21,7 @@ import argparse
 import logging
 import os
 import re
+from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
 from typing import Any
@@ -270,22 +271,47 @@ def train(algo: str, env_id: str = DEFAULT_ENV, timesteps: int | None = None, se
     return final
 
 
-def train_task(task: tuple) -> str:
-    """One training run as an executor task: ``(algo, seed, path, events, env_id,
-    checkpoint_every, hyperparams, force[, env_overrides])``; ``hyperparams`` may hold the
-    zoo key ``n_envs``. ``force`` redoes the run: neither its final model nor a checkpoint is
-    reused. Returns the run folder."""
-    algo, seed, path, events, env_id, every, hp, force, *rest = task
-    overrides = dict(rest[0]) if rest else {}
-    hp = dict(hp)
+@dataclass(frozen=True)
+class TrainRun:
+    """One training run as an executor task (:func:`train_task`).
+
+    Attributes:
+        algo: ``ppo``, ``sac``, ``td3``, ``a2c`` or ``ddpg``.
+        seed: Seed of the model and the training events.
+        path: The run folder.
+        events: Training events.
+        env_id: The registered env trained on.
+        checkpoint_every: Events between checkpoints.
+        hyperparams: Entries over the YAML's (the zoo key ``n_envs`` included).
+        force: Redo the run: neither its final model nor a checkpoint is reused.
+        env_overrides: Env arguments on top of the id's.
+    """
+
+    algo: str
+    seed: int
+    path: str
+    events: int
+    env_id: str
+    checkpoint_every: int
+    hyperparams: dict[str, Any] = field(default_factory=dict)
+    force: bool = False
+    env_overrides: dict[str, Any] = field(default_factory=dict)
+
+
+def train_task(task: TrainRun | tuple) -> str:
+    """Run one :class:`TrainRun` (resuming it if interrupted); returns the run folder. (A
+    tuple of its fields, in order, is taken too: what the tasks were before the dataclass.)"""
+    if isinstance(task, tuple):
+        task = TrainRun(*task)
+    hp = dict(task.hyperparams)
     n_envs = hp.pop("n_envs", None)
-    path = Path(path)
-    if force:
+    path = Path(task.path)
+    if task.force:
         if (path / "final.zip").exists():
             (path / "final.zip").unlink()
         set_aside(path / "checkpoints")
-    train(algo, env_id, events, seed=seed, out_dir=path, n_envs=n_envs, eval_freq=0, progress=False,
-          hyperparams=hp, checkpoint_every=every, **overrides)
+    train(task.algo, task.env_id, task.events, seed=task.seed, out_dir=path, n_envs=n_envs, eval_freq=0,
+          progress=False, hyperparams=hp, checkpoint_every=task.checkpoint_every, **task.env_overrides)
     return str(path)
 
 
