@@ -11,6 +11,7 @@ Every other module refers to these by name; a number from the paper appears nowh
 - :data:`N_EVENTS`: the ESC horizon of every case [events].
 - :data:`OPTIMA`, :data:`COST_LEVELS`, :data:`ESC_BANDS`: the numbers the paper reports,
   for the reproduction report and the figures.
+- :data:`WEIGHT_SENSITIVITY`: the "absolute sensitivities" the paper reports for its weights.
 """
 
 from __future__ import annotations
@@ -65,3 +66,8 @@ FIG5_DAMPED_MP: Final = 0.0125
 FIG5_LOAD: Final = 0.2
 FIG5_T_END: Final = 20.0
 FIG5_LATE: Final = 15.0
+
+#: "The corresponding sensitivity analysis yields absolute sensitivities of [0.31, 0.76,
+#: 0.27, 0.76]" (section III), per weight in :data:`WEIGHTS`' order; the paper does not
+#: define the quantity (``gfm_env.experiments.weights`` tries the candidates).
+WEIGHT_SENSITIVITY: Final = MappingProxyType({"E_avg": 0.31, "R_mean": 0.76, "R_max": 0.27, "F_final": 0.76})

@@ -106,9 +106,12 @@ CODE_GROUPS: dict[str, tuple[str, ...]] = {
     "agents": ("agents/*.py", "agents/hyperparams/*.yml", "gfm_env/experiments/training.py"),
     # how the benchmark searches, rolls out and counts
     "benchmark": ("gfm_env/experiments/benchmark.py", "gfm_env/experiments/tuners.py",
-                  "gfm_env/experiments/hpsearch.py", "gfm_env/experiments/tune.py", "gfm_env/experiments/rollouts.py"),
+                  "gfm_env/experiments/hpsearch.py", "gfm_env/experiments/tune.py", "gfm_env/experiments/rollouts.py",
+                  "gfm_env/experiments/oracle.py", "gfm_env/experiments/mimo_oracle.py"),
     # the statistics, tables and figures drawn from result files
     "report": ("gfm_env/experiments/benchmark_report.py", "gfm_env/experiments/statistics.py", "gfm_env/figures.py"),
+    # the weights study's arithmetic on the simulated terms
+    "weights": ("gfm_env/experiments/weights.py",),
 }
 #: What a simulated result depends on (a sweep, an oracle, a calibration).
 SIMULATION = ("physics", "scoring", "env")

@@ -14,7 +14,8 @@ import sys
 
 #: Subcommand -> module of gfm_env.experiments whose main(argv) runs it.
 JOBS = {"reproduce": "reproduce", "sweep": "sweep", "calibrate": "calibrate", "train": "training",
-        "bench": "bench_sim", "benchmark": "benchmark", "tune": "tune", "scale": "bench_scale", "spatial": "spatial"}
+        "bench": "bench_sim", "benchmark": "benchmark", "tune": "tune", "scale": "bench_scale", "spatial": "spatial",
+        "weights": "weights"}
 
 
 def main(argv: list[str] | None = None) -> None:
