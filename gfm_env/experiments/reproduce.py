@@ -165,6 +165,7 @@ def write_report(out: Path) -> None:
               "![benchmark](benchmark/benchmark_droop_cost.png)", "",
               "![learning curves](benchmark/learning_curve.png)", ""]
     lines += ["## Spatial droop (paper's future work)", ""] + _spatial_section(out)
+    lines += ["## The cost's weights (the paper's sensitivity figure)", ""] + _weights_section(out)
     tmp = out / "report.tmp"
     tmp.write_text("\n".join(lines))
     tmp.replace(out / "report.md")
@@ -204,6 +205,18 @@ class Reproduction(Study):
                 Step("esc tracking", ("esc_tracking.csv",), lambda: run_esc_tracking(out), reads=("sweep.csv",),
                      code=AGENT_RESULTS),
                 Step("fig5", ("fig5.csv",), lambda: run_fig5(out), reads=("esc_tracking.csv",))]
+
+
+def _weights_section(out: Path) -> list[str]:
+    """The weights study's block when ``<out>/weights`` holds an intact one, else how to make it
+    (about 15 s: ``gfm-env weights``)."""
+    from gfm_env.provenance import status
+
+    folder = out / "weights"
+    if status(folder / "weights.md") != "ok":
+        return ["Not run here: `gfm-env weights --out " + str(folder) + "` makes it (docs/weights.md has the "
+                "numbers).", ""]
+    return [(folder / "weights.md").read_text(), "", "![weights](weights/weights.png)", ""]
 
 
 def reproduce(out: Path = Path("results"), quick: bool = False, force: bool = False,
