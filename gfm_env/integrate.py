@@ -18,7 +18,7 @@ import numpy as np
 
 # Dormand-Prince 5(4) tableau.
 _C = np.array([0.0, 1 / 5, 3 / 10, 4 / 5, 8 / 9, 1.0])
-_A = [
+DP_A = [
     [],
     [1 / 5],
     [3 / 40, 9 / 40],
@@ -26,10 +26,10 @@ _A = [
     [19372 / 6561, -25360 / 2187, 64448 / 6561, -212 / 729],
     [9017 / 3168, -355 / 33, 46732 / 5247, 49 / 176, -5103 / 18656],
 ]
-_B = np.array([35 / 384, 0.0, 500 / 1113, 125 / 192, -2187 / 6784, 11 / 84, 0.0])
-_E = np.array([-71 / 57600, 0.0, 71 / 16695, -71 / 1920, 17253 / 339200, -22 / 525, 1 / 40])
-# Dense output: y(t + θh) = y + h Σ_j (K.T @ _P)[:, j] θ^(j+1).
-_P = np.array([
+DP_B = np.array([35 / 384, 0.0, 500 / 1113, 125 / 192, -2187 / 6784, 11 / 84, 0.0])
+DP_E = np.array([-71 / 57600, 0.0, 71 / 16695, -71 / 1920, 17253 / 339200, -22 / 525, 1 / 40])
+# Dense output: y(t + θh) = y + h Σ_j (K.T @ DP_P)[:, j] θ^(j+1).
+DP_P = np.array([
     [1, -8048581381 / 2820520608, 8663915743 / 2820520608, -12715105075 / 11282082432],
     [0, 0, 0, 0],
     [0, 131558114200 / 32700410799, -68118460800 / 10900136933, 87487479700 / 32700410799],
@@ -128,15 +128,15 @@ def dopri5_segment(
             raise RuntimeError(f"integrator exceeded max_steps={max_steps} in [{state.t}, {t_end}] s")
         h = min(h, t_end - t)
         for s in range(1, 6):
-            dy = sum(a * K[j] for j, a in enumerate(_A[s]) if a != 0.0)
+            dy = sum(a * K[j] for j, a in enumerate(DP_A[s]) if a != 0.0)
             K[s] = _masked(f(t + _C[s] * h, y + h * dy), alive)
-        y_new = y + h * np.tensordot(_B[:6], K[:6], axes=1)
+        y_new = y + h * np.tensordot(DP_B[:6], K[:6], axes=1)
         K[6] = _masked(f(t + h, y_new), alive)
         stats.n_fev += 6
         finite = np.all(np.isfinite(y_new), axis=1) & np.all(np.isfinite(K[6]), axis=1)
         if fixed_step is None:
             scale = atol + rtol * np.maximum(np.abs(y), np.abs(y_new))
-            err_rows = np.sqrt(np.mean((h * np.tensordot(_E, K, axes=1) / scale) ** 2, axis=1))
+            err_rows = np.sqrt(np.mean((h * np.tensordot(DP_E, K, axes=1) / scale) ** 2, axis=1))
             err_rows = np.where(alive & finite, err_rows, 0.0)
             err = float(np.max(err_rows)) if np.any(alive) else 0.0
             if err > 1.0 and h > h_min:
@@ -153,7 +153,7 @@ def dopri5_segment(
         while k_out < len(t_out) and t_out[k_out] <= t + h + 1e-12:
             theta = (t_out[k_out] - t) / h
             if Q is None:
-                Q = np.tensordot(_P.T, K, axes=1)  # (4, B, n), once per step
+                Q = np.tensordot(DP_P.T, K, axes=1)  # (4, B, n), once per step
             powers = theta ** np.arange(1, 5)
             y_k = y + h * np.tensordot(powers, Q, axes=1)
             y_k[~alive | newly_dead] = np.nan

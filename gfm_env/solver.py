@@ -21,6 +21,12 @@ about 7 % slower here) unless ``NUMBA_THREADING_LAYER`` is set. The workqueue la
 not safe against two threads launching kernels at once; :func:`integrate_batch` holds
 the GIL for its whole run (no ``nogil``), so Python threads take turns.
 
+The engine's pieces are public (the tableau ``TABLEAU_A`` with ``gfm_env.integrate.DP_B``,
+``DP_E``, ``DP_P``; :func:`combine_stages`, :func:`error_terms`, :func:`dense_sample`,
+:func:`diverged`, :func:`record_sample`), so the measurements of what bounds it
+(``scripts/engine_bounds.py``, ``scripts/integrator_experiment.py``) time the engine's
+own code, not a copy of it.
+
 Compiled functions are cached on disk (``cache=True``, in ``__pycache__`` next to the
 modules), so only the first call on a machine pays the compile. Every process runs the
 engine as loaded from that cache (:func:`ensure_compiled`): the machine code numba builds
@@ -44,16 +50,16 @@ if "NUMBA_THREADING_LAYER" not in os.environ:
     numba.config.THREADING_LAYER = "forksafe"
 
 from gfm_env.devices import DELTA, FASTMATH, GFM_STATES, N_MODES, OMEGA_STATES, PMT, SG_M, XPM, gfm_omega  # noqa: E402
-from gfm_env.integrate import _B, _E, _P  # noqa: E402
+from gfm_env.integrate import DP_B, DP_E, DP_P  # noqa: E402
 from gfm_env.interface import N_NET, over_limit_after_rhs, rhs, update_limit_set  # noqa: E402
 from gfm_env.modes import project, switch_fraction, update_modes  # noqa: E402
 
-_A = np.zeros((6, 6))
-_A[1, :1] = [1 / 5]
-_A[2, :2] = [3 / 40, 9 / 40]
-_A[3, :3] = [44 / 45, -56 / 15, 32 / 9]
-_A[4, :4] = [19372 / 6561, -25360 / 2187, 64448 / 6561, -212 / 729]
-_A[5, :5] = [9017 / 3168, -355 / 33, 46732 / 5247, 49 / 176, -5103 / 18656]
+TABLEAU_A = np.zeros((6, 6))
+TABLEAU_A[1, :1] = [1 / 5]
+TABLEAU_A[2, :2] = [3 / 40, 9 / 40]
+TABLEAU_A[3, :3] = [44 / 45, -56 / 15, 32 / 9]
+TABLEAU_A[4, :4] = [19372 / 6561, -25360 / 2187, 64448 / 6561, -212 / 729]
+TABLEAU_A[5, :5] = [9017 / 3168, -355 / 33, 46732 / 5247, 49 / 176, -5103 / 18656]
 
 #: A row is declared unstable when any SG speed deviation exceeds this [pu] ...
 OMEGA_LIMIT = 0.05
@@ -116,12 +122,12 @@ def _engine_cached() -> bool:
 
 
 @njit(cache=True)
-def _error_terms(y: np.ndarray, ynew: np.ndarray, K: np.ndarray, h: float, rtol: float, atol: float,
+def error_terms(y: np.ndarray, ynew: np.ndarray, K: np.ndarray, h: float, rtol: float, atol: float,
                  out: np.ndarray) -> None:
     """Each state's squared scaled error estimate, ``(h Σ_j E_j K_j / (atol + rtol max(|y|,
     |ynew|)))**2``, in one pass over the states (so the loop vectorises); each state's sum
     is taken in the order j."""
-    e = _E
+    e = DP_E
     for q in range(out.shape[0]):
         slope = (e[0] * K[0, q] + e[1] * K[1, q] + e[2] * K[2, q] + e[3] * K[3, q] + e[4] * K[4, q]
                  + e[5] * K[5, q] + e[6] * K[6, q])
@@ -129,7 +135,7 @@ def _error_terms(y: np.ndarray, ynew: np.ndarray, K: np.ndarray, h: float, rtol:
 
 
 @njit(cache=True)
-def _combine(y: np.ndarray, K: np.ndarray, w: np.ndarray, m: int, h: float, out: np.ndarray) -> None:
+def combine_stages(y: np.ndarray, K: np.ndarray, w: np.ndarray, m: int, h: float, out: np.ndarray) -> None:
     """``out = y + h Σ_{j<m} w_j K_j``: a stage's state (m = 1 ... 5), or the step's end (m = 6).
 
     Written out for each m, so the loop over states vectorises (a loop over j inside it
@@ -161,7 +167,7 @@ def _combine(y: np.ndarray, K: np.ndarray, w: np.ndarray, m: int, h: float, out:
 def _dense(y: np.ndarray, K: np.ndarray, h: float, theta: float, weight: np.ndarray, out: np.ndarray, lo: int,
            hi: int) -> None:
     """States ``lo:hi`` at t + θh from the step's 4th-order interpolant (``weight``: its
-    polynomials at θ, from :func:`_dense_sample`), written out over the 7 stages so the
+    polynomials at θ, from :func:`dense_sample`), written out over the 7 stages so the
     loop over states vectorises."""
     w0, w1, w2, w3, w4, w5, w6 = weight[0], weight[1], weight[2], weight[3], weight[4], weight[5], weight[6]
     for q in range(lo, hi):
@@ -171,13 +177,13 @@ def _dense(y: np.ndarray, K: np.ndarray, h: float, theta: float, weight: np.ndar
 
 
 @njit(cache=True)
-def _dense_sample(y: np.ndarray, K: np.ndarray, h: float, theta: float, weight: np.ndarray, out: np.ndarray,
+def dense_sample(y: np.ndarray, K: np.ndarray, h: float, theta: float, weight: np.ndarray, out: np.ndarray,
                   ns: int, ng: int, full: bool, modes: np.ndarray) -> None:
     """The states a sample needs at t + θh: all of them for a full record, else the SG
     speeds and the blocks the GFM frequencies are read from under the step's limiter
     ``modes`` (``OMEGA_STATES``)."""
     for j in range(7):
-        weight[j] = _P[j, 0] + theta * (_P[j, 1] + theta * (_P[j, 2] + theta * _P[j, 3]))
+        weight[j] = DP_P[j, 0] + theta * (DP_P[j, 1] + theta * (DP_P[j, 2] + theta * DP_P[j, 3]))
     if full:
         _dense(y, K, h, theta, weight, out, 0, y.shape[0])
         return
@@ -197,7 +203,7 @@ def _any_set(mode: np.ndarray) -> bool:
 
 
 @njit(cache=True)
-def _diverged(y: np.ndarray, ns: int, ng: int, sgp: np.ndarray, omega_limit: float, angle_limit: float) -> bool:
+def diverged(y: np.ndarray, ns: int, ng: int, sgp: np.ndarray, omega_limit: float, angle_limit: float) -> bool:
     msum = 0.0
     dcoi = 0.0
     for i in range(ns):
@@ -228,7 +234,7 @@ def _finite(y: np.ndarray, lo: int) -> bool:
 
 
 @njit(cache=True)
-def _record(k: int, y: np.ndarray, Yr: np.ndarray, Yi: np.ndarray, Yc: np.ndarray, mp: np.ndarray,
+def record_sample(k: int, y: np.ndarray, Yr: np.ndarray, Yi: np.ndarray, Yc: np.ndarray, mp: np.ndarray,
             sgp: np.ndarray, gp: np.ndarray, sc: np.ndarray, full: bool, o_sg: np.ndarray,
             o_g: np.ndarray, o_net: np.ndarray, frozen: np.ndarray, limited: np.ndarray, scratch: np.ndarray,
             net: np.ndarray, work: np.ndarray) -> None:
@@ -296,8 +302,8 @@ def integrate_row(x0: np.ndarray, Ys: np.ndarray, seg_idx: np.ndarray, seg_end: 
         if k_out == 0 and t_out[0] == t:
             k_out = 1
         if k_out > 0 and abs(t_out[k_out - 1] - t) <= 1e-12 * max(1.0, t):
-            _record(k_out - 1, y, Yr, Yi, Yc, mp, sgp, gp, sc, full, o_sg, o_g, o_net, frozen, limited, scratch,
-                    net, work)
+            record_sample(k_out - 1, y, Yr, Yi, Yc, mp, sgp, gp, sc, full, o_sg, o_g, o_net, frozen, limited,
+                          scratch, net, work)
         rhs(y, Yr, Yi, Yc, mp, sgp, gp, sc, frozen, limited, K[0], net, work)
         counters[2] += 1
         while t < t_end - 1e-12 * max(1.0, t_end):
@@ -307,14 +313,14 @@ def integrate_row(x0: np.ndarray, Ys: np.ndarray, seg_idx: np.ndarray, seg_end: 
                 break
             h = min(h, t_end - t)
             for st in range(1, 6):
-                _combine(y, K, _A[st], st, h, ytmp)
+                combine_stages(y, K, TABLEAU_A[st], st, h, ytmp)
                 rhs(ytmp, Yr, Yi, Yc, mp, sgp, gp, sc, frozen, limited, K[st], net, work)
-            _combine(y, K, _B, 6, h, ynew)
+            combine_stages(y, K, DP_B, 6, h, ynew)
             rhs(ynew, Yr, Yi, Yc, mp, sgp, gp, sc, frozen, limited, K[6], net, work)
             counters[2] += 6
             err = 0.0
             if fixed_step <= 0:
-                _error_terms(y, ynew, K, h, rtol, atol, scratch)
+                error_terms(y, ynew, K, h, rtol, atol, scratch)
                 for q in range(n):  # summed in order
                     err += scratch[q]
                 err = math.sqrt(err / n_err)
@@ -342,14 +348,14 @@ def integrate_row(x0: np.ndarray, Ys: np.ndarray, seg_idx: np.ndarray, seg_end: 
                     continue
             # A step forced through at h_min (a switching instant) is kept; divergence is
             # judged by the state alone.
-            bad = _diverged(ynew, ns, ng, sgp, omega_limit, angle_limit)
+            bad = diverged(ynew, ns, ng, sgp, omega_limit, angle_limit)
             if bad:
                 _fill_nan(k_out, o_sg, o_g, o_net, full)
                 return t + h
             while k_out < n_t and t_out[k_out] <= t + h + 1e-12:
-                _dense_sample(y, K, h, (t_out[k_out] - t) / h, weight, ytmp, ns, ng, full, frozen)
-                _record(k_out, ytmp, Yr, Yi, Yc, mp, sgp, gp, sc, full, o_sg, o_g, o_net, frozen, limited, scratch,
-                        net, work)
+                dense_sample(y, K, h, (t_out[k_out] - t) / h, weight, ytmp, ns, ng, full, frozen)
+                record_sample(k_out, ytmp, Yr, Yi, Yc, mp, sgp, gp, sc, full, o_sg, o_g, o_net, frozen, limited,
+                              scratch, net, work)
                 k_out += 1
             t += h
             for q in range(n):
@@ -419,5 +425,5 @@ def diverged_rows(X: np.ndarray, ng: int, sgp: np.ndarray, omega_limit: float, a
     """Rows of a batch of states (B, n_states) that have lost synchronism (the solver's test)."""
     out = np.zeros(X.shape[0], dtype=np.bool_)
     for b in range(X.shape[0]):
-        out[b] = _diverged(X[b], sgp.shape[1], ng, sgp, omega_limit, angle_limit)
+        out[b] = diverged(X[b], sgp.shape[1], ng, sgp, omega_limit, angle_limit)
     return out

@@ -35,12 +35,12 @@ from numba import njit
 
 from gfm_env.devices import FASTMATH, N_MODES
 from gfm_env.experiments.bench_sim import best_time
-from gfm_env.integrate import _B
+from gfm_env.integrate import DP_B
 from gfm_env.interface import N_NET, matvec, rhs
 from gfm_env.modes import project, switch_fraction, update_modes
 from gfm_env.reference import reference_events, reference_simulation
 from gfm_env.simulator import get_system, simulate
-from gfm_env.solver import _A, _combine, _dense_sample, _diverged, _error_terms, _record
+from gfm_env.solver import TABLEAU_A, combine_stages, dense_sample, diverged, error_terms, record_sample
 
 MP = 0.011
 
@@ -175,7 +175,7 @@ def _repeat_rhs(N, x, Yr, Yi, Yc, mp, sgp, gp, sc, modes, limited, dx, net, work
 def _repeat_error(N, y, K, out):
     err = 0.0
     for _ in range(N):
-        _error_terms(y, y, K, 0.02, 1e-5, 1e-8, out)
+        error_terms(y, y, K, 0.02, 1e-5, 1e-8, out)
         for q in range(y.shape[0]):  # summed in order, as the engine does
             err += out[q]
     return err
@@ -185,8 +185,8 @@ def _repeat_error(N, y, K, out):
 def _repeat_stage_sums(N, y, K, A, B, out):
     for _ in range(N):
         for m in range(1, 6):
-            _combine(y, K, A[m], m, 0.02, out)
-        _combine(y, K, B, 6, 0.02, out)
+            combine_stages(y, K, A[m], m, 0.02, out)
+        combine_stages(y, K, B, 6, 0.02, out)
 
 
 @njit(cache=True)
@@ -202,7 +202,7 @@ def _repeat_modes(N, y, y1, ns, ng, gp, sc, modes):
 def _repeat_diverged(N, y, ns, ng, sgp):
     bad = False
     for _ in range(N):
-        bad |= _diverged(y, ns, ng, sgp, 0.05, 2.0 * np.pi)
+        bad |= diverged(y, ns, ng, sgp, 0.05, 2.0 * np.pi)
     return bad
 
 
@@ -211,8 +211,8 @@ def _repeat_sample(N, y, K, Yr, Yi, Yc, mp, sgp, gp, sc, modes, limited, out, o_
     ns, ng = sgp.shape[1], gp.shape[1]
     weight = np.empty(7)
     for i in range(N):
-        _dense_sample(y, K, 0.02, 0.5, weight, out, ns, ng, False, modes)
-        _record(i % o_sg.shape[0], out, Yr, Yi, Yc, mp, sgp, gp, sc, False, o_sg, o_g, o_net, modes, limited,
+        dense_sample(y, K, 0.02, 0.5, weight, out, ns, ng, False, modes)
+        record_sample(i % o_sg.shape[0], out, Yr, Yi, Yc, mp, sgp, gp, sc, False, o_sg, o_g, o_net, modes, limited,
                 out, net, work)
 
 
@@ -235,7 +235,7 @@ def time_budget(N: int = 20_000) -> None:
         ("derivative call", best_us(_repeat_rhs, N, y, Yr, Yi, Y, mp, sgp, gp, sc, modes, limited, dx, net,
                                     work), calls),
         ("error estimate and its sum, a step", best_us(_repeat_error, N, y, K, out), steps),
-        ("six stage sums, a step", best_us(_repeat_stage_sums, N, y, K, _A, _B, out), steps),
+        ("six stage sums, a step", best_us(_repeat_stage_sums, N, y, K, TABLEAU_A, DP_B, out), steps),
         ("limiter modes, a step", best_us(_repeat_modes, N, y, y1, ns, ng, gp, sc, modes), steps),
         ("divergence test, a step", best_us(_repeat_diverged, N, y, ns, ng, sgp), steps),
         ("output sample", best_us(_repeat_sample, N, y, K, Yr, Yi, Y, mp, sgp, gp, sc, modes, limited, out, o_sg,

@@ -201,10 +201,10 @@ def integrate(system, event, mp: float, pair: Pair, implicit: str, rtol: float, 
 
 
 def main(argv: list[str] | None = None) -> None:
-    from gfm_env.integrate import _B
+    from gfm_env.integrate import DP_B
     from gfm_env.reference import reference_events, reference_simulation
     from gfm_env.simulator import get_system, simulate
-    from gfm_env.solver import _A
+    from gfm_env.solver import TABLEAU_A
 
     events = reference_events()
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -241,7 +241,8 @@ def main(argv: list[str] | None = None) -> None:
         else:
             lam = spectrum(system)
             print(f"  stable step on the spectrum (real parts down to {lam.real.min():.0f}/s, |imaginary| up to "
-                  f"{np.abs(lam.imag).max():.0f} rad/s): Dormand-Prince {1e3 * stable_step(_A, _B[:6], lam):.1f} ms, "
+                  f"{np.abs(lam.imag).max():.0f} rad/s): Dormand-Prince "
+                  f"{1e3 * stable_step(TABLEAU_A, DP_B[:6], lam):.1f} ms, "
                   f"{pair.name} {1e3 * stable_step(pair.a_explicit, pair.b, lam):.1f} ms, its embedding "
                   f"{1e3 * stable_step(pair.a_explicit, pair.b_hat, lam):.1f} ms")
             label = pair.name

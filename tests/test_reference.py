@@ -91,3 +91,17 @@ def test_every_recorded_sample_respects_the_current_limit_in_force(mp):
     assert np.nanmax(ratio) <= 1.0 + 5e-3
     assert np.array_equal(tr.n_limited, at_limit)
     assert tr.n_limited.max() >= 2  # the events do drive units into the limit
+
+
+@pytest.mark.parametrize("script", ["engine_bounds.py", "integrator_experiment.py"])
+def test_the_engine_measurements_import_the_engines_own_pieces(script):
+    """The research scripts time the engine's public pieces (no private names): they import."""
+    import importlib.util
+
+    path = Path(__file__).resolve().parents[1] / "scripts" / script
+    spec = importlib.util.spec_from_file_location(script[:-3], path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    assert callable(module.main)
+    text = path.read_text()
+    assert "from gfm_env.solver import _" not in text and "from gfm_env.integrate import _" not in text
