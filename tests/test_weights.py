@@ -78,7 +78,7 @@ def test_quick_study_writes_its_files_the_table_and_the_rule(quick):
         assert status(out / name) == "ok", name
     md = (out / "weights.md").read_text()
     assert "elasticity_mp" in md and "Pareto front" in md and "Rule: any weights within a factor 2" in md
-    assert "relay step K = 0.0019 pu" in md and md in stdout
+    assert "relay step, K = 0.0019 pu" in md and md in stdout
     before = (out / "weights_terms.csv").stat().st_mtime_ns
     subprocess.run([*CLI, "--quick", "--out", str(out)], cwd=ROOT, check=True, capture_output=True, timeout=600)
     assert (out / "weights_terms.csv").stat().st_mtime_ns == before  # the simulation is reused
