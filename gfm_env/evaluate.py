@@ -14,13 +14,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from gfm_env.case68 import F_NOM_HZ
 from gfm_env.devices import ModelConfig
-from gfm_env.executor import Executor, mapper
 from gfm_env.metrics import TERMS, CostSpec, nan_to, total_cost, trajectory_terms
 from gfm_env.observation import OBS_CAP
-from gfm_env.paper import FIG5_LATE, FIG5_LOAD, FIG5_T_END, REFERENCE_MP, TOPOLOGIES
-from gfm_env.scenarios import Disturbance, default_disturbance, fig5_disturbance
+from gfm_env.paper import REFERENCE_MP
+from gfm_env.scenarios import Disturbance, default_disturbance
 from gfm_env.simulator import System, Trajectory, get_system, simulate
 
 
@@ -152,55 +150,3 @@ def charged_cost(sc: EventScore, weights: dict[str, float], penalty: str = "capp
         raise ValueError(f"penalty must be 'constant' or 'capped', got {penalty!r}")
     J = sum(weights[k] * np.minimum(nan_to(sc.normalised[k], TERM_CAP), TERM_CAP) for k in TERMS)
     return np.where(sc.stable, J, unstable_cost(weights))
-
-
-def sweep_rows(gains: np.ndarray, config: ModelConfig | None = None, spec: CostSpec | None = None,
-               disturbance: Disturbance | None = None, t_end: float = 10.0,
-               executor: Executor | None = None) -> list[dict[str, object]]:
-    """J, raw and normalised terms and standard metrics for every gain in every topology.
-
-    One task per topology (a batched simulation over all gains, :func:`topology_rows`),
-    run by ``executor`` (default: here, in order); one row per (topology, gain), the
-    columns of ``results/sweep.csv``.
-    """
-    tasks = [(topology, np.asarray(gains, dtype=float), config, spec, disturbance, t_end) for topology in TOPOLOGIES]
-    return [row for rows in mapper(executor)(topology_rows, tasks) for row in rows]
-
-
-def topology_rows(task: tuple) -> list[dict[str, object]]:
-    """The sweep rows of one topology: ``(topology, gains, config, spec, disturbance, t_end)``.
-
-    Each row also carries the topology's critical gain (``mp_critical``, where the
-    linearised system loses stability, :func:`gfm_env.linear.critical_gain`) and whether
-    its gain lies below it (``small_signal_stable``)."""
-    from gfm_env.linear import critical_gain
-
-    topology, gains, config, spec, disturbance, t_end = task
-    system = get_system(topology, config)
-    sc = score(system, disturbance, gains, spec=spec, t_end=t_end)
-    mp_critical = critical_gain(system)
-    rows = []
-    for i, mp in enumerate(gains):
-        row = {"scenario": topology, "mp": float(mp), "J": float(sc.J[i]), "mp_critical": mp_critical,
-               "small_signal_stable": bool(mp < mp_critical)}
-        row.update({k: float(v[i]) for k, v in sc.raw.items()})
-        row.update({f"{k}_norm": float(v[i]) for k, v in sc.normalised.items()})
-        row["stable"] = bool(sc.stable[i])
-        rows.append(row)
-    return rows
-
-
-#: What counts as reproducing Fig. 5, on :func:`fig5_response`'s peak-to-peak [Hz]: at
-#: most the first at the damped gain (0.0125), at least the second at 0.0235.
-FIG5_DAMPED_PP_HZ, FIG5_OSCILLATING_PP_HZ = 1e-3, 0.3
-
-
-def fig5_response(system: System, gains: Sequence[float] | np.ndarray) -> tuple[Trajectory, np.ndarray]:
-    """The paper's Fig. 5 event (trip 26-28 with a sustained +20 % load step) at each gain,
-    over :data:`~gfm_env.paper.FIG5_T_END` s, and the peak-to-peak GFM frequency over
-    :data:`~gfm_env.paper.FIG5_LATE` s to the end [Hz] (B,): the largest over the 35 GFMs,
-    NaN for a diverged run."""
-    traj = simulate(system, fig5_disturbance(size=FIG5_LOAD), np.asarray(gains, float), t_end=FIG5_T_END)
-    late = F_NOM_HZ * traj.dw_gfm[:, traj.t >= FIG5_LATE - 1e-9]
-    pp = (late.max(axis=1) - late.min(axis=1)).max(axis=1)
-    return traj, np.where(traj.stable, pp, np.nan)

@@ -107,16 +107,21 @@ CODE_GROUPS: dict[str, tuple[str, ...]] = {
     # how the benchmark searches, rolls out and counts
     "benchmark": ("gfm_env/experiments/benchmark.py", "gfm_env/experiments/tuners.py",
                   "gfm_env/experiments/hpsearch.py", "gfm_env/experiments/tune.py", "gfm_env/experiments/rollouts.py",
-                  "gfm_env/experiments/oracle.py", "gfm_env/experiments/mimo_oracle.py"),
+                  "gfm_env/experiments/oracle.py", "gfm_env/experiments/mimo_oracle.py",
+                  "gfm_env/experiments/protocol.py"),
     # the statistics, tables and figures drawn from result files
     "report": ("gfm_env/experiments/benchmark_report.py", "gfm_env/experiments/statistics.py", "gfm_env/figures.py"),
     # the weights study's arithmetic on the simulated terms
     "weights": ("gfm_env/experiments/weights.py",),
+    # the paper's sweeps and figures: the gain sweep, the Fig. 5 event, the calibration's variants
+    "sweeps": ("gfm_env/experiments/sweep.py", "gfm_env/experiments/fig5.py", "gfm_env/experiments/calibrate.py"),
 }
 #: What a simulated result depends on (a sweep, an oracle, a calibration).
 SIMULATION = ("physics", "scoring", "env")
 #: What an agent's result depends on besides (training runs, rollouts, benchmark rows).
 AGENT_RESULTS = (*SIMULATION, "agents")
+#: A sweep's, a calibration's or a paper figure's results.
+SWEEPS = (*SIMULATION, "sweeps")
 #: A benchmark step's results (search, training, evaluation, episode rows).
 BENCHMARK = (*AGENT_RESULTS, "benchmark")
 #: A report drawn from result files (its numbers depend on the statistics, not on the simulation).

@@ -5,17 +5,22 @@ Runs ``gfm-env sweep --quick``, ``benchmark --quick``, ``spatial --quick`` and `
 the CSV, JSON, Markdown and PNG files, stamps aside (``*.stamp.json``), the run records
 aside (they hold times), caches and models aside (``oracle_cache/``, ``rl/``, ``search/``:
 their names and bytes carry hashes of the code, not results), and in Markdown the
-wall-time line (a time, not a result). ``--save`` writes the manifest; ``--against``
-compares with a saved one and exits 1 on any difference, listing it. Usage::
+wall-time line (a time, not a result), and in CSV files the columns of model-file hashes
+(:data:`HASH_COLUMNS`: a zip's bytes hold the time it was written). ``--save`` writes the
+manifest; ``--against`` compares with a saved one and exits 1 on any difference, listing
+it; ``--dirs BEFORE AFTER`` compares two work folders already made. Usage::
 
     python scripts/check_invariants.py --save results/invariants_before.json
     python scripts/check_invariants.py --against results/invariants_before.json
+    python scripts/check_invariants.py --dirs /tmp/before /tmp/after
 """
 
 from __future__ import annotations
 
 import argparse
+import csv
 import hashlib
+import io
 import json
 import os
 import shutil
@@ -29,10 +34,19 @@ JOBS = {"sweep": ["sweep", "--quick"], "benchmark": ["benchmark", "--quick"], "s
 SKIP_DIRS = {"oracle_cache", "rl", "search", "trials"}
 
 
+#: CSV columns that hold hashes of model files: a zip records when it was written, so its
+#: bytes differ between two runs that trained the same model (the rollouts show they did).
+HASH_COLUMNS = ("final_sha256", "checkpoints")
+
+
 def digest(path: Path) -> str:
     data = path.read_bytes()
     if path.suffix == ".md":
         data = b"\n".join(line for line in data.split(b"\n") if not line.startswith(b"- Wall time"))
+    if path.suffix == ".csv":
+        rows = list(csv.DictReader(io.StringIO(data.decode())))
+        keep = [k for k in (rows[0] if rows else {}) if k not in HASH_COLUMNS]
+        data = json.dumps([[r[k] for k in keep] for r in rows]).encode()
     return hashlib.sha256(data).hexdigest()
 
 
@@ -53,7 +67,12 @@ def main() -> None:
     group = parser.add_mutually_exclusive_group(required=True)
     group.add_argument("--save", type=Path, help="write the manifest here")
     group.add_argument("--against", type=Path, help="compare with this manifest")
+    group.add_argument("--dirs", type=Path, nargs=2, metavar=("BEFORE", "AFTER"),
+                       help="compare two work folders the jobs already wrote")
     args = parser.parse_args()
+    if args.dirs is not None:
+        before, after = (manifest(d) for d in args.dirs)
+        report(before, after, str(args.dirs[0]))
     if args.against is not None and not args.against.is_file():
         parser.error(f"--against: no manifest at {args.against}")
     env = {**os.environ, "OPENBLAS_NUM_THREADS": "1"}
@@ -70,11 +89,15 @@ def main() -> None:
         args.save.write_text(json.dumps(result, indent=1))
         print(f"wrote {args.save}")
         return
-    before = json.loads(args.against.read_text())
+    report(json.loads(args.against.read_text()), result, str(args.against))
+
+
+def report(before: dict[str, str], result: dict[str, str], name: str) -> None:
+    """Print the files that differ and exit 1 if any does."""
     differ = sorted(k for k in set(before) | set(result) if before.get(k) != result.get(k))
     for k in differ:
         print(f"differs: {k} ({'missing now' if k not in result else 'new' if k not in before else 'bytes'})")
-    print(f"{len(result)} files, {len(differ)} differ from {args.against}")
+    print(f"{len(result)} files, {len(differ)} differ from {name}")
     sys.exit(1 if differ else 0)
 
 

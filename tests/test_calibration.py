@@ -3,7 +3,8 @@ the paper's shape is caught."""
 
 import numpy as np
 
-from gfm_env.evaluate import fig5_response, score
+from gfm_env.evaluate import score
+from gfm_env.experiments.fig5 import fig5_response
 from gfm_env.linear import critical_gain, modes
 from gfm_env.paper import FIG5_DAMPED_MP, REFERENCE_MP
 from gfm_env.parameters import ModelConfig, preset

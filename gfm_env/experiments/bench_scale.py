@@ -48,7 +48,7 @@ def _noop(task: Any) -> int:
 
 def sweep_throughput(executor: Any, gains: np.ndarray, repeats: int) -> dict[str, float]:
     """First-call and warm-median events/s of the sweep job on ``executor``."""
-    from gfm_env.evaluate import sweep_rows
+    from gfm_env.experiments.sweep import sweep_rows
 
     events = 4 * len(gains)
     times = []

@@ -95,8 +95,8 @@ def run_added(specs: list[str], source: Path, out: Path, jobs: int = 1) -> Path:
         gfm_env.provenance.ProvenanceError: A source file missing or damaged (named).
     """
     from gfm_env.executor import LocalExecutor
-    from gfm_env.experiments.benchmark import Entry, budget_of, evaluate_roster, evaluation_lists
     from gfm_env.experiments.benchmark_report import BASELINE, episodes_from, write_markdown, write_report
+    from gfm_env.experiments.protocol import Entry, budget_of, evaluate_roster, evaluation_lists
 
     source, out = Path(source), Path(out)
     if source.resolve() == out.resolve():

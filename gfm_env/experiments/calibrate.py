@@ -15,7 +15,7 @@ damping of the least damped GFM mode at equilibrium), and the critical gain per 
 (fields of ModelConfig, REGFMA1Params or GFMSizing; ``none`` for None), e.g.
 ``--grid inertia_scale=0.33,0.35,0.37 Xe=0.065,0.07 TPf=0.05,0.06``. Each row also says how
 far the optima lie from the paper's (``optima_abs_dev``, summed over S1-S4) and whether the
-Fig. 5 response is reproduced (``fig5_met``, :data:`gfm_env.evaluate.FIG5_OSCILLATING_PP_HZ`).
+Fig. 5 response is reproduced (``fig5_met``, :data:`gfm_env.experiments.fig5.FIG5_OSCILLATING_PP_HZ`).
 
 Each variant is one task (:func:`study_task`), so the variants run in parallel on any
 executor (:mod:`gfm_env.executor`) with the same rows.
@@ -35,6 +35,7 @@ import numpy as np
 from gfm_env import executor as executors
 from gfm_env.experiments.study import Step, Study
 from gfm_env.paper import FIG5_DAMPED_MP, MP_RANGE, OPTIMA, REFERENCE_MP, TOPOLOGIES
+from gfm_env.provenance import SWEEPS
 
 
 @dataclass(frozen=True)
@@ -113,7 +114,8 @@ def build(v: Variant, base: str = "default"):
 
 
 def study(v: Variant, gains: np.ndarray, base: str = "default") -> dict:
-    from gfm_env.evaluate import FIG5_DAMPED_PP_HZ, FIG5_OSCILLATING_PP_HZ, fig5_response, score
+    from gfm_env.evaluate import score
+    from gfm_env.experiments.fig5 import FIG5_DAMPED_PP_HZ, FIG5_OSCILLATING_PP_HZ, fig5_response
     from gfm_env.linear import critical_gain, modes
     from gfm_env.metrics import CostSpec
     from gfm_env.simulator import System, get_system
@@ -202,7 +204,7 @@ class Calibration(Study):
             return {"variants": [dataclasses.asdict(v) for v in self.variants], "gains": self.gains.tolist(),
                     "base": self.base}
 
-        return [Step("variants", (self.file,), run, fields)]
+        return [Step("variants", (self.file,), run, fields, code=SWEEPS)]
 
 
 def _parse(value: str) -> Any:

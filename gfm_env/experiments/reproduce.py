@@ -17,15 +17,15 @@ from pathlib import Path
 
 import numpy as np
 
-from gfm_env.evaluate import FIG5_DAMPED_PP_HZ, FIG5_OSCILLATING_PP_HZ
 from gfm_env.executor import Executor
 from gfm_env.experiments.benchmark import FULL as BENCH_FULL
 from gfm_env.experiments.benchmark import QUICK as BENCH_QUICK
 from gfm_env.experiments.benchmark import SCENARIOS, Benchmark, BenchmarkBudget
+from gfm_env.experiments.fig5 import FIG5_DAMPED_PP_HZ, FIG5_OSCILLATING_PP_HZ
 from gfm_env.experiments.study import Step, Study
 from gfm_env.experiments.sweep import QUICK_STEP, STEP
 from gfm_env.paper import COST_LEVELS, ESC_BANDS, FIG5_DAMPED_MP, FIG5_LATE, FIG5_T_END, MP_RANGE, OPTIMA, REFERENCE_MP
-from gfm_env.provenance import AGENT_RESULTS
+from gfm_env.provenance import AGENT_RESULTS, SWEEPS
 from gfm_env.results import read_csv, write_csv
 
 logger = logging.getLogger(__name__)
@@ -85,7 +85,7 @@ def fig5_gains(out: Path) -> tuple[float, ...]:
 def run_fig5(out: Path) -> None:
     """Fig. 5 data: frequencies after tripping 26-28 with +20 % load (sustained) over 20 s,
     at :func:`fig5_gains` (``fig5.csv``)."""
-    from gfm_env.evaluate import fig5_response
+    from gfm_env.experiments.fig5 import fig5_response
     from gfm_env.simulator import get_system
 
     gains = fig5_gains(out)
@@ -201,10 +201,10 @@ class Reproduction(Study):
     def steps(self) -> list[Step]:
         out, step = self.out, self.budget.sweep_step
         return [Step("sweep", ("sweep.csv",), lambda: run_sweep(out, step, self.executor),
-                     lambda: {"sweep_step": step}),
+                     lambda: {"sweep_step": step}, code=SWEEPS),
                 Step("esc tracking", ("esc_tracking.csv",), lambda: run_esc_tracking(out), reads=("sweep.csv",),
                      code=AGENT_RESULTS),
-                Step("fig5", ("fig5.csv",), lambda: run_fig5(out), reads=("esc_tracking.csv",))]
+                Step("fig5", ("fig5.csv",), lambda: run_fig5(out), reads=("esc_tracking.csv",), code=SWEEPS)]
 
 
 def _weights_section(out: Path) -> list[str]:

@@ -21,10 +21,16 @@ from pathlib import Path
 import numpy as np
 
 from gfm_env import executor as executors
-from gfm_env.executor import Executor
+from gfm_env.devices import ModelConfig
+from gfm_env.evaluate import score
+from gfm_env.executor import Executor, mapper
 from gfm_env.experiments.flags import check_out, locked
 from gfm_env.experiments.study import Step, Study
-from gfm_env.paper import MP_RANGE, REFERENCE_MP
+from gfm_env.metrics import CostSpec
+from gfm_env.paper import MP_RANGE, REFERENCE_MP, TOPOLOGIES
+from gfm_env.provenance import SWEEPS
+from gfm_env.scenarios import Disturbance
+from gfm_env.simulator import get_system
 
 logger = logging.getLogger(__name__)
 
@@ -44,10 +50,45 @@ def sweep_gains(step: float) -> np.ndarray:
     return np.append(np.round(np.arange(lo, hi + 1e-9, step), 6), REFERENCE_MP)
 
 
+def sweep_rows(gains: np.ndarray, config: ModelConfig | None = None, spec: CostSpec | None = None,
+               disturbance: Disturbance | None = None, t_end: float = 10.0,
+               executor: Executor | None = None) -> list[dict[str, object]]:
+    """J, raw and normalised terms and standard metrics for every gain in every topology.
+
+    One task per topology (a batched simulation over all gains, :func:`topology_rows`),
+    run by ``executor`` (default: here, in order); one row per (topology, gain), the
+    columns of ``results/sweep.csv``.
+    """
+    tasks = [(topology, np.asarray(gains, dtype=float), config, spec, disturbance, t_end) for topology in TOPOLOGIES]
+    return [row for rows in mapper(executor)(topology_rows, tasks) for row in rows]
+
+
+def topology_rows(task: tuple) -> list[dict[str, object]]:
+    """The sweep rows of one topology: ``(topology, gains, config, spec, disturbance, t_end)``.
+
+    Each row also carries the topology's critical gain (``mp_critical``, where the
+    linearised system loses stability, :func:`gfm_env.linear.critical_gain`) and whether
+    its gain lies below it (``small_signal_stable``)."""
+    from gfm_env.linear import critical_gain
+
+    topology, gains, config, spec, disturbance, t_end = task
+    system = get_system(topology, config)
+    sc = score(system, disturbance, gains, spec=spec, t_end=t_end)
+    mp_critical = critical_gain(system)
+    rows = []
+    for i, mp in enumerate(gains):
+        row = {"scenario": topology, "mp": float(mp), "J": float(sc.J[i]), "mp_critical": mp_critical,
+               "small_signal_stable": bool(mp < mp_critical)}
+        row.update({k: float(v[i]) for k, v in sc.raw.items()})
+        row.update({f"{k}_norm": float(v[i]) for k, v in sc.normalised.items()})
+        row["stable"] = bool(sc.stable[i])
+        rows.append(row)
+    return rows
+
+
 def run_sweep(out: Path, step: float = STEP, config: str = "default", executor: Executor | None = None) -> Path:
     """J and its terms vs mp in S1-S4 under preset ``config``; writes and returns ``sweep.csv``."""
     from gfm_env.devices import preset
-    from gfm_env.evaluate import sweep_rows
     from gfm_env.results import write_csv
 
     rows = sweep_rows(sweep_gains(step), preset(config), executor=executor)
@@ -68,7 +109,7 @@ class Sweep(Study):
 
     def steps(self) -> list[Step]:
         return [Step("sweep", ("sweep.csv",), lambda: run_sweep(self.out, self.step, self.config, self.executor),
-                     lambda: {"sweep_step": self.step, "config": self.config})]
+                     lambda: {"sweep_step": self.step, "config": self.config}, code=SWEEPS)]
 
 
 def main(argv: list[str] | None = None) -> None:

@@ -12,7 +12,7 @@ simulation.
 Steps (``gfm-env weights``, a :class:`~gfm_env.experiments.study.Study`):
 
 1. **Terms** (``weights_terms.csv``): n_k(mp) of the paper's pulse in S1-S4 on a grid of
-   ``step`` over the gain range (:func:`gfm_env.evaluate.sweep_rows`).
+   ``step`` over the gain range (:func:`gfm_env.experiments.sweep.sweep_rows`).
 2. **Analysis** (``weights_sensitivity.csv``, ``weights_pareto.csv``, ``weights_samples.csv``,
    ``weights.md``, ``weights.png``), on cubic splines of the terms:
 
@@ -54,7 +54,7 @@ from gfm_env.experiments.flags import check_out, locked, require_positive
 from gfm_env.experiments.study import Step, Study
 from gfm_env.metrics import TERMS
 from gfm_env.paper import MP_RANGE, TOPOLOGIES, WEIGHT_SENSITIVITY, WEIGHTS
-from gfm_env.provenance import REPORT, ProvenanceError, verified
+from gfm_env.provenance import REPORT, SWEEPS, ProvenanceError, verified
 from gfm_env.results import read_csv, replace_block
 
 logger = logging.getLogger(__name__)
@@ -196,14 +196,14 @@ class WeightsStudy(Study):
 
     def steps(self) -> list[Step]:
         b = self.budget
-        return [Step("terms", ("weights_terms.csv",), self.simulate, lambda: {"step": b.step}),
+        return [Step("terms", ("weights_terms.csv",), self.simulate, lambda: {"step": b.step}, code=SWEEPS),
                 Step("analysis", ("weights_sensitivity.csv", "weights_pareto.csv", "weights_samples.csv",
                                   "weights.md", "weights.png"), self.analyse,
                      lambda: {"samples": b.samples, "factor": b.factor, "weights": list(b.weights), "seed": b.seed},
                      reads=("weights_terms.csv",), code=(*REPORT, "weights"))]
 
     def simulate(self) -> None:
-        from gfm_env.evaluate import sweep_rows
+        from gfm_env.experiments.sweep import sweep_rows
 
         lo, hi = MP_RANGE
         gains = np.round(np.linspace(lo, hi, int(round((hi - lo) / self.budget.step)) + 1), 8)
