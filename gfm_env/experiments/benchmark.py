@@ -91,7 +91,7 @@ from gfm_env.experiments.protocol import (
     stable_in_reach,
 )
 from gfm_env.experiments.statistics import MIN_TASKS
-from gfm_env.experiments.study import Step, Study
+from gfm_env.experiments.study import Step, Study, sealed_as
 from gfm_env.paper import MP_RANGE
 from gfm_env.provenance import BENCHMARK, REPORT, SIMULATION, ProvenanceError, content_hash
 from gfm_env.results import read_csv
@@ -151,7 +151,7 @@ class Benchmark(Study):
             Step("training", ("training.csv",), self.train,
                  lambda: {"train_events": b.train_events, "train_seeds": b.train_seeds,
                           "checkpoint_every": b.checkpoint_every, "hyperparams": b.hyperparams}, reads=("tuned.json",),
-                 code=BENCHMARK),
+                 code=BENCHMARK, intact=self.runs_intact),
             Step("evaluation", ("traces.csv",), self.evaluate, lambda: {"n_events": b.n_events},
                  reads=("lists.csv", "constants.csv", "tuned.json", "training.csv"), code=BENCHMARK),
             Step("episodes", ("episodes.csv", "case_traces.csv"), self.episodes, dict,
@@ -266,6 +266,19 @@ class Benchmark(Study):
     def run_dirs(self) -> list[tuple[str, int, Path]]:
         return [(algo, seed, self.out / "rl" / f"{algo}_s{seed}") for algo in self.budget.algos
                 for seed in range(self.budget.train_seeds)]
+
+    def runs_intact(self) -> bool:
+        """Whether every run's final model and checkpoints are the files training.csv records."""
+        rows = read_csv(self.path("training.csv"))
+        if len(rows) != len(self.run_dirs()):
+            return False
+        for row, (_, _, path) in zip(rows, self.run_dirs()):
+            if not sealed_as(path / "final.zip", row["final_sha256"]):
+                return False
+            for events, sha in json.loads(row["checkpoints"]):
+                if not any(sealed_as(p, sha) for p in (path / "checkpoints").glob(f"*_{events}_steps.zip")):
+                    return False
+        return True
 
     def train(self) -> None:
         from gfm_env.experiments.training import TrainRun, checkpoints, train_task

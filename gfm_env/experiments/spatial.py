@@ -52,7 +52,7 @@ from gfm_env.env import event_plan
 from gfm_env.executor import Executor
 from gfm_env.experiments.flags import check_out, locked, require_positive
 from gfm_env.experiments.oracle import CostTable, event_hash
-from gfm_env.experiments.study import Step, Study
+from gfm_env.experiments.study import Step, Study, sealed_as
 from gfm_env.provenance import AGENT_RESULTS, REPORT, SIMULATION, ProvenanceError, content_hash, read_sidecar, verified
 from gfm_env.results import read_csv, replace_block
 
@@ -155,12 +155,15 @@ class SpatialStudy(Study):
             return {"budget": dataclasses.asdict(self.budget), "event_lists": content_hash(lists),
                     "scoring": content_hash(cfg.model, cfg.cost, cfg.t_end, cfg.penalty)}
 
+        # Every mode's coordinate relay ESC is a point of the learning curve, so it is drawn whenever a mode is.
+        curve = ("spatial_learning_curve.csv", "spatial_learning_curve.png") if self.budget.modes else ()
         return [Step("oracle", ("spatial_oracle.csv", "spatial_static.csv"), self.oracle, fields, code=SIMULATION),
-                Step("training", ("spatial_training.csv",), self.train, fields, code=AGENT_RESULTS),
+                Step("training", ("spatial_training.csv",), self.train, fields, code=AGENT_RESULTS,
+                     intact=self.runs_intact),
                 Step("evaluation", ("spatial_traces.csv",), self.evaluate, fields, reads=("spatial_training.csv",),
                      code=AGENT_RESULTS),
-                Step("report", ("spatial_summary.csv", "spatial.md", "spatial_network.png"), self.report, fields,
-                     reads=("spatial_oracle.csv", "spatial_static.csv", "spatial_traces.csv"), code=REPORT)]
+                Step("report", ("spatial_summary.csv", "spatial.md", "spatial_network.png", *curve), self.report,
+                     fields, reads=("spatial_oracle.csv", "spatial_static.csv", "spatial_traces.csv"), code=REPORT)]
 
     # -- steps ---------------------------------------------------------------------------
     def oracle(self) -> None:
@@ -199,6 +202,12 @@ class SpatialStudy(Study):
     def run_dirs(self) -> list[tuple[str, str, int, Path]]:
         return [(mode, algo, seed, self.out / "rl" / f"{mode}_{algo}_s{seed}") for mode in self.budget.modes
                 for algo in self.budget.algos for seed in range(self.budget.train_seeds)]
+
+    def runs_intact(self) -> bool:
+        """Whether every run's final model is the file spatial_training.csv records."""
+        rows = read_csv(self.path("spatial_training.csv"))
+        return len(rows) == len(self.run_dirs()) and all(
+            sealed_as(path / "final.zip", row["final_sha256"]) for row, (*_, path) in zip(rows, self.run_dirs()))
 
     def train(self) -> None:
         from gfm_env.experiments.training import TrainRun, train_task

@@ -45,6 +45,12 @@ logger = logging.getLogger(__name__)
 RUN_RECORD = "run.json"
 
 
+def sealed_as(path: Path, sha256: str | None) -> bool:
+    """Whether ``path`` is intact under its seal and is the file whose hash is ``sha256``
+    (what a step's output recorded of a file it made but does not seal itself)."""
+    return status(path) == "ok" and (read_sidecar(path) or {}).get("sha256") == sha256
+
+
 @dataclass(frozen=True)
 class Step:
     """One step of a study.
@@ -58,6 +64,9 @@ class Step:
             comes up, so it may read earlier steps' files.
         reads: Files of earlier steps the step reads; their hashes enter its stamp.
         code: Code groups that shape the step's numbers (:data:`gfm_env.provenance.CODE_GROUPS`).
+        intact: Whether what the step makes besides its outputs (a training run's models,
+            sealed by the runs themselves) is still there as its outputs record it; when
+            not, the step is redone even though its outputs are fresh.
     """
 
     name: str
@@ -66,6 +75,7 @@ class Step:
     fields: Callable[[], Mapping[str, Any]] = dict
     reads: tuple[str, ...] = ()
     code: tuple[str, ...] = SIMULATION
+    intact: Callable[[], bool] = lambda: True
 
 
 @dataclass
@@ -124,8 +134,13 @@ class Study:
         return make_stamp(f"{self.kind}:{step.name}", code=step.code, **dict(step.fields()), inputs=inputs)
 
     def fresh(self, step: Step, stamp: dict[str, Any]) -> bool:
-        return not self.force and all(up_to_date(self.path(o), stamp, f"{self.kind} {step.name}")
-                                      for o in step.outputs)
+        if self.force or not all(up_to_date(self.path(o), stamp, f"{self.kind} {step.name}") for o in step.outputs):
+            return False
+        if not step.intact():
+            logger.warning("%s %s: its outputs are fresh, but what they record is missing or changed; redoing it",
+                           self.kind, step.name)
+            return False
+        return True
 
     # -- the runner ------------------------------------------------------------------------------
     def run(self) -> dict[str, Any]:

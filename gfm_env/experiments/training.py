@@ -38,7 +38,7 @@ from stable_baselines3.common.vec_env import VecMonitor
 from agents.sb3 import BatchedVecEnv
 from gfm_env import ENV_IDS
 from gfm_env.config import make_config
-from gfm_env.provenance import AGENT_RESULTS, content_hash, make_stamp, read_sidecar, seal, status, up_to_date
+from gfm_env.provenance import AGENT_RESULTS, content_hash, make_stamp, read_sidecar, seal, sidecar, status, up_to_date
 
 logger = logging.getLogger(__name__)
 
@@ -249,9 +249,15 @@ def train(algo: str, env_id: str = DEFAULT_ENV, timesteps: int | None = None, se
         _truncate_lines(monitor, int(record.get("monitor_lines", 0)))
         logger.info("resuming %s from %d events", out_dir, model.num_timesteps)
     else:
-        set_aside(ckpt_dir)
+        # The untrained policy (0 events) is the same model whenever the run starts afresh
+        # (same seed, same init): an intact one of this run is kept, everything else set aside.
+        untrained = [p for events, p in checkpoints(ckpt_dir) if events == 0 and status(p, ckpt_stamp) == "ok"]
+        keep = {f for p in untrained for f in (p, sidecar(p))}
+        set_aside(ckpt_dir, [f for f in ckpt_dir.iterdir() if f.is_file() and f not in keep]
+                  if ckpt_dir.exists() else None)
         model = _model(algo, env, hp, seed)
-        save_checkpoint(model, ckpt_dir, algo, ckpt_stamp, monitor)  # 0 events: the untrained policy
+        if not untrained:
+            save_checkpoint(model, ckpt_dir, algo, ckpt_stamp, monitor)
     env.results_writer = ResultsWriter(str(monitor), header={"t_start": env.t_start, "env_id": env_id},
                                        extra_keys=INFO_KEYWORDS, override_existing=resumed is None)
     remaining = timesteps - model.num_timesteps
