@@ -13,6 +13,11 @@ every gain, so elsewhere it is 1 ulp off and J within ~1e-16). Each pass visits 
 channel in turn: a grid of ``grid`` values along it (others held), then
 ``golden_rounds`` of golden-section search on the bracket around the best grid value;
 the channel keeps the best value seen, the current one included, so J never rises.
+Simulation goes through the scalar oracle's evaluator
+(:func:`gfm_env.experiments.oracle.simulate_missing`); the golden step is its own: each
+round simulates both interior points of the bracket, where the scalar oracle's
+:func:`~gfm_env.experiments.oracle.golden_refine` reuses one, and sharing that search
+would move every vector optimum the spatial study has recorded.
 
 Why coordinate search: every event of a batch evaluates the same kind of candidate at the
 same time, so each grid or golden step is one batched simulation of all events (the
@@ -44,8 +49,8 @@ from gfm_env.actions import action_kind
 from gfm_env.config import EnvConfig
 from gfm_env.env import PlannedEvent
 from gfm_env.evaluate import charged_cost, score
-from gfm_env.executor import Executor, mapper
-from gfm_env.experiments.oracle import MAX_BATCH, SealedCache, event_hash
+from gfm_env.executor import Executor
+from gfm_env.experiments.oracle import MAX_BATCH, SealedCache, event_hash, simulate_missing
 from gfm_env.provenance import SIMULATION, code_hash, content_hash
 from gfm_env.simulator import get_system
 
@@ -131,16 +136,8 @@ class VectorCostTable:
         for k, ev, a in zip(keys, events, actions):
             if k not in self.evals:
                 todo.setdefault(k, (ev, a))
-        by_topology: dict[str, list[tuple[str, PlannedEvent, np.ndarray]]] = {}
-        for k, (ev, a) in todo.items():
-            by_topology.setdefault(ev.topology, []).append((k, ev, a))
-        chunks = [items[s:s + self.batch] for items in by_topology.values() for s in range(0, len(items), self.batch)]
-        tasks = [(self.cfg, chunk[0][1].topology, [ev.disturbance for _, ev, _ in chunk],
-                  np.array([a for *_, a in chunk]), [ev.refs for _, ev, _ in chunk]) for chunk in chunks]
-        for chunk, J in zip(chunks, mapper(self.executor)(action_chunk, tasks)):
-            for (k, _, _), j in zip(chunk, J):
-                self.evals[k] = float(j)
-            self.n_simulated += len(chunk)
+        self.evals.update(simulate_missing(self.cfg, todo, action_chunk, self.executor, self.batch))
+        self.n_simulated += len(todo)
         return np.array([self.evals[k] for k in keys])
 
     def optimum(self, events: Sequence[PlannedEvent], start: np.ndarray) -> list[VectorOptimum]:

@@ -30,7 +30,7 @@ import json
 import logging
 import math
 import os
-from collections.abc import Callable, Iterable, Sequence
+from collections.abc import Callable, Hashable, Iterable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -118,21 +118,13 @@ class CostTable:
         """J of each (event, mp), simulating only the pairs not seen before (batched per topology)."""
         requests = [(ev, float(mp)) for ev, mp in requests]
         keys = [event_hash(ev) for ev, _ in requests]
-        todo: dict[tuple[str, float], PlannedEvent] = {}
+        todo: dict[tuple[str, float], tuple[PlannedEvent, float]] = {}
         for (ev, mp), k in zip(requests, keys):
             if mp not in self.evals.get(k, {}):
-                todo[(k, mp)] = ev
-        by_topology: dict[str, list[tuple[str, float, PlannedEvent]]] = {}
-        for (k, mp), ev in todo.items():
-            by_topology.setdefault(ev.topology, []).append((k, mp, ev))
-        chunks = [items[start:start + self.batch] for items in by_topology.values()
-                  for start in range(0, len(items), self.batch)]
-        tasks = [(self.cfg, chunk[0][2].topology, [ev.disturbance for *_, ev in chunk],
-                  np.array([mp for _, mp, _ in chunk]), [ev.refs for *_, ev in chunk]) for chunk in chunks]
-        for chunk, J in zip(chunks, mapper(self.executor)(charged_chunk, tasks)):
-            for (k, mp, _), j in zip(chunk, J):
-                self.evals.setdefault(k, {})[mp] = float(j)
-            self.n_simulated += len(chunk)
+                todo[(k, mp)] = (ev, mp)
+        for (k, mp), j in simulate_missing(self.cfg, todo, charged_chunk, self.executor, self.batch).items():
+            self.evals.setdefault(k, {})[mp] = j
+        self.n_simulated += len(todo)
         return np.array([self.evals[k][mp] for k, (_, mp) in zip(keys, requests)])
 
     def grid(self) -> np.ndarray:
@@ -245,6 +237,29 @@ class SealedCache:
         tmp = self.path.with_name(self.path.name + ".tmp")
         tmp.write_text(json.dumps(data))
         os.replace(tmp, self.path)
+
+
+def simulate_missing(cfg: EnvConfig, todo: dict[Hashable, tuple[PlannedEvent, Any]],
+                     chunk_cost: Callable[[tuple], np.ndarray], executor: Executor | None, batch: int
+                     ) -> dict[Hashable, float]:
+    """J of each ``key: (event, setting)`` of ``todo``, the oracles' one evaluator.
+
+    The pairs are grouped by topology (in ``todo``'s order) and cut into chunks of
+    ``batch`` rows; each chunk is one task ``(cfg, topology, disturbances, settings,
+    refs)`` of ``chunk_cost`` (:func:`charged_chunk` for gains, the vector oracle's
+    ``action_chunk`` for action rows), run by ``executor``.
+    """
+    by_topology: dict[str, list[tuple[Hashable, PlannedEvent, Any]]] = {}
+    for k, (ev, x) in todo.items():
+        by_topology.setdefault(ev.topology, []).append((k, ev, x))
+    chunks = [items[s:s + batch] for items in by_topology.values() for s in range(0, len(items), batch)]
+    tasks = [(cfg, chunk[0][1].topology, [ev.disturbance for _, ev, _ in chunk], np.array([x for *_, x in chunk]),
+              [ev.refs for _, ev, _ in chunk]) for chunk in chunks]
+    out: dict[Hashable, float] = {}
+    for chunk, J in zip(chunks, mapper(executor)(chunk_cost, tasks)):
+        for (k, _, _), j in zip(chunk, J):
+            out[k] = float(j)
+    return out
 
 
 def charged_chunk(task: tuple[EnvConfig, str, list, np.ndarray, list]) -> np.ndarray:
