@@ -129,7 +129,11 @@ def scenario_config(scenario: str, n_events: int, **overrides: Any) -> EnvConfig
 
 def list_seeds(budget: BenchmarkBudget, scenario: str) -> list[int]:
     """The distinct lists of a scenario: one per paper case (its lists are identical), else ``random_lists``."""
-    return [EVAL_SEED0] if scenario.startswith("case") else list(range(EVAL_SEED0, EVAL_SEED0 + budget.random_lists))
+    return _seeds(scenario, budget.random_lists)
+
+
+def _seeds(scenario: str, random_lists: int) -> list[int]:
+    return [EVAL_SEED0] if scenario.startswith("case") else list(range(EVAL_SEED0, EVAL_SEED0 + random_lists))
 
 
 def evaluation_lists(budget: BenchmarkBudget) -> dict[str, dict[int, tuple[PlannedEvent, ...]]]:
@@ -140,9 +144,8 @@ def evaluation_lists(budget: BenchmarkBudget) -> dict[str, dict[int, tuple[Plann
 @functools.lru_cache(maxsize=8)
 def _lists(scenarios: tuple[str, ...], random_lists: int, n_events: int
            ) -> dict[str, dict[int, tuple[PlannedEvent, ...]]]:
-    seeds = {s: [EVAL_SEED0] if s.startswith("case") else list(range(EVAL_SEED0, EVAL_SEED0 + random_lists))
-             for s in scenarios}
-    return {s: {seed: tuple(event_plan(scenario_config(s, n_events), seed)) for seed in seeds[s]} for s in scenarios}
+    return {s: {seed: tuple(event_plan(scenario_config(s, n_events), seed)) for seed in _seeds(s, random_lists)}
+            for s in scenarios}
 
 
 def fit_plans(budget: BenchmarkBudget) -> list[list[PlannedEvent]]:
