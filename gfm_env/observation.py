@@ -29,13 +29,18 @@ After ``reset`` everything but ``progress`` (0) is 0: no event has happened yet,
 always > 0). The v0-v2 ids show ``progress``; from v3 on it is left out by default: in
 the paper cases it is a clock that tells a policy when the fixed topology switch comes.
 
-The fields ``action``, ``J`` and ``terms`` sit at the same place in every layout; the
-optional ones follow. Two layouts can have the same size (progress with topology, and
+The fields are :data:`PARTS` (:class:`Part`: name, size, bounds, optional), and a layout
+is the parts it has laid end to end (:attr:`ObservationLayout.parts`): the slices, the
+size and the space come from them, and a field is looked up by name
+(:meth:`ObservationLayout.slice_of`, :meth:`ObservationLayout.of`), an unknown name being
+an error that lists the known ones. The fields ``action``, ``J`` and ``terms`` sit at the
+same place in every layout; the optional ones follow. Two layouts can have the same size (progress with topology, and
 area alone), so :meth:`ObservationLayout.infer` takes the fields a reader needs.
 """
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import numpy as np
@@ -74,8 +79,51 @@ class Observation:
 
 
 @dataclass(frozen=True)
+class Part:
+    """One field of the observation: its size, its bounds and what it means.
+
+    Attributes:
+        name: The field's name (an :class:`Observation` attribute, an :class:`ObservationLayout` slice).
+        size: Values it takes (``None``: the env's ``n_actions``).
+        low, high: Bounds of each value in the observation space.
+        optional: Whether a layout may leave it out (the ``observe_<name>`` flag).
+    """
+
+    name: str
+    size: int | None
+    low: float
+    high: float
+    optional: bool = False
+
+
+#: The observation's fields in layout order: the three every layout has, then the optional ones.
+PARTS: tuple[Part, ...] = (
+    Part("action", None, -1.0, 1.0),
+    Part("J", 1, 0.0, OBS_CAP),
+    Part("terms", len(TERMS), 0.0, OBS_CAP),
+    Part("progress", 1, 0.0, 1.0, optional=True),
+    Part("topology", len(TOPOLOGY_NAMES), 0.0, 1.0, optional=True),
+    Part("area", len(AREAS), 0.0, 1.0, optional=True),
+)
+#: Names of the fields a layout may leave out, in layout order.
+OPTIONAL_PARTS = tuple(p.name for p in PARTS if p.optional)
+
+
+def check_part(name: str) -> Part:
+    """The field called ``name``.
+
+    Raises:
+        ValueError: An unknown name; the message lists the known ones.
+    """
+    for part in PARTS:
+        if part.name == name:
+            return part
+    raise ValueError(f"observation field must be one of {[p.name for p in PARTS]}, got {name!r}")
+
+
+@dataclass(frozen=True)
 class ObservationLayout:
-    """Where each field of the observation sits.
+    """Where each field of the observation sits: the parts of :data:`PARTS` it has, in order.
 
     Attributes:
         n_actions: Action size of the env (1, 5 per area, 35 per GFM; one more with mq).
@@ -89,42 +137,72 @@ class ObservationLayout:
     observe_area: bool = False
     observe_progress: bool = False
 
+    @classmethod
+    def of(cls, n_actions: int = 1, fields: tuple[str, ...] = ()) -> ObservationLayout:
+        """The layout with the optional ``fields`` (names from :data:`OPTIONAL_PARTS`).
+
+        Raises:
+            ValueError: A name that is no field, or a field every layout has.
+        """
+        for name in fields:
+            if not check_part(name).optional:
+                raise ValueError(f"observation field {name!r} is in every layout; the optional ones are "
+                                 f"{list(OPTIONAL_PARTS)}")
+        return cls(n_actions, **{f"observe_{name}": True for name in fields})
+
+    @functools.cached_property
+    def parts(self) -> tuple[tuple[Part, slice], ...]:
+        """The fields this layout has, each with its slice, in order."""
+        out, start = [], 0
+        for part in PARTS:
+            if part.optional and not getattr(self, f"observe_{part.name}"):
+                continue
+            size = self.n_actions if part.size is None else part.size
+            out.append((part, slice(start, start + size)))
+            start += size
+        return tuple(out)
+
+    def slice_of(self, name: str) -> slice | None:
+        """Where the field ``name`` sits (None: this layout leaves it out).
+
+        Raises:
+            ValueError: ``name`` is no field of the observation (the message lists them).
+        """
+        if name not in self._slices:
+            check_part(name)
+        return self._slices.get(name)
+
+    @functools.cached_property
+    def _slices(self) -> dict[str, slice]:
+        return {part.name: sl for part, sl in self.parts}
+
     @property
     def action(self) -> slice:
-        return slice(0, self.n_actions)
+        return self.slice_of("action")
 
     @property
     def J(self) -> slice:
-        return slice(self.n_actions, self.n_actions + 1)
+        return self.slice_of("J")
 
     @property
     def terms(self) -> slice:
-        return slice(self.n_actions + 1, self.n_actions + 1 + len(TERMS))
+        return self.slice_of("terms")
 
     @property
     def progress(self) -> slice | None:
-        start = self.terms.stop
-        return slice(start, start + 1) if self.observe_progress else None
-
-    @property
-    def _tail(self) -> int:
-        """Where the optional one-hots start."""
-        return self.terms.stop + int(self.observe_progress)
+        return self.slice_of("progress")
 
     @property
     def topology(self) -> slice | None:
-        start = self._tail
-        return slice(start, start + len(TOPOLOGY_NAMES)) if self.observe_topology else None
+        return self.slice_of("topology")
 
     @property
     def area(self) -> slice | None:
-        start = self._tail + (len(TOPOLOGY_NAMES) if self.observe_topology else 0)
-        return slice(start, start + len(AREAS)) if self.observe_area else None
+        return self.slice_of("area")
 
     @property
     def size(self) -> int:
-        return self._tail + (len(TOPOLOGY_NAMES) if self.observe_topology else 0) + \
-            (len(AREAS) if self.observe_area else 0)
+        return self.parts[-1][1].stop
 
     @classmethod
     def candidates(cls, obs_dim: int, n_actions: int = 1) -> list[ObservationLayout]:
@@ -145,30 +223,26 @@ class ObservationLayout:
             ValueError: ``obs_dim`` fits no layout for ``n_actions``, or several that place
                 a needed field differently (pass the layout itself then).
         """
-        found = [c for c in cls.candidates(obs_dim, n_actions) if all(getattr(c, f) is not None for f in needs)]
+        for name in needs:
+            check_part(name)
+        found = [c for c in cls.candidates(obs_dim, n_actions) if all(c.slice_of(f) is not None for f in needs)]
         if not found:
             sizes = sorted({c.size for p in (False, True) for a in (False, True) for t in (False, True)
                             for c in [cls(n_actions, t, a, p)]})
             hint = "; make the env with " + ", ".join(f"observe_{f}=True" for f in needs) if needs else ""
             raise ValueError(f"observation of {obs_dim} values fits no DroopTuning layout with n_actions={n_actions}"
                              + (f" that has {list(needs)}" if needs else "") + f" (sizes: {sizes}){hint}")
-        if any(getattr(c, f) != getattr(found[0], f) for c in found for f in needs):
+        if any(c.slice_of(f) != found[0].slice_of(f) for c in found for f in needs):
             raise ValueError(f"observation of {obs_dim} values fits several layouts that place {list(needs)} "
                              f"differently ({found}); give the layout (gfm_env.env.layout_of(config))")
         return found[0]
 
     def space(self) -> spaces.Box:
-        """The observation space: finite float32 bounds per field."""
+        """The observation space: finite float32 bounds per field (:data:`PARTS`)."""
         low = np.zeros(self.size, dtype=np.float32)
-        high = np.full(self.size, OBS_CAP, dtype=np.float32)
-        low[self.action] = -1.0
-        high[self.action] = 1.0
-        if self.progress is not None:
-            high[self.progress] = 1.0
-        if self.topology is not None:
-            high[self.topology] = 1.0
-        if self.area is not None:
-            high[self.area] = 1.0
+        high = np.zeros(self.size, dtype=np.float32)
+        for part, sl in self.parts:
+            low[sl], high[sl] = part.low, part.high
         return spaces.Box(low, high, dtype=np.float32)
 
     def pack(self, action: np.ndarray, J: float, terms: np.ndarray, progress: float, topology: str,
