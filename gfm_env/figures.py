@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
+from typing import Any
 
 import matplotlib
 import numpy as np
@@ -103,6 +104,15 @@ def plot_benchmark(traces_csv: Path, out_dir: Path, seed: int | None = None) -> 
     plt.close(fig)
 
 
+def _curve_band(ax: Any, rows: list[dict[str, str]], color: str, label: str) -> None:
+    """One learning curve of ``rows`` (a curve CSV's rows of one agent and scenario): its IQM
+    against training events, with the 95 % CI as a band."""
+    sel = sorted(rows, key=lambda r: int(r["train_events"]))
+    x = [int(r["train_events"]) for r in sel]
+    ax.plot(x, [float(r["iqm"]) for r in sel], "-o", ms=3, color=color, label=label)
+    ax.fill_between(x, [float(r["ci_low"]) for r in sel], [float(r["ci_high"]) for r in sel], color=color, alpha=0.2)
+
+
 def plot_regret_curves(curve_csv: Path, summary_csv: Path, png_path: Path) -> None:
     """The benchmark's answer in one figure: regret against the tuned constant (IQM, 95 % CI)
     per scenario; the SB3 algorithms against their training events (0: untrained), the
@@ -118,12 +128,7 @@ def plot_regret_curves(curve_csv: Path, summary_csv: Path, png_path: Path) -> No
     for c, sc in enumerate(scenarios):
         ax = axes[0, c]
         for a, algo in enumerate(algos):
-            sel = sorted((r for r in curve if r["agent"] == algo and r["scenario"] == sc),
-                         key=lambda r: int(r["train_events"]))
-            x = [int(r["train_events"]) for r in sel]
-            ax.plot(x, [float(r["iqm"]) for r in sel], "-o", ms=3, color=f"C{a}", label=algo.upper())
-            ax.fill_between(x, [float(r["ci_low"]) for r in sel], [float(r["ci_high"]) for r in sel], color=f"C{a}",
-                            alpha=0.2)
+            _curve_band(ax, [r for r in curve if r["agent"] == algo and r["scenario"] == sc], f"C{a}", algo.upper())
         for f, key in enumerate(flat):
             r = next((r for r in summary if r["row"] == key and r["scenario"] == sc
                       and r["metric"] == "vs_tuned_constant"), None)
@@ -237,12 +242,7 @@ def plot_learning_curves(csv_path: Path, png_path: Path) -> None:
     for c, sc in enumerate(scenarios):
         ax = axes[0, c]
         for a, agent in enumerate(agents):
-            sel = sorted((r for r in rows if r["agent"] == agent and r["scenario"] == sc),
-                         key=lambda r: int(r["train_events"]))
-            x = [int(r["train_events"]) for r in sel]
-            ax.plot(x, [float(r["iqm"]) for r in sel], "-o", ms=3, color=f"C{a}", label=agent)
-            ax.fill_between(x, [float(r["ci_low"]) for r in sel], [float(r["ci_high"]) for r in sel],
-                            color=f"C{a}", alpha=0.2)
+            _curve_band(ax, [r for r in rows if r["agent"] == agent and r["scenario"] == sc], f"C{a}", agent)
         for r in rows:
             if r["scenario"] == sc and int(r["train_events"]) == 0:
                 ax.axhline(float(r["iqm"]), color="k", ls="--", lw=1, label=r["agent"])
