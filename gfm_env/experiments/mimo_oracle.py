@@ -115,7 +115,8 @@ class VectorCostTable:
             self.evals = {k: float(v) for k, v in data.get("evals", {}).items()}
             self.optima = {k: VectorOptimum(tuple(float(x) for x in a), float(j))
                            for k, (a, j) in data.get("optima", {}).items()}
-        except (TypeError, ValueError):  # sealed, yet not what this version writes
+        except (TypeError, ValueError) as err:  # sealed, yet not what this version writes
+            logger.warning("vector oracle cache %s has entries of another layout (%s); rebuilt", self.path, err)
             self.evals, self.optima = {}, {}
 
     def save(self) -> None:
