@@ -23,6 +23,7 @@ from gfm_env.executor import Executor
 from gfm_env.experiments.hpsearch import SearchBudget
 from gfm_env.experiments.oracle import event_hash
 from gfm_env.experiments.statistics import MIN_TASKS
+from gfm_env.experiments.study import check_counts
 from gfm_env.paper import N_EVENTS
 from gfm_env.results import read_csv
 
@@ -90,10 +91,7 @@ class BenchmarkBudget:
     def __post_init__(self) -> None:
         from gfm_env.experiments.tuners import check_tuners
 
-        for name in ("train_events", "train_seeds", "fit_lists", "checkpoint_every", "n_events", "val_lists"):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not (isinstance(value, int) and value > 0):
-                raise ValueError(f"{name} must be a positive integer, got {value!r}")
+        check_counts(self, "train_events", "train_seeds", "fit_lists", "checkpoint_every", "n_events", "val_lists")
         if "random" in self.scenarios and not (isinstance(self.random_lists, int) and
                                                 self.random_lists >= MIN_TASKS):
             raise ValueError(f"random_lists must be an integer >= {MIN_TASKS} (the bootstrap resamples lists), "

@@ -52,7 +52,7 @@ from gfm_env.env import event_plan
 from gfm_env.executor import Executor
 from gfm_env.experiments.flags import check_out, locked, require_positive
 from gfm_env.experiments.oracle import CostTable, event_hash
-from gfm_env.experiments.study import Step, Study, sealed_as
+from gfm_env.experiments.study import Step, Study, check_counts, sealed_as
 from gfm_env.provenance import AGENT_RESULTS, REPORT, SIMULATION, ProvenanceError, content_hash, read_sidecar, verified
 from gfm_env.results import read_csv, replace_block
 
@@ -87,10 +87,7 @@ class SpatialBudget:
     hyperparams: dict[str, dict[str, Any]] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
-        for name in ("lists", "n_events", "per_gfm_lists", "train_events", "train_seeds", "checkpoint_every"):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not (isinstance(value, int) and value > 0):
-                raise ValueError(f"{name} must be a positive integer, got {value!r}")
+        check_counts(self, "lists", "n_events", "per_gfm_lists", "train_events", "train_seeds", "checkpoint_every")
         if self.per_gfm_lists > self.lists:
             raise ValueError(f"per_gfm_lists must be at most lists={self.lists}, got {self.per_gfm_lists}")
         unknown = sorted(set(self.modes) - set(MODES))

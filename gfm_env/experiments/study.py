@@ -45,6 +45,19 @@ logger = logging.getLogger(__name__)
 RUN_RECORD = "run.json"
 
 
+def check_counts(obj: Any, *names: str) -> None:
+    """Raise naming the first of the attributes ``names`` of ``obj`` (a study's budget) that is
+    not a positive integer (a bool is not one).
+
+    Raises:
+        ValueError: ``"<name> must be a positive integer, got <value>"``.
+    """
+    for name in names:
+        value = getattr(obj, name)
+        if isinstance(value, bool) or not (isinstance(value, int) and value > 0):
+            raise ValueError(f"{name} must be a positive integer, got {value!r}")
+
+
 def sealed_as(path: Path, sha256: str | None) -> bool:
     """Whether ``path`` is intact under its seal and is the file whose hash is ``sha256``
     (what a step's output recorded of a file it made but does not seal itself)."""
@@ -101,8 +114,7 @@ class Study:
 
     def __post_init__(self) -> None:
         self.out = Path(self.out)
-        if isinstance(self.jobs, bool) or not (isinstance(self.jobs, int) and self.jobs > 0):
-            raise ValueError(f"jobs must be a positive integer, got {self.jobs!r}")
+        check_counts(self, "jobs")
         if self.executor is None:
             self.executor = LocalExecutor(self.jobs)
             self._owned = True

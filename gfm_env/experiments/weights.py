@@ -51,7 +51,7 @@ import numpy as np
 from gfm_env import executor as executors
 from gfm_env.executor import Executor
 from gfm_env.experiments.flags import check_out, locked, require_positive
-from gfm_env.experiments.study import Step, Study
+from gfm_env.experiments.study import Step, Study, check_counts
 from gfm_env.metrics import TERMS
 from gfm_env.paper import MP_RANGE, TOPOLOGIES, WEIGHT_SENSITIVITY, WEIGHTS
 from gfm_env.provenance import REPORT, SWEEPS, ProvenanceError, verified
@@ -92,8 +92,7 @@ class WeightsBudget:
         lo, hi = MP_RANGE
         if not (math.isfinite(self.step) and 0 < self.step <= (hi - lo) / 8):
             raise ValueError(f"step must be in (0, {(hi - lo) / 8:g}] pu (at least 9 gains), got {self.step!r}")
-        if isinstance(self.samples, bool) or not (isinstance(self.samples, int) and self.samples >= 1):
-            raise ValueError(f"samples must be a positive integer, got {self.samples!r}")
+        check_counts(self, "samples")
         if not (math.isfinite(self.factor) and self.factor > 1):
             raise ValueError(f"factor must be a finite number > 1, got {self.factor!r}")
         check_weights(self.weights)
