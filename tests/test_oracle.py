@@ -81,6 +81,22 @@ def test_an_edited_cache_entry_is_caught_set_aside_and_recomputed(plan, tmp_path
     assert CostTable(cfg, tmp_path).optima[name] == true  # and saved again with its seal
 
 
+def test_sealed_entries_of_another_layout_are_named_and_rebuilt(tmp_path, caplog):
+    """An entry sealed correctly but not in the layout this version writes (another version's
+    cache under the same key) is dropped with a warning naming the file, for both oracles."""
+    from gfm_env.experiments.mimo_oracle import VectorCostTable
+    from gfm_env.experiments.oracle import SealedCache
+
+    for table in (CostTable(make_config(**RANDOM_V1), tmp_path),
+                  VectorCostTable(make_config(**RANDOM_V1, zonal=True), tmp_path)):
+        SealedCache(table.path, table.key).save({"optima": {"e": "not a pair"}})
+        caplog.clear()
+        with caplog.at_level(logging.WARNING):
+            again = type(table)(table.cfg, tmp_path)
+        assert f"{table.path} has entries of another layout" in caplog.text
+        assert again.optima == {} and again.evals == {}
+
+
 def test_static_oracle_is_the_best_fixed_gain(plan):
     table = CostTable(make_config(**RANDOM_V1), None)
     best = table.best_fixed_gains([plan])[0]

@@ -37,7 +37,6 @@ a cache that does not parse is set aside and rebuilt.
 
 from __future__ import annotations
 
-import logging
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -53,8 +52,6 @@ from gfm_env.executor import Executor
 from gfm_env.experiments.oracle import MAX_BATCH, SealedCache, event_hash, simulate_missing
 from gfm_env.provenance import SIMULATION, code_hash, content_hash
 from gfm_env.simulator import get_system
-
-logger = logging.getLogger(__name__)
 
 _INV_PHI = (math.sqrt(5.0) - 1.0) / 2.0
 
@@ -110,14 +107,12 @@ class VectorCostTable:
 
     # -- persistence ---------------------------------------------------------------------
     def _load(self) -> None:
-        data = self._store.load()
-        try:
-            self.evals = {k: float(v) for k, v in data.get("evals", {}).items()}
-            self.optima = {k: VectorOptimum(tuple(float(x) for x in a), float(j))
-                           for k, (a, j) in data.get("optima", {}).items()}
-        except (TypeError, ValueError) as err:  # sealed, yet not what this version writes
-            logger.warning("vector oracle cache %s has entries of another layout (%s); rebuilt", self.path, err)
-            self.evals, self.optima = {}, {}
+        def decode(data: dict[str, dict]) -> tuple[dict, dict]:
+            return ({k: float(v) for k, v in data.get("evals", {}).items()},
+                    {k: VectorOptimum(tuple(float(x) for x in a), float(j))
+                     for k, (a, j) in data.get("optima", {}).items()})
+
+        self.evals, self.optima = self._store.load_as(decode)
 
     def save(self) -> None:
         self._store.save({"evals": self.evals, "optima": {k: [list(o.action), o.J] for k, o in self.optima.items()}})

@@ -33,7 +33,7 @@ import os
 from collections.abc import Callable, Hashable, Iterable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, TypeVar
 
 import numpy as np
 
@@ -51,6 +51,7 @@ GOLDEN_ITERATIONS = 14
 #: Rows per batched simulation (one task of the executor).
 MAX_BATCH = 256
 _INV_PHI = (math.sqrt(5.0) - 1.0) / 2.0
+T = TypeVar("T")
 
 
 def scoring_hash(cfg: EnvConfig) -> str:
@@ -101,13 +102,11 @@ class CostTable:
 
     # -- persistence ---------------------------------------------------------------------
     def _load(self) -> None:
-        data = self._store.load()
-        try:
-            self.evals = {k: {float(m): float(j) for m, j in v} for k, v in data.get("evals", {}).items()}
-            self.optima = {k: Optimum(float(m), float(j)) for k, (m, j) in data.get("optima", {}).items()}
-        except (TypeError, ValueError) as err:  # sealed, yet not what this version writes
-            logger.warning("oracle cache %s has entries of another layout (%s); rebuilt", self.path, err)
-            self.evals, self.optima = {}, {}
+        def decode(data: dict[str, dict[str, Any]]) -> tuple[dict, dict]:
+            return ({k: {float(m): float(j) for m, j in v} for k, v in data.get("evals", {}).items()},
+                    {k: Optimum(float(m), float(j)) for k, (m, j) in data.get("optima", {}).items()})
+
+        self.evals, self.optima = self._store.load_as(decode)
 
     def save(self) -> None:
         self._store.save({"optima": {k: [o.mp, o.J] for k, o in self.optima.items()},
@@ -225,6 +224,16 @@ class SealedCache:
                            "aside in %s and computed again", self.path, len(names), ", ".join(names[:3]),
                            " ..." if len(names) > 3 else "", aside.name)
         return good
+
+    def load_as(self, decode: Callable[[dict[str, dict[str, Any]]], T]) -> T:
+        """``decode`` of the verified entries (:meth:`load`). Entries that are sealed yet not
+        what this version writes (``decode`` raises TypeError or ValueError) are dropped
+        with a warning naming the file, and ``decode({})`` is returned: the oracle rebuilds."""
+        try:
+            return decode(self.load())
+        except (TypeError, ValueError) as err:
+            logger.warning("oracle cache %s has entries of another layout (%s); rebuilt", self.path, err)
+            return decode({})
 
     def save(self, sections: dict[str, dict[str, Any]]) -> None:
         """Write every entry of ``sections`` with its seal."""
