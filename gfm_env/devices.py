@@ -7,8 +7,11 @@ the tests all call these same functions. The classes hold each device type's par
 as arrays over its units and find the equilibrium (``init``); ``pack`` lays the
 parameters out as the flat arrays the compiled functions read.
 
-Row state layout: SG ``delta`` (ns), SG ``domega`` (ns), then one block of ng values per
-name in :data:`GFM_STATES`. Adding a GFM state is one change here: its name in
+Row state layout (:class:`StateLayout`): SG ``delta`` (ns), SG ``domega`` (ns), then one
+block of ng values per name in :data:`GFM_STATES`; compiled code indexes it through
+:func:`gfm_index` only. The packed parameter arrays follow name tuples the same way
+(:data:`SG_ROWS`, :data:`GFM_ROWS`, :data:`SCALARS`), and the index constants are looked up
+in them. Adding a GFM state is one change here: its name in
 :data:`GFM_STATES` (before ``xpm``, which stays last: the solver leaves that block out of
 its error norm when there is no P-measurement delay, so such models step exactly as they
 did before it existed), its index, its equation in :func:`gfm_derivatives` and its
@@ -50,7 +53,7 @@ if os.environ.get("GFM_ENV_FASTMATH", "1") == "0":
 #: Modules whose compiled functions call each other. numba keys each cached function on
 #: its own file only, so an edit here would leave callers in the other files running
 #: the old callee from the cache.
-COMPILED_MODULES = ("devices.py", "modes.py", "interface.py", "solver.py")
+COMPILED_MODULES = ("devices.py", "modes.py", "interface.py", "model.py", "solver.py")
 
 
 def drop_stale_compile_cache(folder: Path = Path(__file__).parent) -> bool:
@@ -80,24 +83,84 @@ def drop_stale_compile_cache(folder: Path = Path(__file__).parent) -> bool:
 drop_stale_compile_cache()
 
 SG_STATES = ("delta", "domega")
+N_SG_STATES = len(SG_STATES)
 #: State order of one REGFM_A1 unit (one block of ng values each in the row state).
 GFM_STATES = ("delta", "Pf", "Qf", "Vf", "xv", "xpmax", "xpmin", "xqmax", "xqmin", "xpm")
-DELTA, PF, QF, VF, XV, XPMAX, XPMIN, XQMAX, XQMIN, XPM = (GFM_STATES.index(name) for name in GFM_STATES)
 
-# Limiter modes of a unit, rows of the (N_MODES, ng) ``modes`` array: the integrators
-# xv, xpmax, xpmin, xqmax, xqmin held at their bound, then the Pmax, Pmin, Qmax, Qmin PI
-# branches acting (their min/max passes the value through). A mode is 1.0 (set) or 0.0,
-# tested as ``modes[m, j] > 0.0``.
-HOLD_XV, HOLD_XPMAX, HOLD_XPMIN, HOLD_XQMAX, HOLD_XQMIN, ON_PMAX, ON_PMIN, ON_QMAX, ON_QMIN = range(9)
-N_MODES = 9
 
-# Scalar REGFM_A1 parameters, by index into the vector :meth:`REGFMA1.pack` returns.
-MQ, TPF, TQF, TVF, KPV, KIV, EMAX, EMIN, PMAX, PMIN = range(10)
-KPPMAX, KIPMAX, QMAX, QMIN, KPQMAX, KIQMAX, PLIM, QLIM, ILIM = range(10, 19)
-PMD, PMT = 19, 20  # the P-measurement delay's feed-through d and time constant Tz [s] (0: no delay)
-# Rows of the per-unit parameter arrays.
-SG_M, SG_D, SG_E, SG_PM = range(4)
-G_S, G_PSET, G_QSET, G_VSET, G_ZR, G_ZX, G_IMAX = range(7)
+def _indices(names: tuple[str, ...], *wanted: str) -> tuple[int, ...]:
+    """The positions of ``wanted`` in ``names``: index constants that follow the name tuple
+    they index, so a reordered or inserted name cannot leave a constant pointing elsewhere."""
+    return tuple(names.index(name) for name in wanted)
+
+
+DELTA, PF, QF, VF, XV, XPMAX, XPMIN, XQMAX, XQMIN, XPM = _indices(GFM_STATES, *GFM_STATES)
+
+#: Limiter modes of a unit, rows of the (N_MODES, ng) ``modes`` array: the integrators
+#: xv, xpmax, xpmin, xqmax, xqmin held at their bound, then the Pmax, Pmin, Qmax, Qmin PI
+#: branches acting (their min/max passes the value through). A mode is 1.0 (set) or 0.0,
+#: tested as ``modes[m, j] > 0.0``.
+MODES = ("hold_xv", "hold_xpmax", "hold_xpmin", "hold_xqmax", "hold_xqmin", "on_pmax", "on_pmin", "on_qmax", "on_qmin")
+HOLD_XV, HOLD_XPMAX, HOLD_XPMIN, HOLD_XQMAX, HOLD_XQMIN, ON_PMAX, ON_PMIN, ON_QMAX, ON_QMIN = _indices(MODES, *MODES)
+N_MODES = len(MODES)
+
+#: The scalar REGFM_A1 parameters the compiled equations read, in the order of the vector
+#: :meth:`REGFMA1.pack` returns: fields of :class:`REGFMA1Params` (the limiter switches as
+#: 1.0/0.0), then the P-measurement delay's feed-through ``pmd`` and time constant ``pmt`` [s]
+#: (0: no delay), which :func:`pade_delay` derives from the parameters.
+SCALAR_FIELDS = ("mq", "TPf", "TQf", "TVf", "kpv", "kiv", "Emax", "Emin", "Pmax", "Pmin", "kppmax", "kipmax",
+                 "Qmax", "Qmin", "kpqmax", "kiqmax", "p_limiter", "q_limiter", "current_limiter")
+SCALARS = (*SCALAR_FIELDS, "pmd", "pmt")
+MQ, TPF, TQF, TVF, KPV, KIV, EMAX, EMIN, PMAX, PMIN = _indices(
+    SCALARS, "mq", "TPf", "TQf", "TVf", "kpv", "kiv", "Emax", "Emin", "Pmax", "Pmin")
+KPPMAX, KIPMAX, QMAX, QMIN, KPQMAX, KIQMAX, PLIM, QLIM, ILIM = _indices(
+    SCALARS, "kppmax", "kipmax", "Qmax", "Qmin", "kpqmax", "kiqmax", "p_limiter", "q_limiter", "current_limiter")
+PMD, PMT = _indices(SCALARS, "pmd", "pmt")
+#: Rows of the per-unit parameter arrays, each an attribute of its device class.
+SG_ROWS = ("M", "D", "E", "Pm")
+SG_M, SG_D, SG_E, SG_PM = _indices(SG_ROWS, *SG_ROWS)
+GFM_ROWS = ("S", "Pset", "Qset", "Vset", "Zr", "Zx", "Imax_sys")
+G_S, G_PSET, G_QSET, G_VSET, G_ZR, G_ZX, G_IMAX = _indices(GFM_ROWS, *GFM_ROWS)
+
+
+@dataclass(frozen=True)
+class StateLayout:
+    """Where each device type's states sit in a row state vector: the SG blocks
+    (:data:`SG_STATES`, ``n_sg`` values each), then the GFM blocks (:data:`GFM_STATES`,
+    ``n_gfm`` values each). Block ``k`` of the GFMs starts at ``2 n_sg + k n_gfm``; the
+    compiled equations read it through :func:`gfm_index`, Python code through :meth:`block`.
+
+    >>> layout = StateLayout(n_sg=16, n_gfm=35)
+    >>> layout.block("gfm", "Pf")
+    slice(67, 102, None)
+    """
+
+    n_sg: int
+    n_gfm: int
+
+    @property
+    def devices(self) -> dict[str, tuple[int, int, tuple[str, ...]]]:
+        """Each device type's (offset, count, block names)."""
+        return {"sg": (0, self.n_sg, SG_STATES), "gfm": (N_SG_STATES * self.n_sg, self.n_gfm, GFM_STATES)}
+
+    @property
+    def n_states(self) -> int:
+        return N_SG_STATES * self.n_sg + len(GFM_STATES) * self.n_gfm
+
+    def block(self, device: str, name: str) -> slice:
+        """The slice of block ``name`` of device type ``device`` ("sg" or "gfm")."""
+        if device not in self.devices:
+            raise ValueError(f"device must be one of {sorted(self.devices)}; got {device!r}")
+        offset, count, names = self.devices[device]
+        if name not in names:
+            raise ValueError(f"{device} state must be one of {names}; got {name!r}")
+        start = offset + names.index(name) * count
+        return slice(start, start + count)
+
+    def names(self) -> list[str]:
+        """A name for every state, ``"gfm.Pf[3]"`` say, in state order."""
+        return [f"{device}.{name}[{i}]" for device, (_, count, names) in self.devices.items() for name in names
+                for i in range(count)]
 
 
 @dataclass(frozen=True, eq=False)
@@ -146,8 +209,8 @@ class ClassicalGenerator:
         return dev, np.stack([np.angle(E), np.zeros(len(H))])
 
     def pack(self) -> np.ndarray:
-        """Per-unit parameters (4, n): rows SG_M, SG_D, SG_E, SG_PM."""
-        return np.ascontiguousarray(np.stack([self.M, self.D, self.E, self.Pm]))
+        """Per-unit parameters (4, n), one row per name in :data:`SG_ROWS`."""
+        return np.ascontiguousarray(np.stack([getattr(self, row) for row in SG_ROWS]))
 
 
 @dataclass(frozen=True, eq=False)
@@ -196,6 +259,16 @@ class REGFMA1:
         return (self.p.Re + 1j * self.p.Xe) / self.S
 
     @property
+    def Zr(self) -> np.ndarray:
+        """Coupling resistance on the system base [pu]."""
+        return self.Z.real
+
+    @property
+    def Zx(self) -> np.ndarray:
+        """Coupling reactance on the system base [pu]."""
+        return self.Z.imag
+
+    @property
     def Imax_sys(self) -> np.ndarray:
         """Current limit on the system base [pu]."""
         return self.p.Imax * self.S
@@ -235,14 +308,12 @@ class REGFMA1:
         return dev, x0
 
     def pack(self) -> tuple[np.ndarray, np.ndarray]:
-        """Per-unit parameters (7, n) (rows G_S ... G_IMAX, system base) and the scalar
-        parameter vector (indices MQ ... PMT)."""
-        p, Z = self.p, self.Z
-        gp = np.ascontiguousarray(np.stack([self.S, self.Pset, self.Qset, self.Vset, Z.real, Z.imag, self.Imax_sys]))
-        sc = np.array([p.mq, p.TPf, p.TQf, p.TVf, p.kpv, p.kiv, p.Emax, p.Emin, p.Pmax, p.Pmin,
-                       p.kppmax, p.kipmax, p.Qmax, p.Qmin, p.kpqmax, p.kiqmax,
-                       float(p.p_limiter), float(p.q_limiter), float(p.current_limiter),
-                       *pade_delay(p.p_measurement_delay, p.p_pade_order)])
+        """Per-unit parameters (7, n), one row per name in :data:`GFM_ROWS` (system base), and
+        the scalar parameter vector, one entry per name in :data:`SCALARS`."""
+        p = self.p
+        gp = np.ascontiguousarray(np.stack([np.asarray(getattr(self, row), dtype=float) for row in GFM_ROWS]))
+        sc = np.array([float(getattr(p, name)) for name in SCALAR_FIELDS]
+                      + list(pade_delay(p.p_measurement_delay, p.p_pade_order)))
         return gp, sc
 
 
@@ -258,9 +329,16 @@ def pade_delay(tau: float, order: int = 0) -> tuple[float, float]:
 
 # -- the equations, per unit of one row ----------------------------------------------------
 @njit(cache=True, fastmath=FASTMATH, inline="always")
+def gfm_index(k: int, j: int, ns: int, ng: int) -> int:
+    """Index of state block ``k`` (an index of GFM_STATES) of GFM ``j`` in a row state
+    (:class:`StateLayout`, for ns SGs and ng GFMs)."""
+    return N_SG_STATES * ns + k * ng + j
+
+
+@njit(cache=True, fastmath=FASTMATH, inline="always")
 def gfm_state(x: np.ndarray, k: int, j: int, ns: int, ng: int) -> float:
     """State block ``k`` (an index of GFM_STATES) of GFM ``j`` in row state ``x``."""
-    return x[2 * ns + k * ng + j]
+    return x[gfm_index(k, j, ns, ng)]
 
 
 @njit(cache=True, fastmath=FASTMATH, inline="always")
@@ -363,24 +441,27 @@ def gfm_derivatives(x: np.ndarray, ns: int, mp: np.ndarray, gp: np.ndarray, sc: 
                     P: np.ndarray, Q: np.ndarray, Vt: np.ndarray, vref: np.ndarray, dx: np.ndarray) -> None:
     """dx/dt of every GFM given terminal P, Q [pu, inverter base], |Vt| [pu] and ``vref`` (ng,)."""
     ng = gp.shape[1]
-    base = 2 * ns
     p_on, q_on = sc[PLIM] > 0.0, sc[QLIM] > 0.0
     for j in range(ng):
         Pf = gfm_state(x, PF, j, ns, ng)
         Qf = gfm_state(x, QF, j, ns, ng)
         Vf = gfm_state(x, VF, j, ns, ng)
-        dx[base + DELTA * ng + j] = OMEGA_B * gfm_omega(x, j, ns, ng, mp, gp, sc, modes)
+        dx[gfm_index(DELTA, j, ns, ng)] = OMEGA_B * gfm_omega(x, j, ns, ng, mp, gp, sc, modes)
         if sc[PMT] > 0.0:  # the delayed measurement
             xpm = gfm_state(x, XPM, j, ns, ng)
-            dx[base + XPM * ng + j] = (P[j] - xpm) / sc[PMT]
-            dx[base + PF * ng + j] = (sc[PMD] * P[j] + (1.0 - sc[PMD]) * xpm - Pf) / sc[TPF]
+            dx[gfm_index(XPM, j, ns, ng)] = (P[j] - xpm) / sc[PMT]
+            dx[gfm_index(PF, j, ns, ng)] = (sc[PMD] * P[j] + (1.0 - sc[PMD]) * xpm - Pf) / sc[TPF]
         else:
-            dx[base + XPM * ng + j] = 0.0
-            dx[base + PF * ng + j] = (P[j] - Pf) / sc[TPF]
-        dx[base + QF * ng + j] = (Q[j] - Qf) / sc[TQF]
-        dx[base + VF * ng + j] = (Vt[j] - Vf) / sc[TVF]
-        dx[base + XV * ng + j] = 0.0 if modes[HOLD_XV, j] > 0.0 else sc[KIV] * (vref[j] - Vf)
-        dx[base + XPMAX * ng + j] = 0.0 if modes[HOLD_XPMAX, j] > 0.0 or not p_on else sc[KIPMAX] * (sc[PMAX] - Pf)
-        dx[base + XPMIN * ng + j] = 0.0 if modes[HOLD_XPMIN, j] > 0.0 or not p_on else sc[KIPMAX] * (sc[PMIN] - Pf)
-        dx[base + XQMAX * ng + j] = 0.0 if modes[HOLD_XQMAX, j] > 0.0 or not q_on else sc[KIQMAX] * (sc[QMAX] - Qf)
-        dx[base + XQMIN * ng + j] = 0.0 if modes[HOLD_XQMIN, j] > 0.0 or not q_on else sc[KIQMAX] * (sc[QMIN] - Qf)
+            dx[gfm_index(XPM, j, ns, ng)] = 0.0
+            dx[gfm_index(PF, j, ns, ng)] = (P[j] - Pf) / sc[TPF]
+        dx[gfm_index(QF, j, ns, ng)] = (Q[j] - Qf) / sc[TQF]
+        dx[gfm_index(VF, j, ns, ng)] = (Vt[j] - Vf) / sc[TVF]
+        dx[gfm_index(XV, j, ns, ng)] = 0.0 if modes[HOLD_XV, j] > 0.0 else sc[KIV] * (vref[j] - Vf)
+        dx[gfm_index(XPMAX, j, ns, ng)] = (0.0 if modes[HOLD_XPMAX, j] > 0.0 or not p_on
+                                         else sc[KIPMAX] * (sc[PMAX] - Pf))
+        dx[gfm_index(XPMIN, j, ns, ng)] = (0.0 if modes[HOLD_XPMIN, j] > 0.0 or not p_on
+                                         else sc[KIPMAX] * (sc[PMIN] - Pf))
+        dx[gfm_index(XQMAX, j, ns, ng)] = (0.0 if modes[HOLD_XQMAX, j] > 0.0 or not q_on
+                                         else sc[KIQMAX] * (sc[QMAX] - Qf))
+        dx[gfm_index(XQMIN, j, ns, ng)] = (0.0 if modes[HOLD_XQMIN, j] > 0.0 or not q_on
+                                         else sc[KIQMAX] * (sc[QMIN] - Qf))

@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from gfm_env.devices import (
+    GFM_STATES,
     HOLD_XPMAX,
     HOLD_XPMIN,
     HOLD_XQMAX,
@@ -41,7 +42,7 @@ def held_states(system: System, x: np.ndarray | None = None) -> np.ndarray:
     update_modes(x, ns, gp, sc, modes)
     mask = np.zeros(system.n_states, dtype=bool)
     for mode, block in _HELD_BLOCK.items():
-        mask[2 * ns + block * ng + np.flatnonzero(modes[mode] > 0.0)] = True
+        mask[system.layout.block("gfm", GFM_STATES[block]).start + np.flatnonzero(modes[mode] > 0.0)] = True
     return mask
 
 

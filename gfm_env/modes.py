@@ -48,6 +48,7 @@ from gfm_env.devices import (
     XQMAX,
     XQMIN,
     XV,
+    gfm_index,
     gfm_state,
     gfm_vref,
     limited_droop,
@@ -161,13 +162,12 @@ def switch_fraction(y0: np.ndarray, y1: np.ndarray, modes: np.ndarray, ns: int, 
 @njit(cache=True)
 def project(y: np.ndarray, ns: int, ng: int, sc: np.ndarray) -> bool:
     """Put integrators that overshot their bound back on it; True if any moved."""
-    base = 2 * ns
     moved = False
     for j in range(ng):
-        k = base + XV * ng + j
+        k = gfm_index(XV, j, ns, ng)
         v = min(max(y[k], sc[EMIN]), sc[EMAX])
         for blk, sign in ((XPMAX, 1.0), (XQMAX, 1.0), (XPMIN, -1.0), (XQMIN, -1.0)):
-            q = base + blk * ng + j
+            q = gfm_index(blk, j, ns, ng)
             if sign * y[q] > 0.0:
                 y[q] = 0.0
                 moved = True

@@ -19,10 +19,11 @@ from typing import Literal
 import numpy as np
 
 from gfm_env.case68 import F_NOM_HZ
-from gfm_env.devices import KIPMAX, KIQMAX, KIV, KPPMAX, KPQMAX, KPV, MQ, TPF, TQF, TVF
+from gfm_env.devices import SCALARS
 from gfm_env.integrate import SolverState, SolverStats, dopri5_segment
+from gfm_env.model import ANGLE_LIMIT, N_RECORD_NET, OMEGA_LIMIT, Batch, Record
 from gfm_env.scenarios import Disturbance, default_disturbance
-from gfm_env.solver import ANGLE_LIMIT, OMEGA_LIMIT, ensure_compiled, integrate_batch
+from gfm_env.solver import ensure_compiled, integrate_batch
 from gfm_env.system import System, get_system
 
 __all__ = ["simulate", "Trajectory", "System", "get_system", "OMEGA_LIMIT", "ANGLE_LIMIT"]
@@ -233,12 +234,14 @@ def _empty_record(B: int, n_t: int, system: System, full: bool) -> dict[str, np.
     return rec
 
 
-#: The REGFM_A1 scalars ``simulate(gfm=...)`` sets per row, their index in the packed scalar
-#: vector, and the least value each takes (every one leaves the equilibrium where it is).
+#: The REGFM_A1 scalars ``simulate(gfm=...)`` sets per row (each leaves the equilibrium where
+#: it is), and whether zero is allowed (else the value must be positive).
+_ROW_SCALAR_ZERO_OK = {"mq": False, "TPf": False, "TQf": False, "TVf": False, "kpv": True, "kiv": True,
+                       "kppmax": True, "kipmax": True, "kpqmax": True, "kiqmax": True}
+#: Each per-row scalar's index in the packed scalar vector (:data:`gfm_env.devices.SCALARS`),
+#: its least value and whether that value is allowed.
 ROW_SCALARS: dict[str, tuple[int, float, bool]] = {
-    "mq": (MQ, 0.0, False), "TPf": (TPF, 0.0, False), "TQf": (TQF, 0.0, False), "TVf": (TVF, 0.0, False),
-    "kpv": (KPV, 0.0, True), "kiv": (KIV, 0.0, True), "kppmax": (KPPMAX, 0.0, True), "kipmax": (KIPMAX, 0.0, True),
-    "kpqmax": (KPQMAX, 0.0, True), "kiqmax": (KIQMAX, 0.0, True)}
+    name: (SCALARS.index(name), 0.0, zero_ok) for name, zero_ok in _ROW_SCALAR_ZERO_OK.items()}
 
 
 def _row_scalars(overrides: dict[str, float | np.ndarray], B: int, engine: str) -> dict[int, np.ndarray]:
@@ -273,7 +276,7 @@ def _run_numba(system: System, events: tuple[Disturbance, ...], mp: np.ndarray, 
     seg = _Segments(system, events, float(t_out[-1]))
     o_sg = np.empty((B, n_t, system.n_sg))
     o_g = np.empty((B, n_t, system.n_gfm))
-    o_net = np.empty((B, 4, n_t if full else 1, system.n_gfm))
+    o_net = np.empty((B, N_RECORD_NET, n_t if full else 1, system.n_gfm))
     counters = np.zeros((B, 3), dtype=np.int64)
     t_fail = np.full(B, np.inf)
     x0 = np.ascontiguousarray(np.repeat(system.x0[None, :], B, axis=0))
@@ -281,9 +284,9 @@ def _run_numba(system: System, events: tuple[Disturbance, ...], mp: np.ndarray, 
     sc_rows = np.ascontiguousarray(np.repeat(sc[None, :], B, axis=0))
     for index, values in (rows or {}).items():
         sc_rows[:, index] = values
-    integrate_batch(x0, np.ascontiguousarray(np.stack(seg.mats)), seg.idx, seg.end, seg.count,
-                    mp, sgp, gp, sc_rows, t_out, rtol, atol, -1.0 if fixed_step is None else fixed_step, full,
-                    OMEGA_LIMIT, ANGLE_LIMIT, o_sg, o_g, o_net, counters, t_fail)
+    batch = Batch(mp, sgp, gp, sc_rows, np.ascontiguousarray(np.stack(seg.mats)), OMEGA_LIMIT, ANGLE_LIMIT)
+    integrate_batch(x0, seg.idx, seg.end, seg.count, t_out, rtol, atol, -1.0 if fixed_step is None else fixed_step,
+                    full, batch, Record(o_sg, o_g, o_net), counters, t_fail)
     rec = {"dw_sg": o_sg, "dw_gfm": o_g}
     if full:
         rec.update(P_gfm=o_net[:, 0], Q_gfm=o_net[:, 1], V_gfm=o_net[:, 2], n_limited=o_net[:, 3].sum(axis=-1))

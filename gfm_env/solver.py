@@ -1,17 +1,16 @@
-"""The solver: each event (row) integrated on its own, compiled, rows in parallel.
+"""The solver: each row integrated on its own, compiled, rows in parallel.
 
 An adaptive Dormand-Prince 5(4) with 4th-order dense output (the interpolant of SciPy's
-``RK45``) integrates one row's right-hand side (:func:`gfm_env.interface.rhs`) over the
-piecewise-constant network segments of its event. The limiter modes
-(:func:`gfm_env.modes.update_modes`) are held over each step so the right-hand side is
-smooth inside it; a mode switch inside a step is located by shortening the step, and
-integrators that overshoot a bound are projected back. The GFM current-limit set
-(:func:`gfm_env.interface.update_limit_set`) is held the same way: a step at whose end
-the set would differ is halved until the change lies within ``H_EVENT``. Rows run in parallel (numba
-``prange``), so a batch row equals its single run exactly and a diverging row never
-touches another. A row diverges when a state turns non-finite, an SG speed deviation
-exceeds ``omega_limit`` or a source angle leaves the SG centre-of-inertia angle by more
-than ``angle_limit``.
+``RK45``) integrates one row over piecewise-constant segments. It knows states, steps and
+samples, not devices: the model enters as one argument (:class:`gfm_env.model.Model`) and
+through the hooks of :mod:`gfm_env.model` (the derivative, the discrete state held over a
+step, the divergence test, the samples). The discrete state (the 68-bus model's limiter
+modes and current-limit set) is held over each step so the right-hand side is smooth
+inside it. A switch inside a step is located by shortening the step to the hook's
+estimate (:func:`gfm_env.model.switch_fraction`); a step at whose end the held set would
+differ (:func:`gfm_env.model.step_switches`) is halved until the change lies within
+``H_EVENT``. Rows run in parallel (numba ``prange``), so a batch row equals its single run
+exactly and a diverging row (:func:`gfm_env.model.diverged`) never touches another.
 
 Threading layer: numba's default on Linux is GNU OpenMP, which kills a process forked
 after it started its threads ("fork() called from a process already using GNU OpenMP").
@@ -22,8 +21,8 @@ not safe against two threads launching kernels at once; :func:`integrate_batch` 
 the GIL for its whole run (no ``nogil``), so Python threads take turns.
 
 The engine's pieces are public (the tableau ``TABLEAU_A`` with ``gfm_env.integrate.DP_B``,
-``DP_E``, ``DP_P``; :func:`combine_stages`, :func:`error_terms`, :func:`dense_sample`,
-:func:`diverged`, :func:`record_sample`), so the measurements of what bounds it
+``DP_E``, ``DP_P``; :func:`combine_stages`, :func:`error_terms`, :func:`dense_sample`, and
+the model's hooks), so the measurements of what bounds it
 (``scripts/engine_bounds.py``, ``scripts/integrator_experiment.py``) time the engine's
 own code, not a copy of it.
 
@@ -49,10 +48,27 @@ from numba import njit, prange
 if "NUMBA_THREADING_LAYER" not in os.environ:
     numba.config.THREADING_LAYER = "forksafe"
 
-from gfm_env.devices import DELTA, FASTMATH, GFM_STATES, N_MODES, OMEGA_STATES, PMT, SG_M, XPM, gfm_omega  # noqa: E402
 from gfm_env.integrate import DP_B, DP_E, DP_P  # noqa: E402
-from gfm_env.interface import N_NET, over_limit_after_rhs, rhs, update_limit_set  # noqa: E402
-from gfm_env.modes import project, switch_fraction, update_modes  # noqa: E402
+from gfm_env.model import (  # noqa: E402
+    Batch,
+    Model,
+    Record,
+    accept,
+    dense_ranges,
+    derivative,
+    diverged,
+    error_size,
+    fill_undefined,
+    network,
+    network_changed,
+    record,
+    record_row,
+    row,
+    start,
+    step_switches,
+    switch_fraction,
+    workspace,
+)
 
 TABLEAU_A = np.zeros((6, 6))
 TABLEAU_A[1, :1] = [1 / 5]
@@ -61,16 +77,10 @@ TABLEAU_A[3, :3] = [44 / 45, -56 / 15, 32 / 9]
 TABLEAU_A[4, :4] = [19372 / 6561, -25360 / 2187, 64448 / 6561, -212 / 729]
 TABLEAU_A[5, :5] = [9017 / 3168, -355 / 33, 46732 / 5247, 49 / 176, -5103 / 18656]
 
-#: A row is declared unstable when any SG speed deviation exceeds this [pu] ...
-OMEGA_LIMIT = 0.05
-#: ... or any source angle leaves the SG centre-of-inertia angle by more than this [rad].
-ANGLE_LIMIT = 2.0 * np.pi
 #: Steps are shortened to land within this of a limiter switch [s].
 H_EVENT = 1e-4
 #: Step attempts per event before the row is stopped as hung.
 MAX_TRIES = 2_000_000
-if XPM != len(GFM_STATES) - 1:  # n_err in integrate_row leaves the last block out when there is no delay
-    raise ImportError("gfm_env.devices: the P-measurement delay state xpm must stay the last GFM state block")
 
 
 logger = logging.getLogger(__name__)
@@ -178,96 +188,33 @@ def _dense(y: np.ndarray, K: np.ndarray, h: float, theta: float, weight: np.ndar
 
 @njit(cache=True)
 def dense_sample(y: np.ndarray, K: np.ndarray, h: float, theta: float, weight: np.ndarray, out: np.ndarray,
-                  ns: int, ng: int, full: bool, modes: np.ndarray) -> None:
-    """The states a sample needs at t + θh: all of them for a full record, else the SG
-    speeds and the blocks the GFM frequencies are read from under the step's limiter
-    ``modes`` (``OMEGA_STATES``)."""
+                 ranges: np.ndarray, n_ranges: int) -> None:
+    """The states in ``ranges[:n_ranges]`` (rows of start, stop) at t + θh: the ones a sample
+    needs (:func:`gfm_env.model.dense_ranges`)."""
     for j in range(7):
         weight[j] = DP_P[j, 0] + theta * (DP_P[j, 1] + theta * (DP_P[j, 2] + theta * DP_P[j, 3]))
-    if full:
-        _dense(y, K, h, theta, weight, out, 0, y.shape[0])
-        return
-    _dense(y, K, h, theta, weight, out, ns, 2 * ns)
-    for block, mode in OMEGA_STATES:
-        if mode < 0 or _any_set(modes[mode]):
-            _dense(y, K, h, theta, weight, out, 2 * ns + block * ng, 2 * ns + (block + 1) * ng)
+    for r in range(n_ranges):
+        _dense(y, K, h, theta, weight, out, ranges[r, 0], ranges[r, 1])
 
 
 @njit(cache=True)
-def _any_set(mode: np.ndarray) -> bool:
-    """True if any unit is in this limiter mode (a row of ``modes``)."""
-    for j in range(mode.shape[0]):
-        if mode[j] > 0.0:
-            return True
-    return False
-
-
-@njit(cache=True)
-def diverged(y: np.ndarray, ns: int, ng: int, sgp: np.ndarray, omega_limit: float, angle_limit: float) -> bool:
-    msum = 0.0
-    dcoi = 0.0
-    for i in range(ns):
-        if not (math.isfinite(y[i]) and math.isfinite(y[ns + i])):
-            return True
-        if abs(y[ns + i]) > omega_limit:
-            return True
-        dcoi += sgp[SG_M, i] * y[i]
-        msum += sgp[SG_M, i]
-    dcoi /= msum
-    for i in range(ns):
-        if abs(y[i] - dcoi) > angle_limit:
-            return True
-    for j in range(ng):
-        if abs(y[2 * ns + DELTA * ng + j] - dcoi) > angle_limit:
-            return True
-    return not _finite(y, 2 * ns)
-
-
-@njit(cache=True, fastmath=FASTMATH)
-def _finite(y: np.ndarray, lo: int) -> bool:
-    """True if ``y[lo:]`` is all finite: their sum times 0 (without 'nnan'/'ninf', a NaN or an
-    infinity survives the multiplication), a reduction that vectorises."""
-    acc = 0.0
-    for k in range(lo, y.shape[0]):
-        acc += y[k] * 0.0
-    return acc == 0.0
-
-
-@njit(cache=True)
-def record_sample(k: int, y: np.ndarray, Yr: np.ndarray, Yi: np.ndarray, Yc: np.ndarray, mp: np.ndarray,
-            sgp: np.ndarray, gp: np.ndarray, sc: np.ndarray, full: bool, o_sg: np.ndarray,
-            o_g: np.ndarray, o_net: np.ndarray, frozen: np.ndarray, limited: np.ndarray, scratch: np.ndarray,
-            net: np.ndarray, work: np.ndarray) -> None:
-    ns = sgp.shape[1]
-    ng = gp.shape[1]
-    for i in range(ns):
-        o_sg[k, i] = y[ns + i]
-    for j in range(ng):
-        o_g[k, j] = gfm_omega(y, j, ns, ng, mp, gp, sc, frozen)
-    if full:
-        rhs(y, Yr, Yi, Yc, mp, sgp, gp, sc, frozen, limited, scratch, net, work)
-        for r in range(o_net.shape[0]):
-            for j in range(ng):
-                o_net[r, k, j] = net[r, j]
-
-
-@njit(cache=True)
-def integrate_row(x0: np.ndarray, Ys: np.ndarray, seg_idx: np.ndarray, seg_end: np.ndarray,
-                  n_seg: int, mp: np.ndarray, sgp: np.ndarray, gp: np.ndarray, sc: np.ndarray, t_out: np.ndarray,
-                  rtol: float, atol: float, fixed_step: float, full: bool, omega_limit: float, angle_limit: float,
-                  o_sg: np.ndarray, o_g: np.ndarray, o_net: np.ndarray, counters: np.ndarray) -> float:
-    """Integrate one event over its segments; returns the failure time (inf if stable).
+def integrate_row(x0: np.ndarray, seg_idx: np.ndarray, seg_end: np.ndarray, n_seg: int, t_out: np.ndarray,
+                  rtol: float, atol: float, fixed_step: float, full: bool, model: Model, rec: Record,
+                  counters: np.ndarray) -> float:
+    """Integrate one row over its segments; returns the failure time (inf if stable).
 
     Args:
-        Ys: Unique reduced matrices (n_unique, n, n); ``seg_idx[s]`` picks segment s's.
+        x0: Initial state (n,).
+        seg_idx: Segment s sees the model's network ``seg_idx[s]`` (:func:`gfm_env.model.network`).
         seg_end: End time of each segment [s].
         n_seg: Number of segments used (the arrays may be padded).
+        t_out: Sample times [s].
         fixed_step: > 0 for fixed steps, else adaptive.
-        omega_limit, angle_limit: Divergence thresholds [pu], [rad].
+        full: Record everything the model records, not only its frequencies.
+        model: The row's model (:class:`gfm_env.model.Model`).
+        rec: Its outputs (:class:`gfm_env.model.Record`).
         counters: (steps, rejected, fev) accumulated.
     """
-    ns = sgp.shape[1]
-    ng = gp.shape[1]
     n = x0.shape[0]
     n_t = t_out.shape[0]
     y = x0.copy()
@@ -276,35 +223,26 @@ def integrate_row(x0: np.ndarray, Ys: np.ndarray, seg_idx: np.ndarray, seg_end: 
     ynew = np.empty(n)
     weight = np.empty(7)
     scratch = np.empty(n)
-    net = np.empty((N_NET, ng))
-    work = np.empty((5, ns + ng))
-    frozen = np.zeros((N_MODES, ng))
-    update_modes(y, ns, gp, sc, frozen)
-    limited = np.zeros(ng, dtype=np.bool_)
-    trial = np.zeros(ng, dtype=np.bool_)
+    ws = workspace(model, n)
+    start(y, model, ws)
     tries = 0
     t = 0.0
     h = fixed_step if fixed_step > 0 else 1e-3
     h_min = 1e-7
-    # The error norm's size: without a P-measurement delay its ng states (the last block)
-    # are constant and left out, so such a model steps exactly as before the block existed.
-    n_err = n if sc[PMT] > 0.0 else n - ng
+    n_err = error_size(model, n)
     k_out = 0
     t_fail = np.inf
     for s in range(n_seg):
-        Yc = Ys[seg_idx[s]]
-        Yr = np.ascontiguousarray(Yc.real)
-        Yi = np.ascontiguousarray(Yc.imag)
+        net = network(model, seg_idx[s])
         t_end = seg_end[s]
-        update_limit_set(y, Yr, Yi, Yc, sgp, gp, sc, frozen, limited, work)  # the network just changed
+        network_changed(y, model, net, ws)
         # A sample at a breakpoint shows the network after the change (right-continuous),
-        # with the current-limit set of that network, so its currents respect Imax.
+        # with the discrete state of that network.
         if k_out == 0 and t_out[0] == t:
             k_out = 1
         if k_out > 0 and abs(t_out[k_out - 1] - t) <= 1e-12 * max(1.0, t):
-            record_sample(k_out - 1, y, Yr, Yi, Yc, mp, sgp, gp, sc, full, o_sg, o_g, o_net, frozen, limited,
-                          scratch, net, work)
-        rhs(y, Yr, Yi, Yc, mp, sgp, gp, sc, frozen, limited, K[0], net, work)
+            record(k_out - 1, y, model, net, ws, full, rec)
+        derivative(y, model, net, ws, K[0])
         counters[2] += 1
         while t < t_end - 1e-12 * max(1.0, t_end):
             tries += 1
@@ -314,9 +252,9 @@ def integrate_row(x0: np.ndarray, Ys: np.ndarray, seg_idx: np.ndarray, seg_end: 
             h = min(h, t_end - t)
             for st in range(1, 6):
                 combine_stages(y, K, TABLEAU_A[st], st, h, ytmp)
-                rhs(ytmp, Yr, Yi, Yc, mp, sgp, gp, sc, frozen, limited, K[st], net, work)
+                derivative(ytmp, model, net, ws, K[st])
             combine_stages(y, K, DP_B, 6, h, ynew)
-            rhs(ynew, Yr, Yi, Yc, mp, sgp, gp, sc, frozen, limited, K[6], net, work)
+            derivative(ynew, model, net, ws, K[6])
             counters[2] += 6
             err = 0.0
             if fixed_step <= 0:
@@ -330,45 +268,35 @@ def integrate_row(x0: np.ndarray, Ys: np.ndarray, seg_idx: np.ndarray, seg_end: 
                     counters[1] += 1
                     h = max(h_min, h * max(0.2, 0.9 * err ** -0.2))
                     continue
-            # The current-limit set at the step's end (kept for the next step if it is accepted).
-            trial[:] = limited
-            if limited.any() or over_limit_after_rhs(work, ns, gp):  # else rhs(ynew) showed the set stays empty
-                limit_switch = update_limit_set(ynew, Yr, Yi, Yc, sgp, gp, sc, frozen, trial, work)
-            else:
-                limit_switch = False
+            # The held discrete set at the step's end (kept for the next step if it is accepted).
+            switches = step_switches(ynew, model, net, ws)
             if h > H_EVENT:
-                # A limiter switches inside the step: redo the step up to just past the
+                # A mode switches inside the step: redo the step up to just past the
                 # switch (linear estimate of the switching time).
-                theta = switch_fraction(y, ynew, frozen, ns, gp, sc)
+                theta = switch_fraction(y, ynew, model, ws)
                 h_switch = max(H_EVENT, theta * h + 0.5 * H_EVENT)
-                if limit_switch:
+                if switches:
                     h_switch = min(h_switch, max(H_EVENT, 0.5 * h))  # halve until the change is located
                 if h_switch < h:
                     h = h_switch
                     continue
             # A step forced through at h_min (a switching instant) is kept; divergence is
             # judged by the state alone.
-            bad = diverged(ynew, ns, ng, sgp, omega_limit, angle_limit)
-            if bad:
-                _fill_nan(k_out, o_sg, o_g, o_net, full)
+            if diverged(ynew, model):
+                fill_undefined(k_out, rec, full)
                 return t + h
             while k_out < n_t and t_out[k_out] <= t + h + 1e-12:
-                dense_sample(y, K, h, (t_out[k_out] - t) / h, weight, ytmp, ns, ng, full, frozen)
-                record_sample(k_out, ytmp, Yr, Yi, Yc, mp, sgp, gp, sc, full, o_sg, o_g, o_net, frozen, limited,
-                              scratch, net, work)
+                n_ranges = dense_ranges(model, ws, full, n)
+                dense_sample(y, K, h, (t_out[k_out] - t) / h, weight, ytmp, ws.ranges, n_ranges)
+                record(k_out, ytmp, model, net, ws, full, rec)
                 k_out += 1
             t += h
             for q in range(n):
                 y[q] = ynew[q]
                 K[0, q] = K[6, q]
             counters[0] += 1
-            moved = project(y, ns, ng, sc) | update_modes(y, ns, gp, sc, frozen)
-            if moved:  # the sources' EMFs may have changed: the set is found again
-                update_limit_set(y, Yr, Yi, Yc, sgp, gp, sc, frozen, limited, work)
-            else:  # same state and modes as the end-of-step check
-                limited[:] = trial
-            if moved or limit_switch:
-                rhs(y, Yr, Yi, Yc, mp, sgp, gp, sc, frozen, limited, K[0], net, work)
+            if accept(y, model, net, ws, switches):
+                derivative(y, model, net, ws, K[0])
                 counters[2] += 1
             if fixed_step > 0:
                 h = fixed_step
@@ -376,31 +304,18 @@ def integrate_row(x0: np.ndarray, Ys: np.ndarray, seg_idx: np.ndarray, seg_end: 
                 h = h * (10.0 if err == 0.0 else min(10.0, 0.9 * err ** -0.2))
         if h < 0.0:
             t_fail = t
-            _fill_nan(k_out, o_sg, o_g, o_net, full)
+            fill_undefined(k_out, rec, full)
             return t_fail
         t = t_end
     return t_fail
 
 
-@njit(cache=True)
-def _fill_nan(k_out: int, o_sg: np.ndarray, o_g: np.ndarray, o_net: np.ndarray, full: bool) -> None:
-    """Samples from ``k_out`` on are undefined after a row stops."""
-    o_sg[k_out:] = np.nan
-    o_g[k_out:] = np.nan
-    if full:
-        o_net[:, k_out:] = np.nan
-
-
 @njit(cache=True, parallel=True)
-def integrate_batch(x0: np.ndarray, Ys: np.ndarray, seg_idx: np.ndarray, seg_end: np.ndarray,
-                    n_seg: np.ndarray, mp: np.ndarray, sgp: np.ndarray, gp: np.ndarray, sc: np.ndarray,
-                    t_out: np.ndarray, rtol: float, atol: float, fixed_step: float, full: bool, omega_limit: float,
-                    angle_limit: float, o_sg: np.ndarray, o_g: np.ndarray, o_net: np.ndarray, counters: np.ndarray,
-                    t_fail: np.ndarray) -> None:
-    """Integrate B rows in parallel; outputs (B, n_t, ...) and t_fail (B,).
-
-    ``mp`` (B, ng) and the GFM scalar parameters ``sc`` (B, n_sc) are per row (a Q-V droop
-    ``mq`` per row, say); the SG and per-unit GFM parameters are shared.
+def integrate_batch(x0: np.ndarray, seg_idx: np.ndarray, seg_end: np.ndarray, n_seg: np.ndarray, t_out: np.ndarray,
+                    rtol: float, atol: float, fixed_step: float, full: bool, batch: Batch, rec: Record,
+                    counters: np.ndarray, t_fail: np.ndarray) -> None:
+    """Integrate B rows in parallel: row b starts from ``x0[b]`` with model
+    ``row(batch, b)`` and writes ``record_row(rec, b)``, ``counters[b]`` and ``t_fail[b]``.
 
     Rows are dealt to the threads alternately (prange splits its range into contiguous
     blocks), so a batch sorted by cost, such as a gain sweep, still loads every core. A
@@ -408,22 +323,11 @@ def integrate_batch(x0: np.ndarray, Ys: np.ndarray, seg_idx: np.ndarray, seg_end
     """
     B = x0.shape[0]
     if B == 1:
-        t_fail[0] = integrate_row(x0[0], Ys, seg_idx[0], seg_end[0], n_seg[0], mp[0], sgp, gp, sc[0], t_out, rtol,
-                                  atol, fixed_step, full, omega_limit, angle_limit, o_sg[0], o_g[0], o_net[0],
-                                  counters[0])
+        t_fail[0] = integrate_row(x0[0], seg_idx[0], seg_end[0], n_seg[0], t_out, rtol, atol, fixed_step, full,
+                                  row(batch, 0), record_row(rec, 0), counters[0])
         return
     order = np.concatenate((np.arange(0, B, 2), np.arange(1, B, 2)))
     for k in prange(B):
         b = order[k]
-        t_fail[b] = integrate_row(x0[b], Ys, seg_idx[b], seg_end[b], n_seg[b], mp[b], sgp, gp, sc[b], t_out, rtol,
-                                  atol, fixed_step, full, omega_limit, angle_limit, o_sg[b], o_g[b], o_net[b],
-                                  counters[b])
-
-
-@njit(cache=True)
-def diverged_rows(X: np.ndarray, ng: int, sgp: np.ndarray, omega_limit: float, angle_limit: float) -> np.ndarray:
-    """Rows of a batch of states (B, n_states) that have lost synchronism (the solver's test)."""
-    out = np.zeros(X.shape[0], dtype=np.bool_)
-    for b in range(X.shape[0]):
-        out[b] = diverged(X[b], sgp.shape[1], ng, sgp, omega_limit, angle_limit)
-    return out
+        t_fail[b] = integrate_row(x0[b], seg_idx[b], seg_end[b], n_seg[b], t_out, rtol, atol, fixed_step, full,
+                                  row(batch, b), record_row(rec, b), counters[b])

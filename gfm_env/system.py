@@ -18,8 +18,9 @@ from typing import Generic, TypeVar
 import numpy as np
 
 from gfm_env.case68 import Case, load_case68
-from gfm_env.devices import GFM_STATES, REGFMA1, ClassicalGenerator
+from gfm_env.devices import GFM_STATES, REGFMA1, SG_STATES, ClassicalGenerator, StateLayout
 from gfm_env.interface import N_NET, NET_E, NET_LIMITED, NET_P, NET_Q, NET_V, omega_rows, rhs_rows
+from gfm_env.model import ANGLE_LIMIT, OMEGA_LIMIT, diverged_rows
 from gfm_env.network import PowerFlow, build_ybus, is_connected, kron_reduce, newton_power_flow
 from gfm_env.parameters import ModelConfig
 from gfm_env.scenarios import TOPOLOGIES, Disturbance, check_topology
@@ -116,14 +117,20 @@ class System:
         return len(self.gfm_buses)
 
     @property
+    def layout(self) -> StateLayout:
+        """Where each device type's state blocks sit in a row state."""
+        return StateLayout(self.n_sg, self.n_gfm)
+
+    @property
     def n_states(self) -> int:
-        return 2 * self.n_sg + len(GFM_STATES) * self.n_gfm
+        return self.layout.n_states
 
     def split(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Views of a (B, n_states) array as SG (B, 2, n_sg) and GFM (B, 9, n_gfm) blocks."""
+        """Views of a (B, n_states) array as SG (B, 2, n_sg) and GFM (B, 10, n_gfm) blocks."""
         B = x.shape[0]
-        k = 2 * self.n_sg
-        return x[:, :k].reshape(B, 2, self.n_sg), x[:, k:].reshape(B, len(GFM_STATES), self.n_gfm)
+        k = self.layout.block("gfm", GFM_STATES[0]).start
+        return (x[:, :k].reshape(B, len(SG_STATES), self.n_sg),
+                x[:, k:].reshape(B, len(GFM_STATES), self.n_gfm))
 
     # -- power flow and network --------------------------------------------------------
     def _power_flow(self, p_gfm: np.ndarray) -> PowerFlow:
@@ -257,9 +264,7 @@ class System:
 
     def is_bad(self, x: np.ndarray) -> np.ndarray:
         """Rows of a batch of states (B, n_states) that have lost synchronism: the solver's
-        test (:func:`gfm_env.solver.diverged_rows`, thresholds OMEGA_LIMIT and ANGLE_LIMIT)."""
-        from gfm_env.solver import ANGLE_LIMIT, OMEGA_LIMIT, diverged_rows
-
+        test (:func:`gfm_env.model.diverged_rows`, thresholds OMEGA_LIMIT and ANGLE_LIMIT)."""
         return diverged_rows(np.ascontiguousarray(x, dtype=float), self.n_gfm, self.params[0], OMEGA_LIMIT,
                              ANGLE_LIMIT)
 

@@ -37,10 +37,11 @@ from gfm_env.devices import FASTMATH, N_MODES
 from gfm_env.experiments.bench_sim import best_time
 from gfm_env.integrate import DP_B
 from gfm_env.interface import N_NET, matvec, rhs
+from gfm_env.model import ANGLE_LIMIT, OMEGA_LIMIT, Model, Network, Record, dense_ranges, diverged, record, workspace
 from gfm_env.modes import project, switch_fraction, update_modes
 from gfm_env.reference import reference_events, reference_simulation
 from gfm_env.simulator import get_system, simulate
-from gfm_env.solver import TABLEAU_A, combine_stages, dense_sample, diverged, error_terms, record_sample
+from gfm_env.solver import TABLEAU_A, combine_stages, dense_sample, error_terms
 
 MP = 0.011
 
@@ -199,21 +200,21 @@ def _repeat_modes(N, y, y1, ns, ng, gp, sc, modes):
 
 
 @njit(cache=True)
-def _repeat_diverged(N, y, ns, ng, sgp):
+def _repeat_diverged(N, y, model):
     bad = False
     for _ in range(N):
-        bad |= diverged(y, ns, ng, sgp, 0.05, 2.0 * np.pi)
+        bad |= diverged(y, model)
     return bad
 
 
 @njit(cache=True)
-def _repeat_sample(N, y, K, Yr, Yi, Yc, mp, sgp, gp, sc, modes, limited, out, o_sg, o_g, o_net, net, work):
-    ns, ng = sgp.shape[1], gp.shape[1]
+def _repeat_sample(N, y, K, model, net, out, rec):
+    ws = workspace(model, y.shape[0])
     weight = np.empty(7)
     for i in range(N):
-        dense_sample(y, K, 0.02, 0.5, weight, out, ns, ng, False, modes)
-        record_sample(i % o_sg.shape[0], out, Yr, Yi, Yc, mp, sgp, gp, sc, False, o_sg, o_g, o_net, modes, limited,
-                out, net, work)
+        n_ranges = dense_ranges(model, ws, False, y.shape[0])
+        dense_sample(y, K, 0.02, 0.5, weight, out, ws.ranges, n_ranges)
+        record(i % rec.sg.shape[0], out, model, net, ws, False, rec)
 
 
 def time_budget(N: int = 20_000) -> None:
@@ -228,7 +229,9 @@ def time_budget(N: int = 20_000) -> None:
     K = np.random.default_rng(0).normal(0.0, 1e-3, (7, n))
     out, dx, net, work = np.empty(n), np.empty(n), np.empty((N_NET, ng)), np.empty((5, ns + ng))
     y1 = y + 1e-4 * K[0]
-    o_sg, o_g, o_net = np.empty((1001, ns)), np.empty((1001, ng)), np.empty((4, 1, ng))
+    model = Model(mp, sgp, gp, sc, Y[None], OMEGA_LIMIT, ANGLE_LIMIT)
+    network = Network(Yr, Yi, Y)
+    rec = Record(np.empty((1001, ns)), np.empty((1001, ng)), np.empty((4, 1, ng)))
     tr = simulate(system, event, MP)
     steps, calls, samples = tr.stats.n_steps + tr.stats.n_rejected, tr.stats.n_fev, tr.t.shape[0]
     pieces = [  # (what, µs each, how many in the event)
@@ -237,9 +240,8 @@ def time_budget(N: int = 20_000) -> None:
         ("error estimate and its sum, a step", best_us(_repeat_error, N, y, K, out), steps),
         ("six stage sums, a step", best_us(_repeat_stage_sums, N, y, K, TABLEAU_A, DP_B, out), steps),
         ("limiter modes, a step", best_us(_repeat_modes, N, y, y1, ns, ng, gp, sc, modes), steps),
-        ("divergence test, a step", best_us(_repeat_diverged, N, y, ns, ng, sgp), steps),
-        ("output sample", best_us(_repeat_sample, N, y, K, Yr, Yi, Y, mp, sgp, gp, sc, modes, limited, out, o_sg,
-                                  o_g, o_net, net, work), samples),
+        ("divergence test, a step", best_us(_repeat_diverged, N, y, model), steps),
+        ("output sample", best_us(_repeat_sample, N, y, K, model, network, out, rec), samples),
     ]
     best = best_time(lambda: simulate(system, event, MP), 20)
     total = sum(us * count for _, us, count in pieces) / 1e3

@@ -146,15 +146,15 @@ def integrate(system, event, mp: float, pair: Pair, implicit: str, rtol: float, 
               t_end: float = 10.0, dt_out: float = 0.01, norm_explicit_only: bool = False) -> dict[str, object]:
     """The event with ``pair`` (numpy; the filters in ``implicit`` implicit, and left out of
     the error norm with ``norm_explicit_only``), cubic Hermite output."""
-    from gfm_env.devices import PF, PMT, QF, TPF, TQF, TVF, VF, XPM
+    from gfm_env.devices import GFM_STATES, PF, PMT, QF, TPF, TQF, TVF, VF, XPM
 
     _, _, sc = system.params
-    ns, ng, n = system.n_sg, system.n_gfm, system.n_states
+    n = system.n_states
     L = np.zeros(n)  # the implicit part: -1/T on the chosen filter states
     for block, T, key in ((PF, sc[TPF], "P"), (QF, sc[TQF], "Q"), (VF, sc[TVF], "V"), (XPM, sc[PMT], "X")):
         if key in implicit and T > 0:
-            L[2 * ns + block * ng:2 * ns + (block + 1) * ng] = -1.0 / T
-    gains = np.full((1, ng), mp)
+            L[system.layout.block("gfm", GFM_STATES[block])] = -1.0 / T
+    gains = np.full((1, system.n_gfm), mp)
     ae, ai, gamma, n_st = pair.a_explicit, pair.a_implicit, pair.gamma, len(pair.b)
     exponent = -1.0 / (pair.embedded_order + 1)
     calls = 0
@@ -196,7 +196,7 @@ def integrate(system, event, mp: float, pair: Pair, implicit: str, rtol: float, 
             t, y, f0, steps = t + h, y_new, f1, steps + 1
             h *= min(5.0, 0.9 * err ** exponent) if err > 0 else 5.0
         t = t1
-    return {"steps": steps, "rejected": rejected, "calls": calls, "dw_sg": X[:, ns:2 * ns],
+    return {"steps": steps, "rejected": rejected, "calls": calls, "dw_sg": X[:, system.layout.block("sg", "domega")],
             "dw_gfm": system.gfm_omega(X, gains)}
 
 

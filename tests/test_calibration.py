@@ -86,14 +86,12 @@ def test_jacobian_has_no_entries_from_the_anti_windup_kink():
     move in that mode); a central difference across the kink used to put -3.5e4 to -5e6 /s
     on the diagonal. What is left are the model's own modes, the fastest the measurement
     filters and the P delay (-100 to -130 /s)."""
-    from gfm_env.devices import XPMAX, XQMIN
     from gfm_env.linear import held_states, jacobian
 
     system = get_system("S1")
     held = held_states(system)
-    ng, base = system.n_gfm, 2 * system.n_sg
-    for block in (XPMAX, XQMIN):
-        assert held[base + block * ng:base + (block + 1) * ng].all()
+    for block in ("xpmax", "xqmin"):
+        assert held[system.layout.block("gfm", block)].all()
     A = jacobian(system, 0.011)
     assert np.all(A[held] == 0)
     lam = np.linalg.eigvals(A)

@@ -101,7 +101,7 @@ def test_p_measurement_delay_is_a_pade_block_ahead_of_tpf(cycles, delay, order):
     """The delay's Padé approximant d + (1 - d)/(1 + s Tz), read off the Jacobian at
     equilibrium: [0/1] is xpm' = (P - xpm)/τ with the TPf filter fed with xpm; [1/1] has
     Tz = τ/2 and feeds the filter with 2 xpm - P."""
-    from gfm_env.devices import GFM_STATES, PF, XPM
+    from gfm_env.devices import GFM_STATES
     from gfm_env.linear import jacobian
 
     cfg = ModelConfig().replace(p_avg_cycles=cycles, p_delay=None if cycles else delay, p_pade_order=order)
@@ -109,9 +109,8 @@ def test_p_measurement_delay_is_a_pade_block_ahead_of_tpf(cycles, delay, order):
     assert cfg.gfm.p_measurement_delay == pytest.approx(delay)
     system = System("S1", cfg)
     A = jacobian(system, 0.011)
-    ng, base = system.n_gfm, 2 * system.n_sg
-    xpm = base + XPM * ng + np.arange(ng)
-    pf = base + PF * ng + np.arange(ng)
+    xpm = np.arange(system.n_states)[system.layout.block("gfm", "xpm")]
+    pf = np.arange(system.n_states)[system.layout.block("gfm", "Pf")]
     assert np.allclose(np.diag(A[np.ix_(xpm, xpm)]), -1 / tz, rtol=1e-6)
     assert np.allclose(np.diag(A[np.ix_(pf, xpm)]), gain / cfg.gfm.TPf, rtol=1e-6)
     assert np.array_equal(system.x0[xpm], system.gfm.Pset)  # starts at the measured P0 (inverter base)
