@@ -140,3 +140,22 @@ def test_v1_ids_registered_next_to_v0():
     for task in ("DroopTuning", "DroopTuningSwitching", "DroopTuningRandom", "DroopTuningMIMO"):
         for version, penalty in ((0, "constant"), (1, "capped"), (2, "capped"), (3, "capped")):
             assert make_config(**gym.spec(f"gfm_env/{task}-v{version}").kwargs).penalty == penalty
+
+
+@pytest.mark.parametrize("reuse", [True, False])
+def test_one_golden_section_search_serves_both_oracles(reuse):
+    """golden_section brackets each problem's minimum, batched: with reuse one new point per
+    round (the scalar oracle), else both interior points afresh (the vector oracle)."""
+    from gfm_env.experiments.oracle import golden_section
+
+    centre = np.array([0.2, -0.55, 0.9])
+    calls = []
+
+    def f(points):
+        calls.append(points.shape[0])
+        return (points - centre) ** 2
+
+    a, b = golden_section(np.full(3, -1.0), np.full(3, 1.0), f, rounds=30, reuse=reuse)
+    assert np.all(a <= centre) and np.all(centre <= b) and np.all(b - a < 2.0 * 0.6181 ** 30)
+    assert sum(calls) == (30 + 2 if reuse else 2 * 30)
+    assert golden_section(np.zeros(2), np.ones(2), f, rounds=0, reuse=False)[1].tolist() == [1.0, 1.0]

@@ -14,10 +14,10 @@ channel in turn: a grid of ``grid`` values along it (others held), then
 ``golden_rounds`` of golden-section search on the bracket around the best grid value;
 the channel keeps the best value seen, the current one included, so J never rises.
 Simulation goes through the scalar oracle's evaluator
-(:func:`gfm_env.experiments.oracle.simulate_missing`); the golden step is its own: each
-round simulates both interior points of the bracket, where the scalar oracle's
-:func:`~gfm_env.experiments.oracle.golden_refine` reuses one, and sharing that search
-would move every vector optimum the spatial study has recorded.
+(:func:`gfm_env.experiments.oracle.simulate_missing`) and the search through its
+:func:`~gfm_env.experiments.oracle.golden_section`, with ``reuse=False``: each round
+simulates both interior points of the bracket, where the scalar oracle reuses one, since
+reusing would move every vector optimum the spatial study has recorded.
 
 Why coordinate search: every event of a batch evaluates the same kind of candidate at the
 same time, so each grid or golden step is one batched simulation of all events (the
@@ -37,7 +37,6 @@ a cache that does not parse is set aside and rebuilt.
 
 from __future__ import annotations
 
-import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -49,11 +48,9 @@ from gfm_env.config import EnvConfig
 from gfm_env.env import PlannedEvent
 from gfm_env.evaluate import charged_cost, score
 from gfm_env.executor import Executor
-from gfm_env.experiments.oracle import MAX_BATCH, SealedCache, event_hash, simulate_missing
+from gfm_env.experiments.oracle import MAX_BATCH, SealedCache, event_hash, golden_section, simulate_missing
 from gfm_env.provenance import SIMULATION, code_hash, content_hash
 from gfm_env.simulator import get_system
-
-_INV_PHI = (math.sqrt(5.0) - 1.0) / 2.0
 
 
 @dataclass(frozen=True)
@@ -167,22 +164,20 @@ class VectorCostTable:
                 better = Jg[np.arange(m), best] < J
                 x[better, c] = g[best[better]]
                 J = np.where(better, Jg[np.arange(m), best], J)
-                # Golden section on the bracket around the best grid value.
-                a = g[np.maximum(best - 1, 0)]
-                b = g[np.minimum(best + 1, self.grid - 1)]
-                for _ in range(self.golden_rounds):
-                    p1, p2 = b - _INV_PHI * (b - a), a + _INV_PHI * (b - a)
-                    both = np.concatenate([p1, p2])
+                # Golden section on the bracket around the best grid value, keeping the best point seen.
+                def pair(points: np.ndarray, c: int = c) -> np.ndarray:
+                    nonlocal x, J
                     trial = np.repeat(x, 2, axis=0).reshape(m, 2, self.n).transpose(1, 0, 2).copy()
-                    trial[:, :, c] = both.reshape(2, m)
+                    trial[:, :, c] = points
                     Jt = self.cost(events * 2, trial.reshape(-1, self.n)).reshape(2, m)
-                    left = Jt[0] < Jt[1]
-                    b = np.where(left, p2, b)
-                    a = np.where(left, a, p1)
                     k = np.argmin(Jt, axis=0)
                     jt = Jt[k, np.arange(m)]
-                    pt = np.where(k == 0, p1, p2)
+                    pt = np.where(k == 0, points[0], points[1])
                     better = jt < J
                     x[better, c] = pt[better]
                     J = np.where(better, jt, J)
+                    return Jt
+
+                golden_section(g[np.maximum(best - 1, 0)], g[np.minimum(best + 1, self.grid - 1)], pair,
+                               self.golden_rounds, reuse=False)
         return x, J

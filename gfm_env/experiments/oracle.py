@@ -278,9 +278,47 @@ def charged_chunk(task: tuple[EnvConfig, str, list, np.ndarray, list]) -> np.nda
     return charged_cost(sc, cfg.cost.weights, cfg.penalty, cfg.unstable_penalty)
 
 
+def golden_section(a: np.ndarray, b: np.ndarray, f: Callable[[np.ndarray], np.ndarray], rounds: int,
+                   reuse: bool = True) -> tuple[np.ndarray, np.ndarray]:
+    """Golden-section search of n problems at once, on the brackets [a, b] (n,); returns the
+    last brackets. Both oracles search with it.
+
+    Args:
+        a, b: The brackets' ends.
+        f: Costs of k candidates per problem, (k, n) -> (k, n) (k = 2: both interior points;
+            k = 1: the one new point); it records what it evaluates (the caller takes its
+            optimum from those records, so the search returns only the brackets).
+        rounds: Rounds; each shrinks every bracket by 0.618.
+        reuse: Keep the interior point that stays inside the shrunk bracket, so a round
+            simulates one new point (the scalar oracle: ``rounds`` + 2 evaluations). False
+            simulates both interior points of each round afresh (``2 rounds`` evaluations):
+            the vector oracle's recorded optima were searched that way, and reusing would
+            move them (to other points at round-off distance, then other paths).
+    """
+    if not reuse:
+        for _ in range(rounds):
+            c, d = b - _INV_PHI * (b - a), a + _INV_PHI * (b - a)
+            fc, fd = f(np.stack([c, d]))
+            left = fc < fd  # the minimum lies in [a, d]
+            a, b = np.where(left, a, c), np.where(left, d, b)
+        return a, b
+    c, d = b - _INV_PHI * (b - a), a + _INV_PHI * (b - a)
+    fc, fd = f(np.stack([c, d]))
+    for _ in range(rounds):
+        left = fc < fd  # the minimum lies in [a, d]
+        b = np.where(left, d, b)
+        a = np.where(left, a, c)
+        new_c, new_d = b - _INV_PHI * (b - a), a + _INV_PHI * (b - a)
+        fp = f(np.where(left, new_c, new_d)[None])[0]
+        c, fc, d, fd = (np.where(left, new_c, d), np.where(left, fp, fd),
+                        np.where(left, c, new_d), np.where(left, fc, fp))
+    return a, b
+
+
 def golden_refine(grid: np.ndarray, grid_costs: np.ndarray, f: Callable[[np.ndarray], np.ndarray],
                   rounds: int = GOLDEN_ITERATIONS) -> None:
-    """Golden-section search of n problems at once, each on the bracket around its best grid point.
+    """Golden-section search (:func:`golden_section`) of n problems at once, each on the
+    bracket around its best grid point.
 
     Args:
         grid: The gains tried first (m,).
@@ -292,13 +330,4 @@ def golden_refine(grid: np.ndarray, grid_costs: np.ndarray, f: Callable[[np.ndar
     best = np.argmin(grid_costs, axis=1)
     a = grid[np.maximum(best - 1, 0)]
     b = grid[np.minimum(best + 1, len(grid) - 1)]
-    c, d = b - _INV_PHI * (b - a), a + _INV_PHI * (b - a)
-    fc, fd = f(c), f(d)
-    for _ in range(rounds):
-        left = fc < fd  # the minimum lies in [a, d]
-        b = np.where(left, d, b)
-        a = np.where(left, a, c)
-        new_c, new_d = b - _INV_PHI * (b - a), a + _INV_PHI * (b - a)
-        fp = f(np.where(left, new_c, new_d))
-        c, fc, d, fd = (np.where(left, new_c, d), np.where(left, fp, fd),
-                        np.where(left, c, new_d), np.where(left, fc, fp))
+    golden_section(a, b, lambda points: np.stack([f(p) for p in points]), rounds)
