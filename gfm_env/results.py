@@ -1,5 +1,6 @@
-"""Result files: CSV rows written atomically (an interrupted run never leaves half a file), the
-generated blocks of a README, and one writer per results folder (:func:`folder_lock`)."""
+"""Result files: CSV rows written atomically (an interrupted run never leaves half a file) and
+read back as typed DataFrames (:func:`read_frame`), the generated blocks of a README, and one
+writer per results folder (:func:`folder_lock`)."""
 
 from __future__ import annotations
 
@@ -13,6 +14,10 @@ import socket
 import sys
 from collections.abc import Iterator, Sequence
 from pathlib import Path
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    import pandas as pd
 
 logger = logging.getLogger(__name__)
 
@@ -100,6 +105,23 @@ def read_csv(path: Path) -> list[dict[str, str]]:
     """All rows of a CSV file as dicts of strings."""
     with open(path, newline="") as fh:
         return list(csv.DictReader(fh))
+
+
+def read_frame(path: Path) -> pd.DataFrame:
+    """A CSV file of :func:`write_csv` as a DataFrame of typed columns: integers, floats read
+    back exactly (the files hold their ``repr``), "True"/"False" columns as booleans, empty
+    cells and "nan" as NaN, the rest as strings (a "NA" or "None" stays a string)."""
+    import pandas as pd
+
+    # pandas 3 parses floats exactly by default (and deprecates the option); pandas 2 needs it.
+    exact = {} if int(pd.__version__.split(".")[0]) >= 3 else {"float_precision": "round_trip"}
+    return pd.read_csv(path, keep_default_na=False, na_values=["", "nan"], **exact)
+
+
+def records(frame: pd.DataFrame) -> list[dict]:
+    """The rows of ``frame`` as dicts of Python values (for :func:`write_csv`: a numpy float's
+    text is not its ``repr``)."""
+    return frame.to_dict("records")
 
 
 def replace_block(path: Path, begin: str, end: str, body: str) -> None:

@@ -120,3 +120,27 @@ def test_an_edited_metric_constant_makes_the_benchmark_redo_its_oracle(tmp_path,
     state, new_key = with_root(lambda: metrics.write_text(metrics.read_text().replace("ROCOF_WINDOW_S = 0.5",
                                                                                       "ROCOF_WINDOW_S = 0.4")))
     assert state == "stale" and new_key != key
+
+
+def test_result_frames_read_back_exactly_and_write_back_the_same_bytes(tmp_path):
+    """read_frame types the columns of a write_csv file without losing a bit (floats read
+    back from their repr), and its records write back the same bytes."""
+    from gfm_env.results import read_frame, records, write_csv
+
+    rows = [{"agent": "NA", "seed": 3, "final": True, "J": 0.1 + 0.2, "lag": float("nan"), "big": 1e300,
+             "tiny": 5e-324, "neg": -0.0, "area": "None"},
+            {"agent": "ppo", "seed": -1, "final": False, "J": 1 / 3, "lag": 2.5, "big": float("inf"),
+             "tiny": 2.2250738585072014e-308, "neg": -1.5, "area": "AREA1"}]
+    write_csv(tmp_path / "a.csv", rows)
+    frame = read_frame(tmp_path / "a.csv")
+    assert [frame[c].dtype.kind for c in ("seed", "final", "J")] == ["i", "b", "f"]
+    back = records(frame)
+    assert back[0]["agent"] == "NA" and back[0]["area"] == "None"  # strings stay strings
+    for r, s in zip(rows, back):
+        for k, v in r.items():
+            assert type(s[k]) is type(v) and (s[k] == v or (v != v and s[k] != s[k])), k
+    write_csv(tmp_path / "b.csv", back)
+    assert (tmp_path / "b.csv").read_bytes() == (tmp_path / "a.csv").read_bytes()
+    x = np.exp(np.random.default_rng(0).uniform(-700.0, 700.0, 20_000))
+    write_csv(tmp_path / "c.csv", [{"x": float(v)} for v in x])
+    assert np.array_equal(read_frame(tmp_path / "c.csv")["x"].to_numpy(), x)  # every float, bit for bit

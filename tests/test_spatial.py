@@ -289,7 +289,7 @@ def test_quick_spatial_study(tmp_path):
     assert all(float(r["J_star"]) <= float(r["J_common"]) * (1 + 1e-12) for r in oracle)
     rows, totals = episode_table(tmp_path)
     traces = read_csv(tmp_path / "spatial_traces.csv")
-    row = next(r for r in rows if r["mode"] == "zonal" and r["agent"] == "ppo" and r["train_events"] == -1)
+    row = rows[(rows["mode"] == "zonal") & (rows["agent"] == "ppo") & (rows["train_events"] == -1)].iloc[0]
     J = sum(float(t["J"]) for t in traces if t["mode"] == "zonal" and t["agent"] == "ppo"
             and int(t["train_seed"]) == row["train_seed"] and t["train_events"] == "-1")
     t = totals["zonal"][row["list_seed"]]

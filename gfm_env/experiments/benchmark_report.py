@@ -27,13 +27,16 @@ from __future__ import annotations
 import json
 from collections.abc import Sequence
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from gfm_env.experiments.statistics import replicated_estimates, verdict
+from gfm_env.experiments.statistics import replicated_estimates, score_matrix, verdict
 from gfm_env.provenance import read_sidecar, verified
-from gfm_env.results import read_csv, replace_block, write_csv
+from gfm_env.results import read_frame, records, replace_block, write_csv
+
+if TYPE_CHECKING:
+    import pandas as pd
 
 BASELINE = "tuned_constant"
 #: Metrics the summary reports, per row and scenario.
@@ -77,44 +80,42 @@ def _episode_metrics(J: np.ndarray, star: np.ndarray, avoidable: np.ndarray, mp:
 def episode_rows(out: Path, penalty: float) -> list[dict[str, Any]]:
     """episodes.csv's rows (the module docstring), and ``case_traces.csv`` beside them."""
     out = Path(out)
-    traces = read_csv(verified(out / "traces.csv"))
-    oracle = read_csv(verified(out / "oracle.csv"))
-    static = {(r["scenario"], int(r["list_seed"])): float(r["J_total"])
-              for r in read_csv(verified(out / "static_oracle.csv"))}
-    return episodes_from(traces, oracle, static, out / "case_traces.csv")
+    static = read_frame(verified(out / "static_oracle.csv"))
+    return episodes_from(read_frame(verified(out / "traces.csv")), read_frame(verified(out / "oracle.csv")),
+                         dict(zip(zip(static["scenario"], static["list_seed"]), static["J_total"])),
+                         out / "case_traces.csv")
 
 
-def episodes_from(traces: list[dict[str, str]], oracle: list[dict[str, str]], static: dict[tuple[str, int], float],
+EVENT = ["scenario", "list_seed", "event"]
+#: The columns that make one episode: a run of one agent on one list.
+EPISODE = ["agent", "train_seed", "train_events", "final", "cold", "scenario", "list_seed"]
+
+
+def episodes_from(traces: pd.DataFrame, oracle: pd.DataFrame, static: dict[tuple[str, int], float],
                   case_traces: Path | None = None, baseline_totals: dict[tuple[str, int], tuple[float, float]]
                   | None = None) -> list[dict[str, Any]]:
-    """Episode rows of ``traces`` against the oracle; ``baseline_totals`` (scenario, list) ->
-    (ΣJ, ΣJ over avoidable events) of the tuned constant when it is not among ``traces``
-    (a tuner added to a finished benchmark)."""
-    key = {(r["scenario"], int(r["list_seed"]), int(r["event"])): r for r in oracle}
-    best = {k: float(r["J_star"]) for k, r in key.items()}
-    for r in traces:
-        k = (r["scenario"], int(r["list_seed"]), int(r["event"]))
-        best[k] = min(best[k], float(r["J"]))
-    groups: dict[tuple, list[dict[str, str]]] = {}
-    for r in traces:
-        groups.setdefault((r["agent"], int(r["train_seed"]), int(r["train_events"]), r["final"] == "True",
-                           r["cold"] == "True", r["scenario"], int(r["list_seed"])), []).append(r)
+    """Episode rows of ``traces`` (traces.csv's columns) against ``oracle`` (oracle.csv's);
+    ``baseline_totals`` (scenario, list) -> (ΣJ, ΣJ over avoidable events) of the tuned
+    constant when it is not among ``traces`` (a tuner added to a finished benchmark)."""
+    # J*: the oracle's search, or a gain an agent played if that was lower.
+    played = traces.groupby(EVENT, sort=False)["J"].min()
+    events = oracle.set_index(EVENT)[["J_star", "stable_in_reach"]].sort_index()
+    lower = played.reindex(events.index).to_numpy(float)
+    events["best"] = np.where(lower < events["J_star"], lower, events["J_star"])
+    merged = traces.join(events[["best", "stable_in_reach"]], on=EVENT, validate="many_to_one")
     rows = []
-    for (agent, seed, events, final, cold, scenario, list_seed), ev in groups.items():
-        ev.sort(key=lambda r: int(r["event"]))
-        ks = [(scenario, list_seed, int(r["event"])) for r in ev]
-        m = _episode_metrics(np.array([float(r["J"]) for r in ev]), np.array([best[k] for k in ks]),
-                             np.array([key[k]["stable_in_reach"] == "True" for k in ks]),
-                             np.array([float(r["mp"]) for r in ev]), [r["topology"] for r in ev],
-                             np.array([r["stable"] == "True" for r in ev]))
-        rows.append({"agent": agent, "train_seed": seed, "train_events": events, "final": final, "cold": cold,
-                     "scenario": scenario, "list_seed": list_seed, **m,
-                     "static_regret": m["J_total"] - static[(scenario, list_seed)]})
+    for (agent, seed, n_train, final, cold, scenario, list_seed), ev in merged.groupby(EPISODE, sort=False):
+        ev = ev.sort_values("event", kind="stable")
+        m = _episode_metrics(ev["J"].to_numpy(float), ev["best"].to_numpy(float), ev["stable_in_reach"].to_numpy(bool),
+                             ev["mp"].to_numpy(float), list(ev["topology"]), ev["stable"].to_numpy(bool))
+        rows.append({"agent": agent, "train_seed": int(seed), "train_events": int(n_train), "final": bool(final),
+                     "cold": bool(cold), "scenario": scenario, "list_seed": int(list_seed), **m,
+                     "static_regret": m["J_total"] - static[(scenario, int(list_seed))]})
     lists = sorted({(r["scenario"], r["list_seed"]) for r in rows})
     for scenario, list_seed in lists:
-        ks = sorted(k for k in key if k[:2] == (scenario, list_seed))
-        star = np.array([best[k] for k in ks])
-        avoidable = np.array([key[k]["stable_in_reach"] == "True" for k in ks])
+        on_list = events.loc[(scenario, list_seed)].sort_index()
+        star = on_list["best"].to_numpy(float)
+        avoidable = on_list["stable_in_reach"].to_numpy(bool)
         for agent, total, total_avoidable in (
                 ("event_oracle", float(star.sum()), float(star[avoidable].sum())),
                 ("static_oracle", static[(scenario, list_seed)], float("nan"))):
@@ -134,70 +135,56 @@ def episodes_from(traces: list[dict[str, str]], oracle: list[dict[str, str]], st
         r["vs_tuned_constant_avoidable"] = (r["J_avoidable"] - tc_avoidable if np.isfinite(r["J_avoidable"])
                                             else float("nan"))
     if case_traces is not None:
-        keep = [r for r in traces if r["scenario"].startswith("case") and (r["train_seed"] in ("-1", "0"))
-                and (r["final"] == "True" or int(r["train_seed"]) < 0)]
-        write_csv(case_traces, [{k: r[k] for k in ("agent", "cold", "scenario", "event", "topology", "mp", "J")}
-                                | {"J_star": best[(r["scenario"], int(r["list_seed"]), int(r["event"]))]}
-                                for r in keep])
+        keep = merged[merged["scenario"].str.startswith("case") & merged["train_seed"].isin([-1, 0])
+                      & (merged["final"] | (merged["train_seed"] < 0))]
+        columns = ["agent", "cold", "scenario", "event", "topology", "mp", "J", "best"]
+        write_csv(case_traces, records(keep[columns].rename(columns={"best": "J_star"})))
     return rows
 
 
 # -- rows of the table -----------------------------------------------------------------------------
-def row_key(r: dict[str, str]) -> str | None:
-    """The table row an episode row belongs to: a hand-written tuner cold (its name) or tuned
+def row_keys(episodes: pd.DataFrame) -> pd.Series:
+    """The table row each episode belongs to: a hand-written tuner cold (its name) or tuned
     (``<name>_tuned``), an SB3 run's final model (the algorithm) or untrained policy
     (``<algo>_untrained``), an oracle; None for an SB3 checkpoint between (the learning curve)."""
-    agent, seed = r["agent"], int(r["train_seed"])
-    if seed < 0:
-        return agent
-    if r["final"] == "True":
-        return agent
-    if int(r["train_events"]) == 0:
-        return f"{agent}_untrained"
-    return None
-
-
-def _matrix(rows: list[dict[str, str]], metric: str) -> np.ndarray:
-    """(runs, lists) of one table row and scenario: runs are training seeds (one for a tuner
-    that does not train), lists sorted by seed."""
-    seeds = sorted({int(r["train_seed"]) for r in rows})
-    lists = sorted({int(r["list_seed"]) for r in rows})
-    table = {(int(r["train_seed"]), int(r["list_seed"])): float(r[metric]) for r in rows}
-    return np.array([[table[(s, ls)] for ls in lists] for s in seeds], dtype=float)
+    agent = episodes["agent"].astype(object)
+    untrained = agent + "_untrained"
+    key = agent.where((episodes["train_seed"] < 0) | episodes["final"],
+                      untrained.where(episodes["train_events"] == 0, None))
+    return key
 
 
 def write_report(out: Path) -> None:
     """summary.csv, learning_curve.csv and the figures, from episodes.csv."""
     out = Path(out)
-    episodes = read_csv(verified(out / "episodes.csv"))
-    scenarios = list(dict.fromkeys(r["scenario"] for r in episodes))
-    keys = list(dict.fromkeys(k for r in episodes if (k := row_key(r)) is not None))
+    episodes = read_frame(verified(out / "episodes.csv"))
+    episodes["row"] = row_keys(episodes)
+    scenarios = list(episodes["scenario"].unique())
     summary = []
-    for key in keys:
-        for scenario in scenarios:
-            sel = [r for r in episodes if row_key(r) == key and r["scenario"] == scenario]
-            for metric in METRICS:
-                m = _matrix(sel, metric)
-                if not np.all(np.isfinite(m)):
-                    continue
-                est = replicated_estimates(m)
-                summary.append({"row": key, "scenario": scenario, "metric": metric, **est,
-                                "verdict": verdict(est["p_ci_low"], est["p_ci_high"], est["has_interval"])})
+    for (key, scenario), sel in episodes.dropna(subset=["row"]).groupby(["row", "scenario"], sort=False):
+        for metric in METRICS:
+            m = score_matrix(sel, metric)
+            if not np.all(np.isfinite(m)):
+                continue
+            est = replicated_estimates(m)
+            summary.append({"row": key, "scenario": scenario, "metric": metric, **est,
+                            "verdict": verdict(est["p_ci_low"], est["p_ci_high"], est["has_interval"])})
+    order = {k: i for i, k in enumerate(episodes["row"].dropna().unique())}
+    summary.sort(key=lambda r: (order[r["row"]], scenarios.index(r["scenario"])))  # rows, then scenarios
     write_csv(out / "summary.csv", summary)
     curve = []
-    algos = list(dict.fromkeys(r["agent"] for r in episodes if int(r["train_seed"]) >= 0))
-    for algo in algos:
-        points = sorted({int(r["train_events"]) for r in episodes if r["agent"] == algo and r["final"] != "True"})
-        finals = [r for r in episodes if r["agent"] == algo and r["final"] == "True"]
+    trained = episodes[episodes["train_seed"] >= 0]
+    for algo, runs in trained.groupby("agent", sort=False):
+        between, finals = runs[~runs["final"]], runs[runs["final"]]
+        points = sorted(between["train_events"].unique())
         for scenario in scenarios:
             for events in points:
-                sel = [r for r in episodes if r["agent"] == algo and r["final"] != "True" and
-                       int(r["train_events"]) == events and r["scenario"] == scenario]
-                curve.append({"agent": algo, "train_events": events, "scenario": scenario,
-                              **replicated_estimates(_matrix(sel, "vs_tuned_constant"))})
-            sel = [r for r in finals if r["scenario"] == scenario]
-            curve.append({"agent": algo, "train_events": int(np.median([int(r["train_events"]) for r in sel])),
-                          "scenario": scenario, **replicated_estimates(_matrix(sel, "vs_tuned_constant"))})
+                sel = between[(between["train_events"] == events) & (between["scenario"] == scenario)]
+                curve.append({"agent": algo, "train_events": int(events), "scenario": scenario,
+                              **replicated_estimates(score_matrix(sel, "vs_tuned_constant"))})
+            sel = finals[finals["scenario"] == scenario]
+            curve.append({"agent": algo, "train_events": int(np.median(sel["train_events"].to_numpy())),
+                          "scenario": scenario, **replicated_estimates(score_matrix(sel, "vs_tuned_constant"))})
     write_csv(out / "learning_curve.csv", curve)
     from gfm_env.figures import plot_benchmark_cases, plot_regret_curves
 
@@ -217,19 +204,19 @@ def _label(key: str, budget: dict[str, Any]) -> str:
     return f"{algo.upper()} ({budget.get('train_seeds')} seeds x {budget.get('train_events'):,} events)"
 
 
-def _cell(r: dict[str, str] | None, digits: int = 1) -> str:
+def _cell(r: dict[str, Any] | None, digits: int = 1) -> str:
     if r is None:
         return "-"
-    if r["has_interval"] != "True":
+    if not r["has_interval"]:
         return f"{float(r['iqm']):.{digits}f}"
     return f"{float(r['iqm']):.{digits}f} [{float(r['ci_low']):.{digits}f}, {float(r['ci_high']):.{digits}f}]"
 
 
-def _p_cell(r: dict[str, str] | None) -> str:
+def _p_cell(r: dict[str, Any] | None) -> str:
     if r is None:
         return "-"
     p = float(r["p_better"])
-    if r["has_interval"] != "True":
+    if not r["has_interval"]:
         return f"{p:.2f}"
     mark = {"better": " ▲", "worse": " ▼"}.get(r["verdict"], "")
     return f"{p:.2f} [{float(r['p_ci_low']):.2f}, {float(r['p_ci_high']):.2f}]{mark}"
@@ -238,9 +225,9 @@ def _p_cell(r: dict[str, str] | None) -> str:
 def benchmark_markdown(out: Path) -> str:
     """The tables and the sentences that read them, from the result files alone."""
     out = Path(out)
-    summary = read_csv(verified(out / "summary.csv"))
-    constants = {(r["name"], r["topology"]): r for r in read_csv(verified(out / "constants.csv"))}
-    oracle = read_csv(verified(out / "oracle.csv"))
+    summary = records(read_frame(verified(out / "summary.csv")))
+    constants = {(r["name"], r["topology"]): r for r in records(read_frame(verified(out / "constants.csv")))}
+    oracle = read_frame(verified(out / "oracle.csv"))
     tuned = json.loads(verified(out / "tuned.json").read_text())
     run = json.loads(verified(out / "run.json").read_text())
     budget = run.get("budget", {})
@@ -286,12 +273,13 @@ def benchmark_markdown(out: Path) -> str:
         b = cell[(best, s, "vs_tuned_constant")]
         text = (", ".join(f"{_label(k, budget)} ({float(cell[(k, s, 'vs_tuned_constant')]['iqm']):+.1f})"
                           for k in better) if better else "no tuner")
-        interval = f" [{float(b['ci_low']):+.1f}, {float(b['ci_high']):+.1f}]" if b["has_interval"] == "True" else ""
+        interval = f" [{float(b['ci_low']):+.1f}, {float(b['ci_high']):+.1f}]" if b["has_interval"] else ""
         oracle_level = float(cell[("event_oracle", s, "vs_tuned_constant")]["iqm"])
         lines.append(f"- {s}: better than the tuned constant with confidence: {text}. Lowest IQM: "
                      f"{_label(best, budget)}, {float(b['iqm']):+.1f}{interval}; per-event oracle {oracle_level:+.1f}.")
-    unavoidable = {s: sum(r["stable_in_reach"] != "True" for r in oracle if r["scenario"] == s) for s in scenarios}
-    total = {s: sum(1 for r in oracle if r["scenario"] == s) for s in scenarios}
+    on = {s: oracle[oracle["scenario"] == s] for s in scenarios}
+    unavoidable = {s: int((~on[s]["stable_in_reach"]).sum()) for s in scenarios}
+    total = {s: len(on[s]) for s in scenarios}
     (low, q_low), (high, q_high) = ((float(constants[(n, "all")]["mp"]), float(constants[(n, "all")]["quantile"]))
                                     for n in ("reach_low", "reach_high"))
     share = 100 * (q_high - q_low)

@@ -29,7 +29,7 @@ from typing import Any
 import numpy as np
 
 from gfm_env.provenance import BENCHMARK, CROSS_MACHINE_RTOL, make_stamp, seal, verified
-from gfm_env.results import read_csv, write_csv
+from gfm_env.results import read_csv, read_frame, records, write_csv
 
 logger = logging.getLogger(__name__)
 
@@ -94,6 +94,8 @@ def run_added(specs: list[str], source: Path, out: Path, jobs: int = 1) -> Path:
         ValueError: A bad spec, or lists that differ from the source's.
         gfm_env.provenance.ProvenanceError: A source file missing or damaged (named).
     """
+    import pandas as pd
+
     from gfm_env.executor import LocalExecutor
     from gfm_env.experiments.benchmark_report import BASELINE, episodes_from, write_markdown, write_report
     from gfm_env.experiments.protocol import Entry, budget_of, evaluate_roster, evaluation_lists
@@ -112,13 +114,13 @@ def run_added(specs: list[str], source: Path, out: Path, jobs: int = 1) -> Path:
     check_lists(plans, source / "lists.csv")
     with LocalExecutor(jobs) as executor:
         traces = evaluate_roster([Entry(n, p) for n, p in added], plans, budget.n_events, executor)
-    traces = [{k: str(v) for k, v in r.items()} for r in traces]
-    oracle = read_csv(source / "oracle.csv")
-    static = {(r["scenario"], int(r["list_seed"])): float(r["J_total"]) for r in read_csv(source / "static_oracle.csv")}
-    episodes = read_csv(source / "episodes.csv")
-    totals = {(r["scenario"], int(r["list_seed"])): (float(r["J_total"]), float(r["J_avoidable"])) for r in episodes
+    static = read_frame(source / "static_oracle.csv")
+    episodes = records(read_frame(source / "episodes.csv"))
+    totals = {(r["scenario"], r["list_seed"]): (r["J_total"], r["J_avoidable"]) for r in episodes
               if r["agent"] == BASELINE}
-    new = [r for r in episodes_from(traces, oracle, static, baseline_totals=totals)
+    new = [r for r in episodes_from(pd.DataFrame(traces), read_frame(source / "oracle.csv"),
+                                    dict(zip(zip(static["scenario"], static["list_seed"]), static["J_total"])),
+                                    baseline_totals=totals)
            if not r["agent"].endswith("_oracle")]
     out.mkdir(parents=True, exist_ok=True)
     for name in SOURCE_FILES:

@@ -41,7 +41,7 @@ import json
 import logging
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -52,9 +52,13 @@ from gfm_env.env import event_plan
 from gfm_env.executor import Executor
 from gfm_env.experiments.flags import check_out, locked, require_positive
 from gfm_env.experiments.oracle import CostTable, event_hash
+from gfm_env.experiments.statistics import score_matrix
 from gfm_env.experiments.study import Step, Study, check_counts, sealed_as
 from gfm_env.provenance import AGENT_RESULTS, REPORT, SIMULATION, ProvenanceError, content_hash, read_sidecar, verified
-from gfm_env.results import read_csv, replace_block
+from gfm_env.results import read_csv, read_frame, records, replace_block
+
+if TYPE_CHECKING:
+    import pandas as pd
 
 logger = logging.getLogger(__name__)
 
@@ -262,39 +266,40 @@ class SpatialStudy(Study):
 
 
 # -- the report -------------------------------------------------------------------------------
-def episode_table(out: Path) -> tuple[list[dict[str, Any]], dict[str, dict[int, dict[str, float]]]]:
+def _sum_in_order(values: pd.Series) -> float:
+    """The sum of ``values`` added one by one in row order (as the totals were first written)."""
+    return float(np.cumsum(np.concatenate(([0.0], values.to_numpy(float))))[-1])
+
+
+def episode_table(out: Path) -> tuple[pd.DataFrame, dict[str, dict[int, dict[str, float]]]]:
     """Per (mode, agent, seed, events, list): ΣJ, regret vs the mode's oracle, captured share,
     ``vs_fixed_common`` (the best fixed common gain's ΣJ on the list minus the agent's: > 0 is
     better than any fixed common gain in hindsight); and per mode and list the oracle totals.
     (The per-GFM mode's lists are only those its oracle covers, so every sum is over the same
     events.)"""
-    oracle = read_csv(verified(Path(out) / "spatial_oracle.csv"))
-    traces = read_csv(verified(Path(out) / "spatial_traces.csv"))
-    static = {int(r["list_seed"]): float(r["J_total"]) for r in read_csv(verified(Path(out) / "spatial_static.csv"))}
+    import pandas as pd
+
+    oracle = read_frame(verified(Path(out) / "spatial_oracle.csv"))
+    traces = read_frame(verified(Path(out) / "spatial_traces.csv"))
+    static_rows = read_frame(verified(Path(out) / "spatial_static.csv"))
+    static = dict(zip(static_rows["list_seed"], static_rows["J_total"]))
     totals: dict[str, dict[int, dict[str, float]]] = {}
-    per_event: dict[tuple[str, int, int], tuple[float, float]] = {}
-    for r in oracle:
-        t = totals.setdefault(r["mode"], {}).setdefault(int(r["list_seed"]), {"star": 0.0, "common": 0.0, "n": 0})
-        t["star"] += float(r["J_star"])
-        t["common"] += float(r["J_common"])
-        t["n"] += 1
-        per_event[(r["mode"], int(r["list_seed"]), int(r["event"]))] = (float(r["J_star"]), float(r["J_common"]))
-    groups: dict[tuple, list[dict[str, str]]] = {}
-    for r in traces:
-        groups.setdefault((r["mode"], r["agent"], int(r["train_seed"]), int(r["train_events"]),
-                           int(r["list_seed"])), []).append(r)
+    for (mode, list_seed), on in oracle.groupby(["mode", "list_seed"], sort=False):
+        totals.setdefault(mode, {})[int(list_seed)] = {"star": _sum_in_order(on["J_star"]),
+                                                       "common": _sum_in_order(on["J_common"]), "n": len(on)}
+    event = ["mode", "list_seed", "event"]
+    merged = traces.join(oracle.set_index(event)[["J_star", "J_common"]], on=event, validate="many_to_one")
     rows = []
-    for (mode, agent, seed, events, list_seed), ev in groups.items():
-        J = np.array([float(r["J"]) for r in ev])
-        star = np.array([per_event[(mode, list_seed, int(r["event"]))][0] for r in ev])
-        common = np.array([per_event[(mode, list_seed, int(r["event"]))][1] for r in ev])
+    for (mode, agent, seed, events, list_seed), ev in merged.groupby(
+            ["mode", "agent", "train_seed", "train_events", "list_seed"], sort=False):
+        J, star, common = (ev[c].to_numpy(float) for c in ("J", "J_star", "J_common"))
         gap = common.sum() - star.sum()
-        rows.append({"mode": mode, "agent": agent, "train_seed": seed, "train_events": events, "list_seed": list_seed,
-                     "sum_J": float(J.sum()), "regret": float(np.sum(J - star)),
+        rows.append({"mode": mode, "agent": agent, "train_seed": int(seed), "train_events": int(events),
+                     "list_seed": int(list_seed), "sum_J": float(J.sum()), "regret": float(np.sum(J - star)),
                      "captured": float((common.sum() - J.sum()) / gap) if gap > 0 else float("nan"),
                      "vs_fixed_common": float(static[list_seed] - J.sum()),
-                     "unstable_events": float(np.sum([r["stable"] != "True" for r in ev]))})
-    return rows, totals
+                     "unstable_events": float((~ev["stable"].to_numpy(bool)).sum())})
+    return pd.DataFrame(rows), totals
 
 
 def write_report(out: Path, budget: SpatialBudget | None = None) -> None:
@@ -305,60 +310,52 @@ def write_report(out: Path, budget: SpatialBudget | None = None) -> None:
 
     out = Path(out)
     rows, totals = episode_table(out)
-    oracle = read_csv(verified(out / "spatial_oracle.csv"))
+    oracle = read_frame(verified(out / "spatial_oracle.csv"))
     summary = []
     for mode, lists in totals.items():
         if mode == "common":
             continue
         # The oracle has no training seeds: its spread is over lists and events (resampled as runs).
         per_list = np.array([[1 - t["star"] / t["common"]] for _, t in sorted(lists.items())])
-        ev = [r for r in oracle if r["mode"] == mode]
-        per_ev = np.array([[1 - float(r["J_star"]) / float(r["J_common"])] for r in ev if float(r["J_common"]) > 0])
+        ev = oracle[oracle["mode"] == mode]
+        gained = ev[ev["J_common"] > 0]
+        per_ev = (1 - gained["J_star"].to_numpy(float) / gained["J_common"].to_numpy(float))[:, None]
         for metric, m in (("oracle_reduction_per_list", per_list), ("oracle_reduction_per_event", per_ev)):
             est = interval_estimates({"oracle": m})["oracle"]
             summary.append({"mode": mode, "agent": "oracle", "metric": metric, **est})
         if mode == "pq":
-            mq_action = np.array([json.loads(r["action"])[-1] for r in ev])
+            mq_action = np.array([json.loads(action)[-1] for action in ev["action"]])
             for metric, hit in (("mq_at_upper_bound", mq_action > 0.999), ("mq_at_lower_bound", mq_action < -0.999)):
                 share = float(np.mean(hit))
                 summary.append({"mode": mode, "agent": "oracle", "metric": metric, "iqm": share, "ci_low": share,
                                 "ci_high": share, "median": share, "n_runs": 1, "n_tasks": len(ev)})
-        for area in dict.fromkeys(r["area"] for r in ev):
-            m = np.array([[1 - float(r["J_star"]) / float(r["J_common"])] for r in ev
-                          if r["area"] == area and float(r["J_common"]) > 0])
-            if m.size:
+        for area in ev["area"].unique():
+            in_area = gained[gained["area"] == area]
+            if len(in_area):
+                m = (1 - in_area["J_star"].to_numpy(float) / in_area["J_common"].to_numpy(float))[:, None]
                 summary.append({"mode": mode, "agent": "oracle", "metric": f"oracle_reduction_per_event_{area}",
                                 **interval_estimates({"oracle": m})["oracle"]})
-    final = [r for r in rows if r["train_events"] <= 0]
-    for mode in dict.fromkeys(r["mode"] for r in final):
-        for agent in dict.fromkeys(r["agent"] for r in final if r["mode"] == mode):
+    final = rows[rows["train_events"] < 0]  # the final models and the ESC tuners (an untrained checkpoint has 0)
+    for mode in final["mode"].unique():
+        for agent, sel in final[final["mode"] == mode].groupby("agent", sort=False):
             for metric in ("captured", "regret", "sum_J", "vs_fixed_common", "unstable_events"):
-                sel = [r for r in final if r["mode"] == mode and r["agent"] == agent]
-                seeds = sorted({r["train_seed"] for r in sel})
-                lists = sorted({r["list_seed"] for r in sel})
-                table = {(r["train_seed"], r["list_seed"]): r[metric] for r in sel}
-                m = np.array([[table[(s, ls)] for ls in lists] for s in seeds], dtype=float)
+                m = score_matrix(sel, metric)
                 if np.all(np.isnan(m)):
                     continue
                 summary.append({"mode": mode, "agent": agent, "metric": metric,
                                 **interval_estimates({agent: np.nan_to_num(m, nan=0.0)})[agent]})
     write_csv(out / "spatial_summary.csv", summary)
     curve = []
-    for mode in dict.fromkeys(r["mode"] for r in rows if r["train_events"] > 0):
-        for algo in dict.fromkeys(r["agent"] for r in rows if r["mode"] == mode and r["train_events"] > 0):
-            for events in sorted({r["train_events"] for r in rows if r["mode"] == mode and r["agent"] == algo
-                                  and r["train_events"] > 0}):
-                sel = [r for r in rows if r["mode"] == mode and r["agent"] == algo and r["train_events"] == events]
-                seeds, lists = sorted({r["train_seed"] for r in sel}), sorted({r["list_seed"] for r in sel})
-                table = {(r["train_seed"], r["list_seed"]): r["regret"] for r in sel}
-                m = np.array([[table[(s, ls)] for ls in lists] for s in seeds])
-                curve.append({"agent": algo, "train_events": events, "scenario": mode,
-                              **interval_estimates({algo: m})[algo]})
-        esc = [r for r in final if r["mode"] == mode and r["agent"] == "coordinate_relay_esc"]
-        if esc:
-            m = np.array([[r["regret"] for r in sorted(esc, key=lambda r: r["list_seed"])]])
+    trained = rows[rows["train_events"] > 0]
+    for mode in trained["mode"].unique():
+        for algo, runs in trained[trained["mode"] == mode].groupby("agent", sort=False):
+            for events, sel in runs.groupby("train_events", sort=True):
+                curve.append({"agent": algo, "train_events": int(events), "scenario": mode,
+                              **interval_estimates({algo: score_matrix(sel, "regret")})[algo]})
+        esc = final[(final["mode"] == mode) & (final["agent"] == "coordinate_relay_esc")]
+        if len(esc):
             curve.append({"agent": "coordinate_relay_esc", "train_events": 0, "scenario": mode,
-                          **interval_estimates({"e": m})["e"]})
+                          **interval_estimates({"e": score_matrix(esc, "regret")})["e"]})
     if curve:
         write_csv(out / "spatial_learning_curve.csv", curve)
         plot_learning_curves(out / "spatial_learning_curve.csv", out / "spatial_learning_curve.png")
@@ -372,11 +369,12 @@ def spatial_markdown(out: Path, budget: SpatialBudget | None = None) -> str:
     """The README's and report.md's block, from ``spatial_summary.csv``, the oracle totals and
     the study's budget (``budget``, or the run record's)."""
     out = Path(out)
-    rows = read_csv(out / "spatial_summary.csv")
+    rows = records(read_frame(out / "spatial_summary.csv"))
     budget = (json.loads(json.dumps(dataclasses.asdict(budget))) if budget is not None else
               json.loads(verified(out / "run.json").read_text()).get("budget", {}))
     _, totals = episode_table(out)
-    static = {int(r["list_seed"]): float(r["J_total"]) for r in read_csv(verified(out / "spatial_static.csv"))}
+    static_rows = read_frame(verified(out / "spatial_static.csv"))
+    static = dict(zip(static_rows["list_seed"], static_rows["J_total"]))
 
     def get(mode: str, agent: str, metric: str) -> dict[str, str] | None:
         return next((r for r in rows if r["mode"] == mode and r["agent"] == agent and r["metric"] == metric), None)

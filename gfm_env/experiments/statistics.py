@@ -26,13 +26,33 @@ scores give the same intervals.
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
 from scipy import stats
+
+if TYPE_CHECKING:
+    import pandas as pd
 
 CONFIDENCE = 0.95
 REPS = 2000
 #: The fewest tasks (evaluation lists) a bootstrap over tasks is run on.
 MIN_TASKS = 2
+
+
+def score_matrix(frame: pd.DataFrame, metric: str, runs: str = "train_seed", tasks: str = "list_seed") -> np.ndarray:
+    """One agent's scores (n_runs, n_tasks) from its result rows: ``metric`` by run and by
+    task, each sorted.
+
+    Raises:
+        ValueError: A run x task cell is missing or given twice.
+    """
+    if frame.duplicated([runs, tasks]).any():
+        raise ValueError(f"{metric}: a ({runs}, {tasks}) pair has two rows")
+    table = frame.pivot(index=runs, columns=tasks, values=metric).sort_index().sort_index(axis=1)
+    if table.size != len(frame):
+        raise ValueError(f"{metric}: the runs and tasks do not make a full table ({len(frame)} of {table.size} cells)")
+    return table.to_numpy(float)
 
 
 def iqm(x: np.ndarray) -> float:
