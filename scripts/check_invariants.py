@@ -5,7 +5,7 @@ Runs ``gfm-env sweep --quick``, ``benchmark --quick``, ``spatial --quick`` and `
 the CSV, JSON, Markdown and PNG files, stamps aside (``*.stamp.json``), the run records
 aside (they hold times), caches and models aside (``oracle_cache/``, ``rl/``, ``search/``:
 their names and bytes carry hashes of the code, not results), and in Markdown the
-wall-time line (a time, not a result), and in CSV files the columns of model-file hashes
+wall-time line (a time, not a result) and the folder's own path, and in CSV files the columns of model-file hashes
 (:data:`HASH_COLUMNS`: a zip's bytes hold the time it was written). ``--save`` writes the
 manifest; ``--against`` compares with a saved one and exits 1 on any difference, listing
 it; ``--dirs BEFORE AFTER`` compares two work folders already made. Usage::
@@ -39,10 +39,11 @@ SKIP_DIRS = {"oracle_cache", "rl", "search", "trials"}
 HASH_COLUMNS = ("final_sha256", "checkpoints")
 
 
-def digest(path: Path) -> str:
+def digest(path: Path, folder: Path) -> str:
     data = path.read_bytes()
     if path.suffix == ".md":
         data = b"\n".join(line for line in data.split(b"\n") if not line.startswith(b"- Wall time"))
+        data = data.replace(str(folder).encode(), b"<out>")  # a report names the folder it was written in
     if path.suffix == ".csv":
         rows = list(csv.DictReader(io.StringIO(data.decode())))
         keep = [k for k in (rows[0] if rows else {}) if k not in HASH_COLUMNS]
@@ -57,7 +58,7 @@ def manifest(folder: Path) -> dict[str, str]:
         if not path.is_file() or SKIP_DIRS & set(rel.parts) or path.name.endswith(".stamp.json") \
                 or path.name.endswith("run.json") or path.suffix not in (".csv", ".json", ".md", ".png", ".yml"):
             continue
-        out[rel.as_posix()] = digest(path)
+        out[rel.as_posix()] = digest(path, folder)
     return out
 
 
