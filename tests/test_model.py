@@ -90,8 +90,8 @@ def test_the_packed_parameters_follow_their_name_tuples():
         assert np.array_equal(sgp[k], getattr(system.sg, name))
     for k, name in enumerate(GFM_ROWS):
         assert np.array_equal(gp[k], getattr(system.gfm, name))
-    for const, name in [("MQ", "mq"), ("TPF", "TPf"), ("EMIN", "Emin"), ("KIQMAX", "kiqmax"), ("ILIM", "current_limiter"),
-                        ("PMD", "pmd"), ("PMT", "pmt")]:
+    for const, name in [("MQ", "mq"), ("TPF", "TPf"), ("EMIN", "Emin"), ("KIQMAX", "kiqmax"),
+                        ("ILIM", "current_limiter"), ("PMD", "pmd"), ("PMT", "pmt")]:
         assert getattr(devices, const) == SCALARS.index(name)
     for const, name in [("G_S", "S"), ("G_ZX", "Zx"), ("G_IMAX", "Imax_sys")]:
         assert getattr(devices, const) == GFM_ROWS.index(name)
