@@ -96,7 +96,8 @@ def commit() -> str:
 CODE_GROUPS: dict[str, tuple[str, ...]] = {
     # the model, the network, the compiled core and the events
     "physics": ("gfm_env/case68.py", "gfm_env/network.py", "gfm_env/parameters.py", "gfm_env/devices.py",
-                "gfm_env/modes.py", "gfm_env/interface.py", "gfm_env/solver.py", "gfm_env/integrate.py",
+                "gfm_env/modes.py", "gfm_env/interface.py", "gfm_env/model.py", "gfm_env/solver.py",
+                "gfm_env/integrate.py",
                 "gfm_env/system.py", "gfm_env/simulator.py", "gfm_env/scenarios.py", "gfm_env/areas.py",
                 "gfm_env/paper.py", "gfm_env/data/*.csv"),
     "scoring": ("gfm_env/metrics.py", "gfm_env/evaluate.py"),
@@ -110,7 +111,8 @@ CODE_GROUPS: dict[str, tuple[str, ...]] = {
                   "gfm_env/experiments/oracle.py", "gfm_env/experiments/mimo_oracle.py",
                   "gfm_env/experiments/protocol.py"),
     # the statistics, tables and figures drawn from result files
-    "report": ("gfm_env/experiments/benchmark_report.py", "gfm_env/experiments/statistics.py", "gfm_env/figures.py"),
+    "report": ("gfm_env/experiments/benchmark_report.py", "gfm_env/experiments/statistics.py", "gfm_env/figures.py",
+               "gfm_env/results.py"),
     # the weights study's arithmetic on the simulated terms
     "weights": ("gfm_env/experiments/weights.py",),
     # the paper's sweeps and figures: the gain sweep, the Fig. 5 event, the calibration's variants

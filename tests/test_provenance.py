@@ -144,3 +144,11 @@ def test_result_frames_read_back_exactly_and_write_back_the_same_bytes(tmp_path)
     x = np.exp(np.random.default_rng(0).uniform(-700.0, 700.0, 20_000))
     write_csv(tmp_path / "c.csv", [{"x": float(v)} for v in x])
     assert np.array_equal(read_frame(tmp_path / "c.csv")["x"].to_numpy(), x)  # every float, bit for bit
+
+
+def test_every_compiled_module_is_in_the_physics_code_hash():
+    """A change of a compiled module (the model's hooks, say) re-makes what simulations made."""
+    from gfm_env.devices import COMPILED_MODULES
+    from gfm_env.provenance import CODE_GROUPS
+
+    assert {f"gfm_env/{name}" for name in COMPILED_MODULES} <= set(CODE_GROUPS["physics"])

@@ -94,7 +94,7 @@ from gfm_env.experiments.statistics import MIN_TASKS
 from gfm_env.experiments.study import Step, Study, sealed_as
 from gfm_env.paper import MP_RANGE
 from gfm_env.provenance import BENCHMARK, REPORT, SIMULATION, ProvenanceError, content_hash
-from gfm_env.results import read_csv
+from gfm_env.results import read_csv, read_frame
 
 logger = logging.getLogger(__name__)
 #: The README's generated block.
@@ -308,9 +308,10 @@ class Benchmark(Study):
         from gfm_env.experiments.tuners import cold, tuned
         from gfm_env.provenance import read_sidecar, verified
 
-        constants = read_csv(self.path("constants.csv"))
-        mp_tc = next(float(r["mp"]) for r in constants if r["name"] == BASELINE)
-        per_topology = {r["topology"]: float(r["mp"]) for r in constants if r["name"] == "topology_constant"}
+        constants = read_frame(self.path("constants.csv"))
+        mp_tc = float(constants.loc[constants["name"] == BASELINE, "mp"].iloc[0])
+        per_topology = {str(t): float(mp) for t, mp in constants.loc[constants["name"] == "topology_constant",
+                                                                        ["topology", "mp"]].itertuples(index=False)}
         for t in ("S1", "S2", "S3", "S4"):
             per_topology.setdefault(t, mp_tc)  # a topology the training events never met keeps the tuned gain
         roster = [Entry("midpoint", FixedGain(0.5 * sum(MP_RANGE)), cold=True),

@@ -25,7 +25,7 @@ from gfm_env.experiments.oracle import event_hash
 from gfm_env.experiments.statistics import MIN_TASKS
 from gfm_env.experiments.study import check_counts
 from gfm_env.paper import N_EVENTS
-from gfm_env.results import read_csv
+from gfm_env.results import read_frame
 
 logger = logging.getLogger(__name__)
 
@@ -235,8 +235,8 @@ def budget_of(out: Path) -> BenchmarkBudget:
 
 def reach(constants_csv: Path) -> tuple[float, float]:
     """The reach interval [pu] a constants file holds."""
-    rows = {r["name"]: float(r["mp"]) for r in read_csv(constants_csv) if r["name"].startswith("reach_")}
-    return rows["reach_low"], rows["reach_high"]
+    constants = read_frame(constants_csv).set_index("name")["mp"]
+    return float(constants["reach_low"]), float(constants["reach_high"])
 
 
 def stable_in_reach(evals: dict[float, float], low: float, high: float, penalty: float) -> bool:

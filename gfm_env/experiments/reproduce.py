@@ -26,7 +26,7 @@ from gfm_env.experiments.study import Step, Study
 from gfm_env.experiments.sweep import QUICK_STEP, STEP
 from gfm_env.paper import COST_LEVELS, ESC_BANDS, FIG5_DAMPED_MP, FIG5_LATE, FIG5_T_END, MP_RANGE, OPTIMA, REFERENCE_MP
 from gfm_env.provenance import AGENT_RESULTS, SWEEPS
-from gfm_env.results import read_csv, write_csv
+from gfm_env.results import read_frame, write_csv
 
 logger = logging.getLogger(__name__)
 
@@ -77,8 +77,9 @@ def run_esc_tracking(out: Path) -> None:
 def fig5_gains(out: Path) -> tuple[float, ...]:
     """The gains of Fig. 5: the one relay ESC settles on in S1 (mean of its last 10 events
     in case 1), the paper's damped 0.0125, and 0.0235."""
-    tracking = [r for r in read_csv(out / "esc_tracking.csv") if r["case"] == "1" and r["topology"] == "S1"]
-    mp_esc = float(np.round(np.mean([float(r["mp"]) for r in tracking[-10:]]), 4))
+    tracking = read_frame(out / "esc_tracking.csv")
+    s1 = tracking[(tracking["case"] == 1) & (tracking["topology"] == "S1")]
+    mp_esc = float(np.round(np.mean(s1["mp"].to_numpy(float)[-10:]), 4))
     return tuple(dict.fromkeys((mp_esc, FIG5_DAMPED_MP, REFERENCE_MP)))
 
 
@@ -119,7 +120,7 @@ def draw(out: Path) -> None:
 def write_report(out: Path) -> None:
     """``report.md``: the figures and each paper number beside ours."""
     best = _optima(out)
-    sweep = read_csv(out / "sweep.csv")
+    sweep = read_frame(out / "sweep.csv")
     lines = ["# gfm_env reproduction report", "",
              "Model: `ModelConfig()` defaults, the v2 and v3 env ids (docs/calibration.md); event: +10 % load pulse "
              "0-5 s, "
@@ -127,7 +128,9 @@ def write_report(out: Path) -> None:
              f"cost on the SG centre-of-inertia frequency, references at mp = {REFERENCE_MP}.", "",
              "![Fig. 3](fig3_cost_vs_droop.png)", "", "| quantity | paper | ours | note |", "|---|---|---|---|"]
     for t in OPTIMA:
-        curve = {float(r["mp"]): float(r["J"]) for r in sweep if r["scenario"] == t and float(r["mp"]) <= MP_RANGE[1]}
+        on = sweep[sweep["scenario"] == t]
+        in_range = on[on["mp"] <= MP_RANGE[1]]
+        curve = dict(zip(in_range["mp"], in_range["J"]))
         J = list(curve.values())
         at_paper = curve[min(curve, key=lambda m: abs(m - OPTIMA[t]))]
         gap = abs(best[t] - OPTIMA[t])
@@ -137,24 +140,24 @@ def write_report(out: Path) -> None:
         lines.append(f"| optimum {t} | ≈ {OPTIMA[t]} | {best[t]:.4f} | {note} |")
         lines.append(f"| J over {MP_RANGE[0]}-{MP_RANGE[1]}, {t} | {COST_LEVELS[t]} | {min(J):.1f}-{max(J):.1f} | "
                      f"ours is normalised at mp = {REFERENCE_MP} (J = 42 there); the paper's baseline is unstated |")
-        critical = {r.get("mp_critical") for r in sweep if r["scenario"] == t} - {None, ""}
-        if critical:
-            mp_c = float(critical.pop())
+        critical = on["mp_critical"].dropna().unique() if "mp_critical" in on else []
+        if len(critical):
+            mp_c = float(critical[0])
             lines.append(f"| critical gain {t} (linearised) | not stated (0.0235 oscillates in Fig. 5, 0.0125 does "
                          f"not) | {mp_c:.4f} | {'gains above it are unstable; ' if mp_c < REFERENCE_MP else ''}"
                          "`gfm_env.linear.critical_gain` |")
     order = best["S1"] <= best["S2"] <= best["S3"] and best["S1"] < best["S3"]
     lines.append(f"| optimum order | S1 < S2 < S3 | {'S1 <= S2 <= S3' if order else 'not ordered'} | |")
-    tracking = read_csv(out / "esc_tracking.csv")
+    tracking = read_frame(out / "esc_tracking.csv")
     for (case, topo), band in ESC_BANDS.items():
-        mp = [float(r["mp"]) for r in tracking if int(r["case"]) == case and r["topology"] == topo][-10:]
+        mp = tracking[(tracking["case"] == case) & (tracking["topology"] == topo)]["mp"].to_numpy(float)[-10:]
         lines.append(f"| ESC band, case {case}, {topo} | {band} | {min(mp):.4f}-{max(mp):.4f} | relay step K = "
                      f"{0.1 * (MP_RANGE[1] - MP_RANGE[0]):.4f} pu (10 % of the range) |")
-    fig5 = read_csv(out / "fig5.csv")
-    for mp in sorted({r["mp"] for r in fig5}, key=float):
-        late = [r for r in fig5 if r["mp"] == mp and float(r["t"]) >= FIG5_LATE - 1e-9]
-        pp = max(float(r["gfm_max_hz"]) for r in late) - min(float(r["gfm_min_hz"]) for r in late)
-        oscillating = float(mp) >= REFERENCE_MP
+    fig5 = read_frame(out / "fig5.csv")
+    for mp in sorted(fig5["mp"].unique()):
+        late = fig5[(fig5["mp"] == mp) & (fig5["t"] >= FIG5_LATE - 1e-9)]
+        pp = float(late["gfm_max_hz"].max()) - float(late["gfm_min_hz"].min())
+        oscillating = mp >= REFERENCE_MP
         met = pp >= FIG5_OSCILLATING_PP_HZ if oscillating else pp <= FIG5_DAMPED_PP_HZ
         want = f">= {FIG5_OSCILLATING_PP_HZ}" if oscillating else f"<= {FIG5_DAMPED_PP_HZ:g}"
         lines.append(f"| Fig. 5, mp = {mp}: GFM frequency peak-to-peak over {FIG5_LATE:g}-{FIG5_T_END:g} s | "

@@ -130,7 +130,7 @@ def main(argv: list[str] | None = None) -> None:
     csv_path = args.out / "sweep.csv"
 
     from gfm_env.figures import plot_sweep
-    from gfm_env.results import read_csv
+    from gfm_env.results import read_frame
 
     if not args.plot_only:
         step = QUICK_STEP if args.quick else args.step
@@ -141,11 +141,10 @@ def main(argv: list[str] | None = None) -> None:
         with locked(parser, args.out), executors.from_args(parser, args) as executor:
             t0 = time.perf_counter()
             Sweep(args.out, step, args.config, executor, force=args.force).run()
-        rows = read_csv(csv_path)
+        rows = read_frame(csv_path)
         print(f"{len(rows)} events in {time.perf_counter() - t0:.1f} s -> {csv_path}")
-        for topology in dict.fromkeys(r["scenario"] for r in rows):
-            best = min((r for r in rows if r["scenario"] == topology and float(r["mp"]) <= MP_RANGE[1]),
-                       key=lambda r: float(r["J"]))
-            print(f"  {topology}: min J {float(best['J']):.2f} at mp {float(best['mp']):.4f}")
+        for topology, on in rows[rows["mp"] <= MP_RANGE[1]].groupby("scenario", sort=False):
+            best = on.loc[on["J"].idxmin()]
+            print(f"  {topology}: min J {best['J']:.2f} at mp {best['mp']:.4f}")
     plot_sweep(csv_path, args.out / "sweep.png")
     print(f"figure -> {args.out / 'sweep.png'}")

@@ -55,7 +55,7 @@ from gfm_env.experiments.study import Step, Study, check_counts
 from gfm_env.metrics import TERMS
 from gfm_env.paper import MP_RANGE, TOPOLOGIES, WEIGHT_SENSITIVITY, WEIGHTS
 from gfm_env.provenance import REPORT, SWEEPS, ProvenanceError, verified
-from gfm_env.results import read_csv, replace_block
+from gfm_env.results import read_frame, replace_block
 
 logger = logging.getLogger(__name__)
 
@@ -240,27 +240,26 @@ class WeightsStudy(Study):
 
 def load_terms(path: Path) -> dict[str, Terms]:
     """The splines of every topology of a terms file (stable gains only)."""
-    rows = read_csv(verified(path))
+    rows = read_frame(verified(path))
     out = {}
     for topology in TOPOLOGIES:
-        sel = [r for r in rows if r["topology"] == topology and r["stable"] == "True"]
+        sel = rows[(rows["topology"] == topology) & rows["stable"]]
         if len(sel) < 4:
             continue
-        mp = np.array([float(r["mp"]) for r in sel])
-        out[topology] = Terms(mp, np.array([[float(r[k]) for r in sel] for k in TERMS]))
+        out[topology] = Terms(sel["mp"].to_numpy(float), sel[list(TERMS)].to_numpy(float).T.copy())
     return out
 
 
 def weights_markdown(out: Path, budget: WeightsBudget) -> str:
     """The study's block: which reading reproduces the paper's figure, the front, the rule."""
     out = Path(out)
-    sens = read_csv(out / "weights_sensitivity.csv")
-    samples = read_csv(out / "weights_samples.csv")
-    pareto = read_csv(out / "weights_pareto.csv")
+    sens = read_frame(out / "weights_sensitivity.csv")
+    samples = read_frame(out / "weights_samples.csv")
+    pareto = read_frame(out / "weights_pareto.csv")
     paper = np.array([WEIGHT_SENSITIVITY[k] for k in TERMS])
-    topologies = list(dict.fromkeys(r["topology"] for r in sens))
-    candidates = list(dict.fromkeys(r["candidate"] for r in sens))
-    value = {(r["topology"], r["candidate"], r["weight"]): float(r["value"]) for r in sens}
+    topologies = list(sens["topology"].unique())
+    candidates = list(sens["candidate"].unique())
+    value = dict(zip(zip(sens["topology"], sens["candidate"], sens["weight"]), sens["value"]))
     lines = [f"Normalised terms of the paper's pulse on a {budget.step:g}-pu grid in {', '.join(topologies)}; "
              f"weights {list(budget.weights)} (the paper's unless given). The paper's figure, "
              f"[{', '.join(f'{v:.2f}' for v in paper)}], against every candidate reading (the four weights' values, "
@@ -284,11 +283,11 @@ def weights_markdown(out: Path, budget: WeightsBudget) -> str:
               "|---|---|---|---|---|---|---|"]
     shifts, central = {}, {}
     for t in topologies:
-        sel = [r for r in samples if r["topology"] == t]
-        m = np.array([float(r["mp_star"]) for r in sel])
-        m0 = float(sel[0]["mp_star_reference"])
-        reg = np.array([float(r["regret"]) for r in sel])
-        front = [float(r["mp"]) for r in pareto if r["topology"] == t and r["on_front"] == "True"]
+        sel = samples[samples["topology"] == t]
+        m = sel["mp_star"].to_numpy(float)
+        m0 = float(sel["mp_star_reference"].iloc[0])
+        reg = sel["regret"].to_numpy(float)
+        front = list(pareto.loc[(pareto["topology"] == t) & pareto["on_front"], "mp"])
         lo, hi = np.quantile(m, 0.025), np.quantile(m, 0.975)
         shifts[t], central[t] = float(np.abs(m - m0).max()), float(max(m0 - lo, hi - m0))
         lines.append(f"| {t} | {m0:.5f} | {min(front):.4f}-{max(front):.4f} | {lo:.5f}-{hi:.5f} | "
