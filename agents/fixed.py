@@ -9,16 +9,19 @@ import numpy as np
 from agents.base import Agent, Observation
 from gfm_env.observation import TOPOLOGY_NAMES
 from gfm_env.paper import MP_RANGE
-from gfm_env.results import read_csv
+from gfm_env.results import read_frame
 
 
 def optima_from_sweep(csv_path: Path, mp_range: tuple[float, float] = MP_RANGE) -> dict[str, float]:
     """Cost-optimal stable gain per topology in a sweep CSV, gains within ``mp_range`` [pu]."""
-    rows = read_csv(csv_path)
+    rows = read_frame(csv_path)
     lo, hi = mp_range
-    return {t: min((float(r["J"]), float(r["mp"])) for r in rows
-                   if r["scenario"] == t and lo <= float(r["mp"]) <= hi and r["stable"] == "True")[1]
-            for t in TOPOLOGY_NAMES}
+    usable = rows[(rows["mp"] >= lo) & (rows["mp"] <= hi) & rows["stable"]]
+    optima = {}
+    for t in TOPOLOGY_NAMES:
+        on = usable[usable["scenario"] == t]
+        optima[t] = min(zip(on["J"], on["mp"]))[1]  # the lowest J, then the lowest gain
+    return optima
 
 
 class FixedGain(Agent):

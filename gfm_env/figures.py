@@ -4,13 +4,16 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import matplotlib
 import numpy as np
 
 from gfm_env.paper import MP_RANGE, OPTIMA
-from gfm_env.results import read_csv
+from gfm_env.results import read_frame, records
+
+if TYPE_CHECKING:
+    import pandas as pd
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
@@ -22,12 +25,13 @@ PAPER_OPTIMA = OPTIMA
 def plot_sweep(csv_path: Path, png_path: Path) -> None:
     """J vs mp, one curve per scenario, our minimum and the paper's optimum marked, and the
     gains beyond the critical gain (linearly unstable) shaded."""
-    rows = read_csv(csv_path)
-    scenarios = sorted({r["scenario"] for r in rows})
+    rows = read_frame(csv_path)
+    scenarios = sorted(rows["scenario"].unique())
     fig, axes = plt.subplots(1, len(scenarios), figsize=(3.2 * len(scenarios), 3.2), sharey=True)
     axes = [axes] if len(scenarios) == 1 else axes
     for ax, sc in zip(axes, scenarios):
-        pts = sorted((float(r["mp"]), float(r["J"]), r["stable"] == "True") for r in rows if r["scenario"] == sc)
+        on = rows[rows["scenario"] == sc]
+        pts = sorted(zip(on["mp"], on["J"], on["stable"]))
         mp = [p[0] for p in pts]
         J = [p[1] for p in pts]
         ax.plot(mp, J, "o-", ms=3, color="C0")
@@ -38,8 +42,8 @@ def plot_sweep(csv_path: Path, png_path: Path) -> None:
         j_min, m_min = min(inside)
         ax.axvline(m_min, color="C0", ls=":", lw=1)
         ax.axvline(PAPER_OPTIMA.get(sc, float("nan")), color="C1", ls="--", lw=1, label="paper optimum")
-        critical = {float(r["mp_critical"]) for r in rows if r["scenario"] == sc and r.get("mp_critical")}
-        c = critical.pop() if critical else float("inf")
+        critical = on["mp_critical"].dropna().unique() if "mp_critical" in on else []
+        c = float(critical[0]) if len(critical) else float("inf")
         if c < mp[-1]:
             ax.axvspan(c, mp[-1], color="C3", alpha=0.12, lw=0, label="linearly unstable")
         ax.set_title(f"{sc}: min at {m_min:.4f}" + (f", critical {c:.4f}" if np.isfinite(c) else ""), fontsize=9)
@@ -77,40 +81,13 @@ def render_event(traj: object | None, gains: list[float], mp_range: tuple[float,
     return image
 
 
-def plot_benchmark(traces_csv: Path, out_dir: Path, seed: int | None = None) -> None:
-    """Droop and cost vs event for every agent, one column per scenario (first seed)."""
-    rows = read_csv(traces_csv)
-    seed = seed if seed is not None else int(rows[0]["seed"])
-    scenarios = list(dict.fromkeys(r["scenario"] for r in rows))
-    agents = list(dict.fromkeys(r["agent"] for r in rows))
-    fig, axes = plt.subplots(2, len(scenarios), figsize=(4 * len(scenarios), 6), sharex=True, squeeze=False)
-    for c, sc in enumerate(scenarios):
-        for a, agent in enumerate(agents):
-            sel = [r for r in rows if r["scenario"] == sc and r["agent"] == agent and int(r["seed"]) == seed]
-            ev = [int(r["event"]) for r in sel]
-            axes[0, c].plot(ev, [float(r["mp"]) for r in sel], lw=1, color=f"C{a}", label=agent)
-            axes[1, c].plot(ev, [float(r["J"]) for r in sel], lw=1, color=f"C{a}")
-        sel = [r for r in rows if r["scenario"] == sc and r["agent"] == agents[0] and int(r["seed"]) == seed]
-        axes[0, c].plot([int(r["event"]) for r in sel], [float(r["mp_oracle"]) for r in sel], "k--", lw=1,
-                        label="oracle")
-        axes[1, c].plot([int(r["event"]) for r in sel], [float(r["J_oracle"]) for r in sel], "k--", lw=1)
-        axes[0, c].set_title(sc)
-        axes[1, c].set_xlabel("event")
-    axes[0, 0].set_ylabel("mp [pu]")
-    axes[1, 0].set_ylabel("cost J")
-    axes[0, 0].legend(fontsize=7)
-    fig.tight_layout()
-    fig.savefig(out_dir / "benchmark_droop_cost.png", dpi=110)
-    plt.close(fig)
-
-
-def _curve_band(ax: Any, rows: list[dict[str, str]], color: str, label: str) -> None:
+def _curve_band(ax: Any, rows: pd.DataFrame, color: str, label: str) -> None:
     """One learning curve of ``rows`` (a curve CSV's rows of one agent and scenario): its IQM
     against training events, with the 95 % CI as a band."""
-    sel = sorted(rows, key=lambda r: int(r["train_events"]))
-    x = [int(r["train_events"]) for r in sel]
-    ax.plot(x, [float(r["iqm"]) for r in sel], "-o", ms=3, color=color, label=label)
-    ax.fill_between(x, [float(r["ci_low"]) for r in sel], [float(r["ci_high"]) for r in sel], color=color, alpha=0.2)
+    sel = rows.sort_values("train_events", kind="stable")
+    x = list(sel["train_events"])
+    ax.plot(x, list(sel["iqm"]), "-o", ms=3, color=color, label=label)
+    ax.fill_between(x, list(sel["ci_low"]), list(sel["ci_high"]), color=color, alpha=0.2)
 
 
 def plot_regret_curves(curve_csv: Path, summary_csv: Path, png_path: Path) -> None:
@@ -118,22 +95,22 @@ def plot_regret_curves(curve_csv: Path, summary_csv: Path, png_path: Path) -> No
     per scenario; the SB3 algorithms against their training events (0: untrained), the
     tuned hand-written tuners and the per-topology constant as horizontal lines, the
     constant itself at 0."""
-    curve, summary = read_csv(curve_csv), read_csv(summary_csv)
-    scenarios = list(dict.fromkeys(r["scenario"] for r in curve)) or list(dict.fromkeys(
-        r["scenario"] for r in summary))
-    algos = list(dict.fromkeys(r["agent"] for r in curve))
+    curve, summary = read_frame(curve_csv), read_frame(summary_csv)
+    scenarios = list(curve["scenario"].unique()) or list(summary["scenario"].unique())
+    algos = list(curve["agent"].unique())
     flat = [k for k in ("relay_esc_tuned", "adaptive_relay_esc_tuned", "perturbation_esc_tuned", "bayes_opt_tuned",
-                        "topology_constant", "relay_esc") if any(r["row"] == k for r in summary)]
+                        "topology_constant", "relay_esc") if (summary["row"] == k).any()]
     fig, axes = plt.subplots(1, len(scenarios), figsize=(3.6 * len(scenarios), 3.9), squeeze=False)
     for c, sc in enumerate(scenarios):
         ax = axes[0, c]
         for a, algo in enumerate(algos):
-            _curve_band(ax, [r for r in curve if r["agent"] == algo and r["scenario"] == sc], f"C{a}", algo.upper())
+            _curve_band(ax, curve[(curve["agent"] == algo) & (curve["scenario"] == sc)], f"C{a}", algo.upper())
         for f, key in enumerate(flat):
-            r = next((r for r in summary if r["row"] == key and r["scenario"] == sc
-                      and r["metric"] == "vs_tuned_constant"), None)
-            if r is not None:
-                ax.axhline(float(r["iqm"]), color=f"C{len(algos) + f}", ls="--", lw=1, label=key.replace("_", " "))
+            level = summary.loc[(summary["row"] == key) & (summary["scenario"] == sc)
+                                & (summary["metric"] == "vs_tuned_constant"), "iqm"]
+            if len(level):
+                ax.axhline(float(level.iloc[0]), color=f"C{len(algos) + f}", ls="--", lw=1,
+                           label=key.replace("_", " "))
         ax.axhline(0.0, color="k", lw=1.2, label="tuned constant")
         ax.set_yscale("symlog", linthresh=10.0)
         ax.set_title(sc)
@@ -152,25 +129,22 @@ def plot_benchmark_cases(csv_path: Path, png_path: Path) -> None:
     """Gain and cost per event on the paper cases' lists: the tuned constant, the paper's
     relay ESC, the tuned tuners and the first seed of each SB3 algorithm, the per-event
     oracle's cost dashed."""
-    rows = read_csv(csv_path)
-    scenarios = list(dict.fromkeys(r["scenario"] for r in rows))
-    agents = [a for a in dict.fromkeys(r["agent"] for r in rows) if a != "midpoint"
+    rows = read_frame(csv_path)
+    scenarios = list(rows["scenario"].unique())
+    agents = [a for a in rows["agent"].unique() if a != "midpoint"
               and not (a in ("adaptive_relay_esc", "perturbation_esc", "bayes_opt") and
-                       any(r["agent"] == a and r["cold"] == "True" for r in rows))]
+                       (rows["cold"] & (rows["agent"] == a)).any())]
     fig, axes = plt.subplots(2, max(1, len(scenarios)), figsize=(4.2 * max(1, len(scenarios)), 5.6), sharex=True,
                              squeeze=False)
     for c, sc in enumerate(scenarios):
+        on = rows[rows["scenario"] == sc]
         for a, agent in enumerate(agents):
-            sel = sorted((r for r in rows if r["scenario"] == sc and r["agent"] == agent),
-                         key=lambda r: int(r["event"]))
-            ev = [int(r["event"]) for r in sel]
+            sel = on[on["agent"] == agent].sort_values("event", kind="stable")
             color = plt.cm.tab20(a % 20)
-            axes[0, c].plot(ev, [float(r["mp"]) for r in sel], lw=1, color=color, label=agent)
-            axes[1, c].plot(ev, [float(r["J"]) for r in sel], lw=1, color=color)
-        sel = sorted((r for r in rows if r["scenario"] == sc and r["agent"] == agents[0]),
-                     key=lambda r: int(r["event"]))
-        axes[1, c].plot([int(r["event"]) for r in sel], [float(r["J_star"]) for r in sel], "k--", lw=1,
-                        label="per-event oracle")
+            axes[0, c].plot(list(sel["event"]), list(sel["mp"]), lw=1, color=color, label=agent)
+            axes[1, c].plot(list(sel["event"]), list(sel["J"]), lw=1, color=color)
+        sel = on[on["agent"] == agents[0]].sort_values("event", kind="stable")
+        axes[1, c].plot(list(sel["event"]), list(sel["J_star"]), "k--", lw=1, label="per-event oracle")
         axes[0, c].set_title(sc)
         axes[1, c].set_xlabel("event")
     axes[0, 0].set_ylabel("mp [pu]")
@@ -185,23 +159,23 @@ def plot_benchmark_cases(csv_path: Path, png_path: Path) -> None:
 
 def plot_esc_tracking(csv_path: Path, png_path: Path) -> None:
     """Paper Fig. 4: relay ESC gain (left axis) and cost (right axis) per iteration, cases 1-3."""
-    rows = read_csv(csv_path)
-    cases = sorted({int(r["case"]) for r in rows})
+    rows = read_frame(csv_path)
+    cases = sorted(int(c) for c in rows["case"].unique())
     fig, axes = plt.subplots(len(cases), 1, figsize=(7, 2.4 * len(cases)), sharex=True, squeeze=False)
     for ax, case in zip(axes[:, 0], cases):
-        sel = [r for r in rows if int(r["case"]) == case]
-        it = [int(r["iteration"]) for r in sel]
-        ax.step(it, [float(r["mp"]) for r in sel], where="post", color="C0", label="ESC droop")
-        ax.step(it, [float(r["mp_oracle"]) for r in sel], where="post", color="k", ls="--", lw=1, label="optimum")
+        sel = rows[rows["case"] == case]
+        it, topology = list(sel["iteration"]), list(sel["topology"])
+        ax.step(it, list(sel["mp"]), where="post", color="C0", label="ESC droop")
+        ax.step(it, list(sel["mp_oracle"]), where="post", color="k", ls="--", lw=1, label="optimum")
         ax.set_ylabel("mp [pu]")
         for k in range(1, len(sel)):
-            if sel[k]["topology"] != sel[k - 1]["topology"]:
+            if topology[k] != topology[k - 1]:
                 ax.axvline(k, color="grey", lw=0.8)
-                ax.text(k + 0.5, ax.get_ylim()[1], sel[k]["topology"], va="top", fontsize=8)
+                ax.text(k + 0.5, ax.get_ylim()[1], topology[k], va="top", fontsize=8)
         twin = ax.twinx()
-        twin.plot(it, [float(r["J"]) for r in sel], color="C3", lw=1, label="cost")
+        twin.plot(it, list(sel["J"]), color="C3", lw=1, label="cost")
         twin.set_ylabel("J", color="C3")
-        ax.set_title(f"case {case}: {sel[0]['topology']} → ... → {sel[-1]['topology']}", fontsize=9)
+        ax.set_title(f"case {case}: {topology[0]} → ... → {topology[-1]}", fontsize=9)
     axes[0, 0].legend(fontsize=7, loc="upper right")
     axes[-1, 0].set_xlabel("ESC iteration (event)")
     fig.tight_layout()
@@ -211,15 +185,15 @@ def plot_esc_tracking(csv_path: Path, png_path: Path) -> None:
 
 def plot_fig5(csv_path: Path, png_path: Path) -> None:
     """Paper Fig. 5: GFM frequency band and COI frequency at the ESC gain and at 0.0235."""
-    rows = read_csv(csv_path)
-    gains = sorted({r["mp"] for r in rows}, key=float)
+    rows = read_frame(csv_path)
+    gains = sorted(float(m) for m in rows["mp"].unique())
     fig, axes = plt.subplots(1, len(gains), figsize=(4.5 * len(gains), 3.2), sharey=True, squeeze=False)
     for ax, mp in zip(axes[0], gains):
-        sel = [r for r in rows if r["mp"] == mp]
-        t = [float(r["t"]) for r in sel]
-        ax.fill_between(t, [float(r["gfm_min_hz"]) for r in sel], [float(r["gfm_max_hz"]) for r in sel],
-                        color="C0", alpha=0.3, label="35 GFMs (range)")
-        ax.plot(t, [float(r["coi_hz"]) for r in sel], color="k", lw=1.2, label="SG COI")
+        sel = rows[rows["mp"] == mp]
+        t = list(sel["t"])
+        ax.fill_between(t, list(sel["gfm_min_hz"]), list(sel["gfm_max_hz"]), color="C0", alpha=0.3,
+                        label="35 GFMs (range)")
+        ax.plot(t, list(sel["coi_hz"]), color="k", lw=1.2, label="SG COI")
         ax.set_title(f"mp = {mp}")
         ax.set_xlabel("t [s]")
         ax.grid(alpha=0.3)
@@ -234,18 +208,16 @@ def plot_fig5(csv_path: Path, png_path: Path) -> None:
 def plot_learning_curves(csv_path: Path, png_path: Path) -> None:
     """Dynamic regret (IQM, 95 % CI band over training seeds) against training events, per
     scenario, with relay ESC's level (it does not train) as a dashed line."""
-    rows = read_csv(csv_path)
-    scenarios = list(dict.fromkeys(r["scenario"] for r in rows))
-    agents = [a for a in dict.fromkeys(r["agent"] for r in rows) if int(next(
-        r for r in rows if r["agent"] == a)["train_events"]) > 0]
+    rows = read_frame(csv_path)
+    scenarios = list(rows["scenario"].unique())
+    agents = [a for a in rows["agent"].unique() if rows.loc[rows["agent"] == a, "train_events"].iloc[0] > 0]
     fig, axes = plt.subplots(1, len(scenarios), figsize=(4 * len(scenarios), 3.4), squeeze=False)
     for c, sc in enumerate(scenarios):
         ax = axes[0, c]
         for a, agent in enumerate(agents):
-            _curve_band(ax, [r for r in rows if r["agent"] == agent and r["scenario"] == sc], f"C{a}", agent)
-        for r in rows:
-            if r["scenario"] == sc and int(r["train_events"]) == 0:
-                ax.axhline(float(r["iqm"]), color="k", ls="--", lw=1, label=r["agent"])
+            _curve_band(ax, rows[(rows["agent"] == agent) & (rows["scenario"] == sc)], f"C{a}", agent)
+        for r in records(rows[(rows["scenario"] == sc) & (rows["train_events"] == 0)]):
+            ax.axhline(r["iqm"], color="k", ls="--", lw=1, label=r["agent"])
         ax.set_title(sc)
         ax.set_xlabel("training events")
         ax.set_yscale("log")
@@ -287,7 +259,8 @@ def plot_zonal_network(oracle_csv: Path, png_path: Path) -> None:
     from gfm_env.areas import AREAS, bus_areas
     from gfm_env.case68 import load_case68
 
-    rows = [r for r in read_csv(oracle_csv) if r["mode"] == "zonal"]
+    oracle = read_frame(oracle_csv)
+    rows = records(oracle[oracle["mode"] == "zonal"])
     case, areas, pos = load_case68(), bus_areas(), network_layout()
     lo, hi = MP_RANGE
     disturbed = [a for a in AREAS if any(r["area"] == a for r in rows)]
@@ -327,26 +300,26 @@ def plot_weights(pareto_csv: Path, samples_csv: Path, png_path: Path, relay_step
     drawn weights, with the relay step either side of it (bottom)."""
     from gfm_env.metrics import TERMS
 
-    pareto, samples = read_csv(pareto_csv), read_csv(samples_csv)
-    topologies = list(dict.fromkeys(r["topology"] for r in pareto))
+    pareto, samples = read_frame(pareto_csv), read_frame(samples_csv)
+    topologies = list(pareto["topology"].unique())
     fig, axes = plt.subplots(2, len(topologies), figsize=(3.4 * len(topologies), 5.6), squeeze=False,
                              sharex="col")
     for c, t in enumerate(topologies):
-        rows = [r for r in pareto if r["topology"] == t]
-        mp = np.array([float(r["mp"]) for r in rows])
+        rows = pareto[pareto["topology"] == t]
+        mp = rows["mp"].to_numpy(float)
         ax = axes[0, c]
         for k, term in enumerate(TERMS):
-            ax.plot(mp, [float(r[term]) for r in rows], color=f"C{k}", lw=1.2, label=term)
-        front = [float(r["mp"]) for r in rows if r["on_front"] == "True"]
+            ax.plot(mp, list(rows[term]), color=f"C{k}", lw=1.2, label=term)
+        front = list(rows.loc[rows["on_front"], "mp"])
         ax.axvspan(min(front), max(front), color="0.85", lw=0, label="Pareto front")
-        sel = [r for r in samples if r["topology"] == t]
-        m0 = float(sel[0]["mp_star_reference"])
+        sel = samples[samples["topology"] == t]
+        m0 = float(sel["mp_star_reference"].iloc[0])
         ax.axvline(m0, color="k", lw=1, ls="--", label="optimum, these weights")
         ax.set_yscale("log")
         ax.set_title(t, fontsize=9)
         ax.grid(alpha=0.3)
         ax2 = axes[1, c]
-        m = np.array([float(r["mp_star"]) for r in sel])
+        m = sel["mp_star"].to_numpy(float)
         ax2.hist(m, bins=40, color="C0", alpha=0.8)
         ax2.axvline(m0, color="k", lw=1, ls="--")
         ax2.axvspan(m0 - relay_step, m0 + relay_step, color="C1", alpha=0.15, lw=0, label="± relay step K")

@@ -93,7 +93,7 @@ def test_every_recorded_sample_respects_the_current_limit_in_force(mp):
     assert tr.n_limited.max() >= 2  # the events do drive units into the limit
 
 
-@pytest.mark.parametrize("script", ["engine_bounds.py", "integrator_experiment.py"])
+@pytest.mark.parametrize("script", ["engine_bounds.py", "integrator_experiment.py", "check_engine.py"])
 def test_the_engine_measurements_import_the_engines_own_pieces(script):
     """The research scripts time the engine's public pieces (no private names): they import."""
     import importlib.util
@@ -105,3 +105,19 @@ def test_the_engine_measurements_import_the_engines_own_pieces(script):
     assert callable(module.main)
     text = path.read_text()
     assert "from gfm_env.solver import _" not in text and "from gfm_env.integrate import _" not in text
+
+
+def test_the_engine_check_tells_one_ulp_apart():
+    """scripts/check_engine.py's comparison: bit for bit by default, within --rtol when given."""
+    import importlib.util
+
+    path = Path(__file__).resolve().parents[1] / "scripts" / "check_engine.py"
+    spec = importlib.util.spec_from_file_location("check_engine", path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    a = {"x": np.array([1.0, np.nan, 3.0]), "n": np.array([5, 6])}
+    b = {"x": np.array([np.nextafter(1.0, 2.0), np.nan, 3.0]), "n": np.array([5, 6])}
+    assert module.compare(a, dict(a), 0.0) == []
+    assert [d.split(":")[0] for d in module.compare(a, b, 0.0)] == ["x"]
+    assert module.compare(a, b, 1e-12) == []
+    assert module.compare(a, {"x": a["x"]}, 0.0) == ["n: missing now"]
