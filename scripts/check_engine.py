@@ -3,7 +3,7 @@
 Simulates a spread of events through every path of the solver and saves every output array
 (``--save``), or compares with a saved file (``--against``, exit 1 on any difference):
 
-- 6 random events per topology S1-S4 at gains 0.003-0.022, frequencies and step counters;
+- 6 random events per topology S1-S4 at gains across the paper's range, frequencies and step counters;
 - the four model presets on a line trip, the default pulse and a 30 % pulse, full records
   (P, Q, |V|, the count of current-limited units: the default and ``limited`` presets drive
   up to 34 of the 35 units into the limit);
@@ -28,6 +28,7 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")  # before numpy
 
 import numpy as np
 
+from gfm_env.paper import MP_RANGE
 from gfm_env.parameters import PRESETS, preset
 from gfm_env.scenarios import DisturbanceSampler, default_disturbance, fig5_disturbance, load_pulse
 from gfm_env.simulator import get_system, simulate
@@ -40,7 +41,7 @@ def engine_outputs() -> dict[str, np.ndarray]:
     sampler = DisturbanceSampler()
     for topology in ("S1", "S2", "S3", "S4"):
         events = [sampler.sample(rng, topology) for _ in range(6)]
-        tr = simulate(get_system(topology), events, np.linspace(0.003, 0.022, 6), t_end=10.0)
+        tr = simulate(get_system(topology), events, np.linspace(*MP_RANGE, 6), t_end=10.0)
         out[f"{topology}_dw_gfm"], out[f"{topology}_dw_sg"], out[f"{topology}_t_fail"] = tr.dw_gfm, tr.dw_sg, tr.t_fail
         out[f"{topology}_steps"] = np.array([tr.stats.n_steps, tr.stats.n_rejected, tr.stats.n_fev])
     for name in PRESETS:
@@ -52,7 +53,7 @@ def engine_outputs() -> dict[str, np.ndarray]:
     out["mq_rows"] = simulate(system, default_disturbance(), [0.011, 0.011], gfm={"mq": np.array([0.02, 0.08])},
                               t_end=6.0).dw_gfm
     out["fixed_step"] = simulate(system, default_disturbance(), 0.011, fixed_step=2e-3, t_end=3.0, record="full").P_gfm
-    out["per_gfm"] = simulate(system, default_disturbance(), np.random.default_rng(1).uniform(0.003, 0.022, (3, 35)),
+    out["per_gfm"] = simulate(system, default_disturbance(), np.random.default_rng(1).uniform(*MP_RANGE, (3, 35)),
                               t_end=5.0).dw_gfm
     tr = simulate(system, load_pulse(3.0), 0.03, t_end=10.0)
     out["unstable_t_fail"], out["unstable_dw_gfm"] = tr.t_fail, tr.dw_gfm
