@@ -173,6 +173,9 @@ class LocalExecutor(_ClosedOnExit):
                 p.terminate()
         for p in processes:
             p.join(timeout=5)
+            if p.is_alive():  # SIGTERM not taken within 5 s (on a loaded machine, a worker still loading): kill it
+                p.kill()
+                p.join(timeout=10)
 
 
 def check_address(address: str, timeout: float = CONNECT_TIMEOUT) -> None:
