@@ -285,11 +285,12 @@ def integrate_row(x0: np.ndarray, seg_idx: np.ndarray, seg_end: np.ndarray, n_se
             if diverged(ynew, model):
                 fill_undefined(k_out, rec, full)
                 return t + h
-            while k_out < n_t and t_out[k_out] <= t + h + 1e-12:
+            if k_out < n_t and t_out[k_out] <= t + h + 1e-12:  # the step's samples, under its held modes
                 n_ranges = dense_ranges(model, ws, full, n)
-                dense_sample(y, K, h, (t_out[k_out] - t) / h, weight, ytmp, ws.ranges, n_ranges)
-                record(k_out, ytmp, model, net, ws, full, rec)
-                k_out += 1
+                while k_out < n_t and t_out[k_out] <= t + h + 1e-12:
+                    dense_sample(y, K, h, (t_out[k_out] - t) / h, weight, ytmp, ws.ranges, n_ranges)
+                    record(k_out, ytmp, model, net, ws, full, rec)
+                    k_out += 1
             t += h
             for q in range(n):
                 y[q] = ynew[q]

@@ -149,9 +149,8 @@ def row_keys(episodes: pd.DataFrame) -> pd.Series:
     (``<algo>_untrained``), an oracle; None for an SB3 checkpoint between (the learning curve)."""
     agent = episodes["agent"].astype(object)
     untrained = agent + "_untrained"
-    key = agent.where((episodes["train_seed"] < 0) | episodes["final"],
-                      untrained.where(episodes["train_events"] == 0, None))
-    return key
+    return agent.where((episodes["train_seed"] < 0) | episodes["final"],
+                       untrained.where(episodes["train_events"] == 0, None))
 
 
 def write_report(out: Path) -> None:
