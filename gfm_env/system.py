@@ -103,6 +103,8 @@ class System:
         self.gfm, x_gfm = REGFMA1.init(cfg.gfm, rating, V[self.gfm_rows], p_gfm + 0j)
         self.mp_default = np.broadcast_to(np.asarray(cfg.gfm.mp, float), (self.n_gfm,)).copy()
         self.x0 = np.concatenate([x_sg.ravel(), x_gfm.ravel()])
+        #: Where each device type's state blocks sit in a row state.
+        self.layout = StateLayout(self.sg.n, self.gfm.n)
         self.params = (self.sg.pack(), *self.gfm.pack())  # what the compiled equations read
         self._yred_cache: LRUCache[tuple, np.ndarray] = LRUCache(YRED_CACHE_SIZE)
         self._validated: LRUCache[Disturbance, bool] = LRUCache(VALIDATED_CACHE_SIZE)
@@ -115,11 +117,6 @@ class System:
     @property
     def n_gfm(self) -> int:
         return len(self.gfm_buses)
-
-    @property
-    def layout(self) -> StateLayout:
-        """Where each device type's state blocks sit in a row state."""
-        return StateLayout(self.n_sg, self.n_gfm)
 
     @property
     def n_states(self) -> int:

@@ -113,7 +113,7 @@ def episodes_from(traces: pd.DataFrame, oracle: pd.DataFrame, static: dict[tuple
                      "static_regret": m["J_total"] - static[(scenario, int(list_seed))]})
     lists = sorted({(r["scenario"], r["list_seed"]) for r in rows})
     for scenario, list_seed in lists:
-        on_list = events.loc[(scenario, list_seed)].sort_index()
+        on_list = events.loc[(scenario, list_seed)]  # by event: the index is sorted
         star = on_list["best"].to_numpy(float)
         avoidable = on_list["stable_in_reach"].to_numpy(bool)
         for agent, total, total_avoidable in (
