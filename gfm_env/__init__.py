@@ -47,9 +47,9 @@ _TASKS = {
     "DroopTuning": {},
     "DroopTuningSwitching": {"schedule": "case", "case": 1},
     "DroopTuningRandom": {"schedule": "random", "disturbance": "random"},
-    "DroopTuningMIMO": {"per_gfm": True},
+    "DroopTuningMIMO": {"action": "per_gfm"},
     "DroopTuningLocal": {"schedule": "random", "disturbance": "random", "event_area": "random"},
-    "DroopTuningZonal": {"schedule": "random", "disturbance": "random", "event_area": "random", "zonal": True},
+    "DroopTuningZonal": {"schedule": "random", "disturbance": "random", "event_area": "random", "action": "zonal"},
     "DroopTuningPQ": {"schedule": "random", "disturbance": "random", "event_area": "random", "tune_mq": True},
 }
 #: Each version as overrides of :class:`gfm_env.config.EnvConfig`'s defaults, which are the

@@ -23,6 +23,7 @@ import functools
 import math
 import types
 import typing
+import warnings
 from dataclasses import dataclass, field
 from typing import Any, Literal
 
@@ -67,9 +68,10 @@ class EnvConfig:
         action: The action kind (:data:`gfm_env.actions.ACTION_KINDS`): ``"common"`` (one
             gain), ``"zonal"``, ``"per_gfm"``, or one registered with
             :func:`gfm_env.actions.register_action`.
-        per_gfm: One gain per GFM (35 actions): the same as ``action="per_gfm"``.
-        zonal: One gain per area (5 actions, :data:`gfm_env.areas.AREAS` order), shared by
-            the area's GFMs: the same as ``action="zonal"``; exclusive with ``per_gfm``.
+        per_gfm: Deprecated spelling of ``action="per_gfm"`` (one gain per GFM): ``True``
+            warns and is normalised to it, so the field itself is always False.
+        zonal: Deprecated spelling of ``action="zonal"`` (one gain per area, shared by the
+            area's GFMs), normalised the same way; exclusive with ``per_gfm``.
         tune_mq: Add one action, the Q-V droop ``mq`` of every GFM, mapped onto ``mq_range``
             (last action).
         mq_range: Range of ``mq`` under ``tune_mq`` [pu V / pu Q]; positive and increasing.
@@ -147,6 +149,11 @@ class EnvConfig:
                              f"{MAX_T_END} s [s], got {self.t_end!r}")
         if self.n_events > MAX_EVENTS:
             raise ValueError(f"n_events must be at most {MAX_EVENTS:,}, got {self.n_events!r}")
+        if self.cost.v_inertia != 1.0:
+            raise ValueError(f"cost.v_inertia has no effect on the reward, so only 1.0 is taken (got "
+                             f"{self.cost.v_inertia!r}): it scales E_avg and the reference E_avg the term is divided "
+                             f"by alike, so J is the same for every value. gfm_env.metrics.cost_terms(v_inertia=...) "
+                             f"scales the raw term")
         if self.per_gfm and self.zonal:
             raise ValueError("per_gfm and zonal are exclusive: one gain per GFM or one per area")
         check_action(self.action)
@@ -154,7 +161,9 @@ class EnvConfig:
             if getattr(self, flag):
                 if self.action not in ("common", flag):
                     raise ValueError(f"{flag}=True asks for action={flag!r}, not action={self.action!r}")
+                warnings.warn(f"{flag}=True is deprecated; write action={flag!r}", DeprecationWarning, stacklevel=3)
                 object.__setattr__(self, "action", flag)
+                object.__setattr__(self, flag, False)  # one spelling: the two compare equal and hash the same
         lo, hi = self.mq_range
         if not (math.isfinite(lo) and math.isfinite(hi) and 0 < lo < hi):
             raise ValueError(f"mq_range must be positive and increasing (0 < low < high) [pu V / pu Q], "
@@ -170,6 +179,14 @@ class EnvConfig:
                 raise ValueError("event_area needs disturbance='random' (the paper event changes every load)")
         if self.observe_area and self.event_area is None:
             raise ValueError("observe_area needs event_area ('random' or an area name)")
+
+    def _canonical_fields(self) -> dict[str, Any]:
+        """The fields as :func:`gfm_env.provenance.content_hash` sees them: ``per_gfm`` and
+        ``zonal`` as the action kind they stood for, so every configuration hashes as it did
+        when they were how the kind was chosen, whichever spelling made it."""
+        fields = {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}
+        fields["per_gfm"], fields["zonal"] = self.action == "per_gfm", self.action == "zonal"
+        return fields
 
     @property
     def n_gains(self) -> int:

@@ -223,6 +223,29 @@ class _Episodes:
             self.advance(i)  # the next event's topology, shown in the observation
         return infos
 
+    def state(self) -> dict[str, Any]:
+        """Every lane's episode state (generators included), for :meth:`restore`: what a
+        training run saves with a checkpoint so that its resume continues the same events."""
+        return {"rngs": [rng.bit_generator.state for rng in self.rngs], "k": self.k.copy(),
+                "topology": list(self.topology), "area": list(self.area), "action": self.action.copy(),
+                "J": self.J.copy(), "norm": self.norm.copy(), "history": [list(h) for h in self.history],
+                "limit": self.limit}
+
+    def restore(self, state: dict[str, Any]) -> None:
+        """Set the lanes to a :meth:`state` (of as many lanes).
+
+        Raises:
+            ValueError: The state holds another number of lanes.
+        """
+        if len(state["rngs"]) != self.n:
+            raise ValueError(f"the saved episode state has {len(state['rngs'])} lanes, this env {self.n}")
+        for rng, bits in zip(self.rngs, state["rngs"]):
+            rng.bit_generator.state = bits
+        self.k[:] = state["k"]
+        self.topology, self.area = list(state["topology"]), list(state["area"])
+        self.action[:], self.J[:], self.norm[:] = state["action"], state["J"], state["norm"]
+        self.history, self.limit = [list(h) for h in state["history"]], state["limit"]
+
     def observation(self, i: int) -> np.ndarray:
         return self.layout.pack(self.action[i], self.J[i], self.norm[i], self.k[i] / self.cfg.n_events,
                                 self.topology[i], self.area[i])
@@ -258,9 +281,10 @@ class DroopTuningEnv(gym.Env):
     ## Action Space
 
     ``Box(-1, 1, (1,), float32)``, mapped linearly onto ``mp_range`` (default 0.003-0.022
-    pu); with ``per_gfm=True`` ``Box(-1, 1, (35,))``, one gain per GFM (load-bus order);
-    with ``zonal=True`` ``Box(-1, 1, (5,))``, one gain per area (:data:`gfm_env.areas.AREAS`),
-    shared by the area's GFMs; ``tune_mq=True`` appends one action, the Q-V droop mq of
+    pu); with ``action="per_gfm"`` ``Box(-1, 1, (35,))``, one gain per GFM (load-bus
+    order); with ``action="zonal"`` ``Box(-1, 1, (5,))``, one gain per area
+    (:data:`gfm_env.areas.AREAS`), shared by the area's GFMs (``per_gfm=True`` and
+    ``zonal=True`` still work, with a ``DeprecationWarning``); ``tune_mq=True`` appends one action, the Q-V droop mq of
     every GFM over ``mq_range`` (default 0.01-0.1). Out-of-range actions are clipped
     (``info["action_clipped"]``); non-finite actions or a wrong shape raise ``ValueError``.
 
@@ -316,7 +340,7 @@ class DroopTuningEnv(gym.Env):
 
     ``gym.make("gfm_env/DroopTuning-v2", **kwargs)`` with the fields of
     :class:`gfm_env.config.EnvConfig` (schedule, topology, case, disturbance, n_events,
-    mp_range, per_gfm, zonal, tune_mq, mq_range, event_area, observe_area,
+    mp_range, action, tune_mq, mq_range, event_area, observe_area,
     observe_topology, observe_progress, unstable_penalty, penalty, terminate_on_instability,
     switch_probability, normalise, t_end, model, cost, sampler) and
     ``render_mode="rgb_array"``. Arguments are checked at construction: a wrong type is a
@@ -464,6 +488,17 @@ class DroopTuningVectorEnv(VectorEnv):
 
     def _observations(self) -> np.ndarray:
         return np.stack([self._ep.observation(i) for i in range(self.num_envs)])
+
+    def get_state(self) -> dict[str, Any]:
+        """Everything the next steps depend on: each sub-environment's generator, event
+        counter, topology and last action and cost, and which ones wait for a reset."""
+        return {"episodes": self._ep.state(), "needs_reset": self._needs_reset.copy()}
+
+    def set_state(self, state: dict[str, Any]) -> None:
+        """Continue from a :meth:`get_state` (of an env with as many sub-environments): the
+        same actions then give the same events, observations and rewards."""
+        self._ep.restore(state["episodes"])
+        self._needs_reset = np.array(state["needs_reset"], dtype=bool)
 
     # -- per-environment attributes, as SyncVectorEnv gives them -----------------------------
     def _lane_attr(self, i: int, name: str) -> Any:

@@ -8,18 +8,19 @@ is Σ w = :data:`gfm_env.paper.J_REFERENCE`.
 
 from __future__ import annotations
 
-import functools
 from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
 
 from gfm_env.devices import ModelConfig
+from gfm_env.keys import cache_key
 from gfm_env.metrics import TERMS, CostSpec, nan_to, total_cost, trajectory_terms
 from gfm_env.observation import OBS_CAP
 from gfm_env.paper import REFERENCE_MP
 from gfm_env.scenarios import Disturbance, default_disturbance
 from gfm_env.simulator import System, Trajectory, get_system, simulate
+from gfm_env.system import LRUCache
 
 
 @dataclass(frozen=True, eq=False)
@@ -41,15 +42,32 @@ class EventScore:
     trajectory: Trajectory
 
 
-@functools.lru_cache(maxsize=256)
+#: Reference terms kept in memory (:func:`reference_terms`).
+REFERENCE_CACHE_SIZE = 256
+_REFERENCES: LRUCache[str, dict[str, float]] = LRUCache(REFERENCE_CACHE_SIZE)
+
+
 def reference_terms(topology: str, config: ModelConfig, disturbance: Disturbance, spec: CostSpec,
                     t_end: float = 10.0, dt_out: float = 0.01, mp_ref: float = REFERENCE_MP) -> dict[str, float]:
-    """Raw terms of the baseline run (mp = ``mp_ref``) of one event in one topology (cached).
+    """Raw terms of the baseline run (mp = ``mp_ref``) of one event in one topology (cached,
+    keyed by :func:`gfm_env.keys.cache_key` on what was simulated and set).
 
     Raises:
         ValueError: The disturbance is empty, or a reference term is zero (the event does
             not excite that term).
     """
+    key = cache_key("reference-terms", simulated={"topology": topology, "model": config, "event": disturbance,
+                                                  "cost": spec, "t_end": t_end, "dt_out": dt_out},
+                    setting={"kind": "common", "mp": mp_ref}, code=None)
+    ref = _REFERENCES.get(key)
+    if ref is None:
+        ref = _reference_terms(topology, config, disturbance, spec, t_end, dt_out, mp_ref)
+        _REFERENCES.put(key, ref)
+    return dict(ref)
+
+
+def _reference_terms(topology: str, config: ModelConfig, disturbance: Disturbance, spec: CostSpec, t_end: float,
+                     dt_out: float, mp_ref: float) -> dict[str, float]:
     if not disturbance.loads and not disturbance.trips:
         # Without an event the baseline holds its equilibrium to the integration tolerance
         # (at mp_ref = 0.0235, linearly unstable in the default model, round-off grows),

@@ -14,27 +14,32 @@ redone; a ``"corrupt"`` one (truncated, hash mismatch, unreadable sidecar) is re
 with a warning naming it. Readers that must not guess use :func:`verified`, which
 raises :class:`ProvenanceError` naming the file.
 
-The stamp's key also holds a hash of the *code* that shapes the file's numbers
-(:func:`code_hash`: the compiled core, the model and events, scoring, the env and, for
-agent results, the agents and training), computed from each source's syntax tree with
-its docstrings dropped, so a fix that changes no configuration still stales what it
-touches, while a docstring, a comment, the README or an unrelated module does not. The
-commit is recorded, not compared: it changes with every edit anywhere.
+The stamp's key also holds a hash of the *code* behind the file (:func:`code_record`): the
+step's entry points and everything of the project they reach, found from the code itself
+(:mod:`gfm_env.codehash`: their imports and names, followed inside the project, and the
+data files those read), each source hashed as its syntax tree without docstrings. So an
+edit that moves a number stales every result whose code reaches it, while a docstring, a
+comment, the README or a module outside the closure does not; a stale file's message
+names the files whose code changed. The commit is recorded, not compared: it changes with
+every edit anywhere.
 """
 
 from __future__ import annotations
 
-import ast
 import dataclasses
 import datetime
 import functools
 import hashlib
+import inspect
 import json
 import logging
 import os
 import subprocess
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any, Literal
+
+from gfm_env.codehash import PACKAGES, Entry, changed_files, closure, entry_name
 
 logger = logging.getLogger(__name__)
 
@@ -44,8 +49,9 @@ SUFFIX = ".stamp.json"
 #: to this relative tolerance (measured: at most 1.3e-10, scripts/cross_target.py).
 #: Within one machine and one cache state, the same seed gives the same bits.
 CROSS_MACHINE_RTOL = 1e-7
-#: Stamp fields recorded for information only (not compared).
-RECORD_ONLY = ("commit", "created")
+#: Stamp fields recorded for information only (not compared): the per-file code hashes name
+#: what changed when the code hash differs.
+RECORD_ONLY = ("commit", "created", "code_parts")
 Status = Literal["ok", "missing", "stale", "corrupt"]
 
 
@@ -55,8 +61,10 @@ class ProvenanceError(RuntimeError):
 
 def _canonical(obj: Any) -> Any:
     if dataclasses.is_dataclass(obj) and not isinstance(obj, type):
-        return {"__class__": type(obj).__name__,
-                **{f.name: _canonical(getattr(obj, f.name)) for f in dataclasses.fields(obj)}}
+        # A class may say how its fields are hashed (EnvConfig: a deprecated spelling as the one it stood for).
+        fields = (obj._canonical_fields() if hasattr(obj, "_canonical_fields")
+                  else {f.name: getattr(obj, f.name) for f in dataclasses.fields(obj)})
+        return {"__class__": type(obj).__name__, **{k: _canonical(v) for k, v in fields.items()}}
     if isinstance(obj, dict):
         return {str(k): _canonical(v) for k, v in sorted(obj.items(), key=lambda kv: str(kv[0]))}
     if isinstance(obj, (list, tuple)):
@@ -91,93 +99,56 @@ def commit() -> str:
     return head + ("-dirty" if dirty else "")
 
 
-#: The sources whose code shapes a number, by group (globs relative to the folder that
-#: holds the ``gfm_env`` and ``agents`` packages). What a stamp covers is a tuple of groups.
-CODE_GROUPS: dict[str, tuple[str, ...]] = {
-    # the model, the network, the compiled core and the events
-    "physics": ("gfm_env/case68.py", "gfm_env/network.py", "gfm_env/parameters.py", "gfm_env/devices.py",
-                "gfm_env/modes.py", "gfm_env/interface.py", "gfm_env/model.py", "gfm_env/solver.py",
-                "gfm_env/integrate.py",
-                "gfm_env/system.py", "gfm_env/simulator.py", "gfm_env/scenarios.py", "gfm_env/areas.py",
-                "gfm_env/paper.py", "gfm_env/data/*.csv"),
-    "scoring": ("gfm_env/metrics.py", "gfm_env/evaluate.py"),
-    # what an env charges and shows, and the registered ids
-    "env": ("gfm_env/config.py", "gfm_env/env.py", "gfm_env/observation.py", "gfm_env/__init__.py"),
-    # the tuners and the SB3 glue, training and its hyperparameters
-    "agents": ("agents/*.py", "agents/hyperparams/*.yml", "gfm_env/experiments/training.py"),
-    # how the benchmark searches, rolls out and counts
-    "benchmark": ("gfm_env/experiments/benchmark.py", "gfm_env/experiments/tuners.py",
-                  "gfm_env/experiments/hpsearch.py", "gfm_env/experiments/tune.py", "gfm_env/experiments/rollouts.py",
-                  "gfm_env/experiments/oracle.py", "gfm_env/experiments/mimo_oracle.py",
-                  "gfm_env/experiments/protocol.py"),
-    # the statistics, tables and figures drawn from result files
-    "report": ("gfm_env/experiments/benchmark_report.py", "gfm_env/experiments/statistics.py", "gfm_env/figures.py",
-               "gfm_env/results.py"),
-    # the weights study's arithmetic on the simulated terms
-    "weights": ("gfm_env/experiments/weights.py",),
-    # the paper's sweeps and figures: the gain sweep, the Fig. 5 event, the calibration's variants
-    "sweeps": ("gfm_env/experiments/sweep.py", "gfm_env/experiments/fig5.py", "gfm_env/experiments/calibrate.py"),
-}
-#: What a simulated result depends on (a sweep, an oracle, a calibration).
-SIMULATION = ("physics", "scoring", "env")
-#: What an agent's result depends on besides (training runs, rollouts, benchmark rows).
-AGENT_RESULTS = (*SIMULATION, "agents")
-#: A sweep's, a calibration's or a paper figure's results.
-SWEEPS = (*SIMULATION, "sweeps")
-#: A benchmark step's results (search, training, evaluation, episode rows).
-BENCHMARK = (*AGENT_RESULTS, "benchmark")
-#: A report drawn from result files (its numbers depend on the statistics, not on the simulation).
-REPORT = ("report",)
-
-
-def _source_text(path: Path) -> bytes:
-    """A source's content as it shapes numbers: a Python file's syntax tree without its
-    docstrings (and so without comments or layout), any other file's bytes."""
-    if path.suffix != ".py":
-        return path.read_bytes()
-    tree = ast.parse(path.read_text(), filename=str(path))
-    for node in ast.walk(tree):
-        body = getattr(node, "body", None)
-        if isinstance(body, list):
-            kept = [stmt for stmt in body if not (isinstance(stmt, ast.Expr) and isinstance(stmt.value, ast.Constant)
-                                                  and isinstance(stmt.value.value, str))]
-            node.body = kept or [ast.Pass()]
-    return ast.dump(tree, annotate_fields=False, include_attributes=False).encode()
-
-
 def source_root() -> Path:
     """The folder holding the ``gfm_env`` and ``agents`` packages (a checkout, or site-packages)."""
     return Path(__file__).resolve().parents[1]
 
 
-@functools.cache
-def code_hash(groups: tuple[str, ...] = SIMULATION, root: Path | None = None) -> str:
-    """Hash of the code of ``groups`` (:data:`CODE_GROUPS`), docstrings and comments aside.
+def code_record(entries: Sequence[Entry], root: Path | None = None) -> tuple[dict[str, Any], dict[str, str]]:
+    """What a stamp says of the code behind a result: ``({"entries", "hash"}, parts)``.
+
+    ``entries`` are the functions that compute the result (:mod:`gfm_env.codehash`); the
+    hash covers everything of the project they reach, found from the code itself, and the
+    data files it reads. An entry outside the project's packages (a user's own study) is
+    hashed as its source. ``parts`` (per file, the hash of what of it is reached) is kept
+    for the record, to name what changed when a result goes stale.
 
     Raises:
-        ValueError: An unknown group, or a group whose files are missing under ``root``.
+        ValueError: An entry named by a string that is not in the project's sources.
     """
     root = source_root() if root is None else Path(root)
-    h = hashlib.sha256()
-    for group in groups:
-        if group not in CODE_GROUPS:
-            raise ValueError(f"code group must be one of {sorted(CODE_GROUPS)}, got {group!r}")
-        for pattern in CODE_GROUPS[group]:
-            files = sorted(root.glob(pattern))
-            if not files:
-                raise ValueError(f"code group {group!r}: no file matches {pattern!r} under {root}")
-            for f in files:
-                h.update(f.relative_to(root).as_posix().encode() + b"\0" + _source_text(f) + b"\0")
-    return h.hexdigest()[:16]
+    own, foreign = [], []
+    for entry in entries:
+        name = entry_name(entry)
+        (own if name.split(":")[0].split(".")[0] in PACKAGES else foreign).append((name, entry))
+    parts: dict[str, str] = {}
+    if own:
+        parts.update(closure([e for _, e in own], root).parts)
+    for name, entry in foreign:
+        if isinstance(entry, str):
+            raise ValueError(f"entry point {name!r} is not in the project's packages {PACKAGES}; pass the function")
+        try:
+            source = inspect.getsource(getattr(entry, "__func__", entry))
+        except (OSError, TypeError):
+            source = name
+        parts[f"<{name}>"] = hashlib.sha256(source.encode()).hexdigest()[:16]
+    digest = hashlib.sha256("".join(f"{k}\0{v}\0" for k, v in sorted(parts.items())).encode()).hexdigest()[:16]
+    return {"entries": sorted(name for name, _ in own + foreign), "hash": digest}, parts
 
 
-def make_stamp(kind: str, code: tuple[str, ...] = SIMULATION, **fields: Any) -> dict[str, Any]:
+def code_hash(entries: Sequence[Entry], root: Path | None = None) -> str:
+    """The hash of the code ``entries`` reach (:func:`code_record`), docstrings and comments aside."""
+    return code_record(entries, root)[0]["hash"]
+
+
+def make_stamp(kind: str, code: Sequence[Entry] = (), **fields: Any) -> dict[str, Any]:
     """A stamp: the job, its key fields (config hash, event hash, budgets, ...), the version,
-    and the hash of the code groups ``code`` (:func:`code_hash`) that shape the file."""
+    and the hash of the code the entry points ``code`` reach (:func:`code_record`)."""
     from gfm_env import __version__
 
-    return {"kind": kind, "gfm_env_version": __version__, "code": {"groups": list(code), "hash": code_hash(code)},
-            **_canonical(fields), "commit": commit(),
+    record, parts = code_record(code)
+    return {"kind": kind, "gfm_env_version": __version__, "code": record, **_canonical(fields),
+            "code_parts": parts, "commit": commit(),
             "created": datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds")}
 
 
@@ -246,9 +217,29 @@ def up_to_date(path: Path, stamp: dict[str, Any], what: str = "") -> bool:
     if state == "corrupt":
         logger.warning("%s is truncated or does not match its stamp; redoing %s", path, what or "it")
     elif state == "stale":
-        differs = sorted(k for k, v in _key(stamp).items() if _key(read_sidecar(path)["stamp"]).get(k) != v)
-        logger.info("%s was made by another run (differs in %s); redoing %s", path, ", ".join(differs), what or "it")
+        logger.info("%s was made by another run (%s); redoing %s", path, why_stale(path, stamp), what or "it")
     return False
+
+
+def why_stale(path: Path, stamp: dict[str, Any]) -> str:
+    """What differs between the stamp ``path`` was sealed with and ``stamp``: the key fields,
+    and for the code the files whose reached code changed."""
+    old = (read_sidecar(path) or {}).get("stamp", {})
+    differs = sorted(k for k, v in _key(stamp).items() if _key(old).get(k) != v)
+    differs += sorted(k for k in _key(old) if k not in _key(stamp))
+    notes = []
+    for k in differs:
+        if k == "code":
+            files = changed_files(old.get("code_parts") or {}, stamp.get("code_parts") or {})
+            if "code_parts" not in old:
+                notes.append("code: made before the code was hashed by its closure")
+            elif files:
+                notes.append("code changed in " + ", ".join(files[:6]) + (" ..." if len(files) > 6 else ""))
+            else:
+                notes.append("code: other entry points")
+        else:
+            notes.append(k)
+    return "differs in " + "; ".join(notes) if notes else "differs"
 
 
 def verified(path: Path, stamp: dict[str, Any] | None = None) -> Path:

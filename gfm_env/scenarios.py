@@ -132,6 +132,15 @@ class LineTrip:
     t: float = 0.0
 
     def __post_init__(self) -> None:
+        if not isinstance(self.branch, str):
+            raise TypeError(f"LineTrip branch must be a str 'from-to' as in the case tables, e.g. '26-28', got "
+                            f"{self.branch!r} ({type(self.branch).__name__})")
+        parts = self.branch.split("-")
+        if len(parts) != 2 or not all(p.strip().isdigit() for p in parts):
+            raise ValueError(f"LineTrip branch must be written 'from-to' with two bus numbers, e.g. '26-28', got "
+                             f"{self.branch!r}")
+        if isinstance(self.t, bool) or not isinstance(self.t, (int, float)):
+            raise TypeError(f"LineTrip t must be a real number [s], got {self.t!r} ({type(self.t).__name__})")
         if not (math.isfinite(self.t) and self.t >= 0.0):
             raise ValueError(f"LineTrip t must be finite and >= 0 s, got {self.t!r}")
 

@@ -30,4 +30,4 @@ def test_system_caches_stay_within_their_bounds(monkeypatch):
 
 def test_module_caches_are_bounded():
     assert system.get_system.cache_info().maxsize == system.SYSTEM_CACHE_SIZE
-    assert evaluate.reference_terms.cache_info().maxsize is not None
+    assert evaluate._REFERENCES.maxsize == evaluate.REFERENCE_CACHE_SIZE

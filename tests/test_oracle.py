@@ -88,7 +88,7 @@ def test_sealed_entries_of_another_layout_are_named_and_rebuilt(tmp_path, caplog
     from gfm_env.experiments.oracle import SealedCache
 
     for table in (CostTable(make_config(**RANDOM_V1), tmp_path),
-                  VectorCostTable(make_config(**RANDOM_V1, zonal=True), tmp_path)):
+                  VectorCostTable(make_config(**RANDOM_V1, action="zonal"), tmp_path)):
         SealedCache(table.path, table.key).save({"optima": {"e": "not a pair"}})
         caplog.clear()
         with caplog.at_level(logging.WARNING):

@@ -66,32 +66,12 @@ def _copy_sources(dst):
     return dst
 
 
-def test_code_hash_follows_the_code_not_its_docstrings_comments_or_the_readme(tmp_path):
-    from gfm_env.provenance import AGENT_RESULTS, SIMULATION, code_hash
+def test_an_edited_metric_constant_makes_the_benchmark_redo_its_oracle(tmp_path, monkeypatch, caplog):
+    """The constants step's stamp and the oracle's cache key hold the hash of the code they
+    reach: an edited metric constant stales both (the step is redone, naming the file, and the
+    cache file is another); an edited README stales neither."""
+    import logging
 
-    src = _copy_sources(tmp_path)
-    base, agents = code_hash(SIMULATION, src), code_hash(AGENT_RESULTS, src)
-    assert base == code_hash(SIMULATION)  # the copy hashes like the tree it came from
-    (src / "README.md").write_text("an edited README\n")
-    metrics = src / "gfm_env" / "metrics.py"
-    text = metrics.read_text()
-    metrics.write_text(text.replace('"""The paper\'s cost terms', '"""An edited docstring. The paper\'s cost terms')
-                       .replace("#: Window of the standard", "#: An edited comment. Window of the standard"))
-    code_hash.cache_clear()
-    assert code_hash(SIMULATION, src) == base
-    (src / "agents" / "esc.py").write_text((src / "agents" / "esc.py").read_text() + "\nX = 1\n")
-    code_hash.cache_clear()
-    assert code_hash(SIMULATION, src) == base and code_hash(AGENT_RESULTS, src) != agents  # agents only
-    metrics.write_text(text.replace("ROCOF_WINDOW_S = 0.5", "ROCOF_WINDOW_S = 0.4"))
-    code_hash.cache_clear()
-    assert code_hash(SIMULATION, src) != base
-    with pytest.raises(ValueError, match="code group"):
-        code_hash(("nosuch",))
-
-
-def test_an_edited_metric_constant_makes_the_benchmark_redo_its_oracle(tmp_path, monkeypatch):
-    """The oracle's stamp and its cache key hold the code's hash: the edited constant stales
-    both (the oracle is redone, its cache file is another); an edited README stales neither."""
     from gfm_env import provenance
     from gfm_env.experiments.benchmark import QUICK, Benchmark, scenario_config
     from gfm_env.experiments.oracle import scoring_hash
@@ -107,19 +87,22 @@ def test_an_edited_metric_constant_makes_the_benchmark_redo_its_oracle(tmp_path,
 
     def with_root(edit):
         edit()
-        provenance.code_hash.cache_clear()
         monkeypatch.setattr(provenance, "source_root", lambda: src)
         try:
-            return status(out / "constants.csv", bench.stamp(step)), scoring_hash(scenario_config("random", 12))
+            stamp = bench.stamp(step)
+            return status(out / "constants.csv", stamp), scoring_hash(scenario_config("random", 12)), stamp
         finally:
             monkeypatch.undo()
-            provenance.code_hash.cache_clear()
 
-    assert with_root(lambda: (src / "README.md").write_text("edited\n")) == ("ok", key)
+    state, new_key, _ = with_root(lambda: (src / "README.md").write_text("edited\n"))
+    assert (state, new_key) == ("ok", key)
     metrics = src / "gfm_env" / "metrics.py"
-    state, new_key = with_root(lambda: metrics.write_text(metrics.read_text().replace("ROCOF_WINDOW_S = 0.5",
-                                                                                      "ROCOF_WINDOW_S = 0.4")))
+    state, new_key, stamp = with_root(lambda: metrics.write_text(metrics.read_text().replace(
+        "ROCOF_WINDOW_S = 0.5", "ROCOF_WINDOW_S = 0.4")))
     assert state == "stale" and new_key != key
+    with caplog.at_level(logging.INFO, logger="gfm_env.provenance"):
+        assert not provenance.up_to_date(out / "constants.csv", stamp)
+    assert "code changed in gfm_env/metrics.py" in caplog.text
 
 
 def test_result_frames_read_back_exactly_and_write_back_the_same_bytes(tmp_path):
@@ -146,9 +129,11 @@ def test_result_frames_read_back_exactly_and_write_back_the_same_bytes(tmp_path)
     assert np.array_equal(read_frame(tmp_path / "c.csv")["x"].to_numpy(), x)  # every float, bit for bit
 
 
-def test_every_compiled_module_is_in_the_physics_code_hash():
+def test_every_compiled_module_is_in_the_oracles_code():
     """A change of a compiled module (the model's hooks, say) re-makes what simulations made."""
     from gfm_env.devices import COMPILED_MODULES
-    from gfm_env.provenance import CODE_GROUPS
+    from gfm_env.experiments.oracle import charged_chunk
+    from gfm_env.provenance import code_record
 
-    assert {f"gfm_env/{name}" for name in COMPILED_MODULES} <= set(CODE_GROUPS["physics"])
+    _, parts = code_record([charged_chunk])
+    assert {f"gfm_env/{name}" for name in COMPILED_MODULES} <= set(parts)

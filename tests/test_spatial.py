@@ -195,7 +195,7 @@ def test_zonal_oracle_starts_at_the_common_optimum_and_never_rises(local_events,
     from gfm_env.experiments.mimo_oracle import VectorCostTable
 
     kwargs, plan, best, a0 = local_events
-    cfg = make_config(**{**kwargs, "zonal": True})
+    cfg = make_config(**{**kwargs, "action": "zonal"})
     table = VectorCostTable(cfg, tmp_path, grid=5, golden_rounds=2, passes=1)
     start = np.repeat(a0[:, None], 5, axis=1)
     # The common optimum, bit for bit where the gain survives the action round trip
@@ -238,7 +238,7 @@ def test_mimo_oracle_rejects_bad_arguments(local_events):
     from gfm_env.experiments.oracle import CostTable
 
     kwargs, plan, _, _ = local_events
-    cfg = make_config(**{**kwargs, "zonal": True})
+    cfg = make_config(**{**kwargs, "action": "zonal"})
     with pytest.raises(ValueError, match="grid must be an integer >= 3"):
         VectorCostTable(cfg, grid=2)
     with pytest.raises(ValueError, match=r"actions must lie in \[-1, 1\]"):

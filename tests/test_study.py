@@ -94,3 +94,56 @@ def test_the_run_record_sums_every_invocation(tmp_path):
     Toy(tmp_path).run()  # a damaged record is set aside and a new one begun
     assert (tmp_path / "run.json.damaged").exists()
     assert len(read_run_record(tmp_path / "run.json")["invocations"]) == 1
+
+
+SLOW_TOY = """
+import sys, time
+from pathlib import Path
+from gfm_env.experiments.study import Step, Study
+
+class Slow(Study):
+    def steps(self):
+        return [Step("quick", ("quick.txt",), lambda: self.path("quick.txt").write_text("1")),
+                Step("slow", ("slow.txt",), self.slow)]
+
+    def slow(self):
+        (self.out / "started").write_text("")
+        if not (self.out / "let_finish").exists():
+            time.sleep(60)
+        self.path("slow.txt").write_text("2")
+
+Slow(Path(sys.argv[1])).run()
+"""
+
+
+def test_an_invocation_ended_by_sigterm_is_counted_with_its_time(tmp_path):
+    """SIGTERM in the middle of a step: the invocation is recorded (wall time, the step it was
+    in, that step's seconds so far), and two reruns make four invocations whose times add up."""
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    script = tmp_path / "slow.py"
+    script.write_text(SLOW_TOY)
+    out = tmp_path / "out"
+    for _ in range(2):  # two interrupted invocations
+        (out / "started").unlink(missing_ok=True)
+        proc = subprocess.Popen([sys.executable, str(script), str(out)])
+        deadline = time.time() + 60
+        while not (out / "started").exists() and time.time() < deadline:
+            time.sleep(0.05)
+        time.sleep(0.5)
+        proc.send_signal(signal.SIGTERM)
+        assert proc.wait(timeout=30) == 143
+    (out / "let_finish").write_text("")
+    for _ in range(2):  # the finishing run, then one that reuses everything
+        subprocess.run([sys.executable, str(script), str(out)], check=True, timeout=60)
+    record = read_run_record(out / "run.json")
+    invocations = record["invocations"]
+    assert len(invocations) == 4
+    assert [i.get("interrupted") for i in invocations] == ["slow", "slow", None, None]
+    assert all(i["steps_s"]["slow"] >= 0.5 for i in invocations[:2])
+    assert invocations[3]["steps_s"] == {"quick": "reused", "slow": "reused"}
+    assert record["step_time_s"]["slow"] >= 1.0
+    assert record["wall_time_s"] == pytest.approx(sum(i["wall_time_s"] for i in invocations), abs=0.21)

@@ -1,11 +1,13 @@
 """SB3 baselines: tiny training runs, and resuming that never trusts a broken or foreign file."""
 
+import json
+
 import numpy as np
 import pytest
 
 from gfm_env.experiments.training import ALGOS, checkpoints, load_hyperparams, train
 from gfm_env.observation import ObservationLayout
-from gfm_env.provenance import read_sidecar, status
+from gfm_env.provenance import read_sidecar, sidecar, status
 
 TINY = {"n_envs": 2, "eval_freq": 0, "progress": False, "n_events": 10, "checkpoint_every": 10}
 
@@ -106,3 +108,65 @@ def test_every_registered_id_has_a_zoo_entry_with_n_timesteps(algo):
         hp = load_hyperparams(algo, env_id)
         assert isinstance(hp["n_timesteps"], int) and hp["n_timesteps"] > 0
         assert hp["policy"] == "MlpPolicy" and hp["n_envs"] > 0
+
+
+@pytest.mark.parametrize("algo, hp", [("ppo", {"n_steps": 10, "batch_size": 20}), ("sac", {"learning_starts": 10}),
+                                      ("td3", {"learning_starts": 10})])
+def test_a_resumed_run_is_the_uninterrupted_run_bit_for_bit(algo, hp, tmp_path, caplog):
+    """The final model cut short, or one byte of it flipped, as a killed or damaged run leaves
+    it: the rerun resumes from the last checkpoint with the lanes' and generators' states and
+    ends with the very model of the run that was never interrupted (its weights' hash).
+    On random events (the benchmark's training env), so the lanes' generators matter."""
+    import logging
+
+    from gfm_env.experiments.checkpoints import model_hash
+
+    args = {**TINY, "checkpoint_every": 20}
+    env_id = "gfm_env/DroopTuningRandom-v3"
+    reference = train(algo, env_id, timesteps=60, seed=3, out_dir=tmp_path / "ref", hyperparams=hp, **args)
+    expected = read_sidecar(reference)["model_hash"]
+    assert expected == model_hash(ALGOS[algo].load(reference, device="cpu"))
+    for damage in ("cut", "flip"):
+        run = tmp_path / damage
+        final = train(algo, env_id, timesteps=60, seed=3, out_dir=run, hyperparams=hp, **args)
+        data = bytearray(final.read_bytes())
+        if damage == "cut":
+            final.write_bytes(bytes(data[:len(data) // 2]))
+        else:
+            data[len(data) // 2] ^= 0xFF
+            final.write_bytes(bytes(data))
+        with caplog.at_level(logging.INFO):
+            train(algo, env_id, timesteps=60, seed=3, out_dir=run, hyperparams=hp, **args)
+        assert "resuming" in caplog.text and status(final) == "ok"
+        assert model_hash(ALGOS[algo].load(final, device="cpu")) == read_sidecar(final)["model_hash"] == expected
+        logged = [_without_time(r) for r in _monitor_rows(run)]
+        assert len(logged) == 6 and logged == [_without_time(r) for r in _monitor_rows(tmp_path / "ref")]
+        caplog.clear()
+
+
+def _without_time(row: str) -> str:
+    """A monitor row without its wall-clock column (r, l, t, then the info keywords)."""
+    r, length, _, *rest = row.split(",")
+    return ",".join([r, length, *rest])
+
+
+def test_a_checkpoint_without_a_resume_state_retrains_from_the_start_and_says_so(tmp_path, caplog):
+    import logging
+
+    from gfm_env.experiments.checkpoints import model_hash
+
+    hp = {"n_steps": 10, "batch_size": 20}
+    final = train("ppo", "gfm_env/DroopTuningRandom-v3", timesteps=40, seed=0, out_dir=tmp_path, hyperparams=hp,
+                  **TINY)
+    expected = read_sidecar(final)["model_hash"]
+    for state in (tmp_path / "checkpoints").glob("ppo_state_*_steps.pkl"):  # as a run of the old code left them
+        state.unlink()
+    for _, path in checkpoints(tmp_path / "checkpoints"):
+        record = read_sidecar(path)
+        record.pop("resume_state")
+        sidecar(path).write_text(json.dumps(record))
+    final.write_bytes(final.read_bytes()[:100])
+    with caplog.at_level(logging.WARNING):
+        train("ppo", "gfm_env/DroopTuningRandom-v3", timesteps=40, seed=0, out_dir=tmp_path, hyperparams=hp, **TINY)
+    assert "has no resume state" in caplog.text and "retraining from the start" in caplog.text
+    assert read_sidecar(final)["model_hash"] == expected == model_hash(ALGOS["ppo"].load(final, device="cpu"))

@@ -47,6 +47,7 @@ Command line::
     gfm-env benchmark --full                       # the headline run (benchmarks/v3/)
     gfm-env benchmark --report --out benchmarks/v3 --readme README.md
     gfm-env benchmark --add mypkg.tuners:MyTuner --out results/mine   # your tuner on the frozen lists
+    gfm-env benchmark --full --out benchmarks/v3 --plan   # what a resume would reuse and redo, and why
 """
 
 from __future__ import annotations
@@ -93,7 +94,7 @@ from gfm_env.experiments.protocol import (
 from gfm_env.experiments.statistics import MIN_TASKS
 from gfm_env.experiments.study import Step, Study, sealed_as
 from gfm_env.paper import MP_RANGE
-from gfm_env.provenance import BENCHMARK, REPORT, SIMULATION, ProvenanceError, content_hash
+from gfm_env.provenance import ProvenanceError, content_hash
 from gfm_env.results import read_csv, read_frame
 
 logger = logging.getLogger(__name__)
@@ -140,24 +141,23 @@ class Benchmark(Study):
             Step("lists", ("lists.csv",), self.write_lists, lambda: {**sizes, "lists": self.lists_hash()}),
             Step("constants", ("train_costs.csv", "constants.csv"), self.fit_constants,
                  lambda: {"fit_lists": b.fit_lists, "n_events": b.n_events, "scoring": self._scoring(),
-                          "reach_quantiles": list(REACH_QUANTILES), "golden_rounds": FIT_GOLDEN_ROUNDS},
-                 code=(*SIMULATION, "benchmark")),
+                          "reach_quantiles": list(REACH_QUANTILES), "golden_rounds": FIT_GOLDEN_ROUNDS}),
             Step("oracle", ("oracle.csv", "static_oracle.csv"), self.oracle, lambda: {"scoring": self._scoring()},
-                 reads=("lists.csv", "constants.csv"), code=(*SIMULATION, "benchmark")),
+                 reads=("lists.csv", "constants.csv")),
             Step("search", ("search.csv", "tuned.json", *(f"tuned_{a}.yml" for a in b.algos)), self.search,
                  lambda: {"search": dataclasses.asdict(b.search), "tuners": list(b.tuners), "algos": list(b.algos),
                           "val_lists": b.val_lists, "n_events": b.n_events, "hyperparams": b.hyperparams,
-                          "train_id": TRAIN_ID}, code=BENCHMARK),
+                          "train_id": TRAIN_ID}),
             Step("training", ("training.csv",), self.train,
                  lambda: {"train_events": b.train_events, "train_seeds": b.train_seeds,
                           "checkpoint_every": b.checkpoint_every, "hyperparams": b.hyperparams}, reads=("tuned.json",),
-                 code=BENCHMARK, intact=self.runs_intact),
+                 intact=self.runs_intact),
             Step("evaluation", ("traces.csv",), self.evaluate, lambda: {"n_events": b.n_events},
-                 reads=("lists.csv", "constants.csv", "tuned.json", "training.csv"), code=BENCHMARK),
+                 reads=("lists.csv", "constants.csv", "tuned.json", "training.csv")),
             Step("episodes", ("episodes.csv", "case_traces.csv"), self.episodes, dict,
-                 reads=("traces.csv", "oracle.csv", "static_oracle.csv"), code=REPORT),
+                 reads=("traces.csv", "oracle.csv", "static_oracle.csv")),
             Step("report", ("summary.csv", "learning_curve.csv", "learning_curve.png", "benchmark_droop_cost.png"),
-                 self.report, dict, reads=("episodes.csv", "case_traces.csv"), code=REPORT),
+                 self.report, dict, reads=("episodes.csv", "case_traces.csv")),
         ]
 
     def run(self) -> dict[str, Any]:
@@ -294,7 +294,8 @@ class Benchmark(Study):
             record = read_sidecar(path / "final.zip") or {}
             points = [(e, read_sidecar(p)["sha256"]) for e, p in checkpoints(path / "checkpoints")]
             rows.append({"algo": algo, "train_seed": seed, "events": record.get("events"),
-                         "updates": record.get("updates"), "final_sha256": record.get("sha256"),
+                         "updates": record.get("updates"), "model_hash": record.get("model_hash"),
+                         "final_sha256": record.get("sha256"),
                          "checkpoints": json.dumps(points)})
         self.write_csv("training.csv", rows)
 
@@ -409,6 +410,8 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--out", type=Path, default=Path("results/benchmark"))
     parser.add_argument("--force", action="store_true", help="redo every step")
     parser.add_argument("--report", action="store_true", help="only the tables and figures, from the result files")
+    parser.add_argument("--plan", action="store_true", help="say what a run with these flags would reuse of --out "
+                        "and what it would redo, and why; run nothing")
     parser.add_argument("--readme", type=Path, help="also rewrite the generated block of this README")
     parser.add_argument("--add", nargs="+", metavar="TUNER", help="evaluate these tuners on the frozen lists of "
                         "--from beside its results: 'module:Class' or an SB3 zip ('[algo:]path.zip')")
@@ -456,6 +459,10 @@ def main(argv: list[str] | None = None) -> None:
             budget = dataclasses.replace(budget, search=search, **changes)
         except ValueError as err:
             parser.error(str(err))
+        if args.plan:
+            for name, what in Benchmark(args.out, budget, force=args.force).plan():
+                print(f"{name}: {what}")
+            return
         with locked(parser, args.out), executors.from_args(parser, args) as executor:
             Benchmark(args.out, budget, force=args.force, executor=executor).run()
     else:

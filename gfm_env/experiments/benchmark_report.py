@@ -300,12 +300,12 @@ def benchmark_markdown(out: Path) -> str:
 
 def write_markdown(out: Path) -> Path:
     """``benchmark.md`` from the result files (sealed: it is the README block's source)."""
-    from gfm_env.provenance import REPORT, make_stamp, write_text
+    from gfm_env.provenance import make_stamp, write_text
 
     out = Path(out)
     inputs = {n: (read_sidecar(out / n) or {}).get("sha256") for n in ("summary.csv", "run.json", "constants.csv")}
-    write_text(out / "benchmark.md", benchmark_markdown(out), make_stamp("benchmark-v3:markdown", code=REPORT,
-                                                                         inputs=inputs))
+    stamp = make_stamp("benchmark-v3:markdown", code=(benchmark_markdown,), inputs=inputs)
+    write_text(out / "benchmark.md", benchmark_markdown(out), stamp)
     return out / "benchmark.md"
 
 

@@ -28,7 +28,7 @@ from typing import Any
 
 import numpy as np
 
-from gfm_env.provenance import BENCHMARK, CROSS_MACHINE_RTOL, make_stamp, seal, verified
+from gfm_env.provenance import CROSS_MACHINE_RTOL, make_stamp, seal, verified
 from gfm_env.results import read_csv, read_frame, records, write_csv
 
 logger = logging.getLogger(__name__)
@@ -128,7 +128,7 @@ def run_added(specs: list[str], source: Path, out: Path, jobs: int = 1) -> Path:
             shutil.copy2(source / name, out / name)
             shutil.copy2(source / (name + ".stamp.json"), out / (name + ".stamp.json"))
     write_csv(out / "episodes.csv", [*episodes, *new])
-    stamp = make_stamp("benchmark-v3:added", code=BENCHMARK, source=str(source.resolve()), added=specs)
+    stamp = make_stamp("benchmark-v3:added", code=(run_added,), source=str(source.resolve()), added=specs)
     seal(out / "episodes.csv", stamp)
     write_report(out)
     for name in ("summary.csv", "learning_curve.csv", "learning_curve.png", "benchmark_droop_cost.png"):

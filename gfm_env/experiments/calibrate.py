@@ -35,7 +35,6 @@ import numpy as np
 from gfm_env import executor as executors
 from gfm_env.experiments.study import Step, Study
 from gfm_env.paper import FIG5_DAMPED_MP, MP_RANGE, OPTIMA, REFERENCE_MP, TOPOLOGIES
-from gfm_env.provenance import SWEEPS
 
 
 @dataclass(frozen=True)
@@ -204,7 +203,7 @@ class Calibration(Study):
             return {"variants": [dataclasses.asdict(v) for v in self.variants], "gains": self.gains.tolist(),
                     "base": self.base}
 
-        return [Step("variants", (self.file,), run, fields, code=SWEEPS)]
+        return [Step("variants", (self.file,), run, fields)]
 
 
 def _parse(value: str) -> Any:

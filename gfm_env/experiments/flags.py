@@ -9,6 +9,7 @@ from __future__ import annotations
 import argparse
 import contextlib
 import math
+import tempfile
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -27,16 +28,22 @@ def require_positive(parser: argparse.ArgumentParser, args: argparse.Namespace, 
 
 def check_out(parser: argparse.ArgumentParser, path: Path, folder: bool = True, flag: str = "--out") -> None:
     """Exit naming ``flag`` unless ``path`` can be written as a folder (``folder``) or a file:
-    not an existing file where a folder is wanted (or the reverse), nor under a file."""
+    not an existing file where a folder is wanted (or the reverse), nor under a file, and its
+    nearest existing folder takes a file (not read-only, not another user's)."""
     path = Path(path)
     if folder and path.exists() and not path.is_dir():
         parser.error(f"{flag} must be a folder, got the file {path}")
     if not folder and path.is_dir():
         parser.error(f"{flag} must be a file, got the folder {path}")
-    for parent in path.parents:
+    for parent in (path, *path.parents):
         if parent.exists():
             if not parent.is_dir():
                 parser.error(f"{flag}: {parent} is a file, so {path} cannot be made")
+            try:  # can the job write there (a read-only mount, a folder of another user's, /proc)?
+                with tempfile.TemporaryFile(dir=parent):
+                    pass
+            except OSError as err:
+                parser.error(f"{flag}: {path} cannot be written ({parent}: {err.strerror or err})")
             break
 
 
@@ -49,6 +56,8 @@ def locked(parser: argparse.ArgumentParser, folder: Path, flag: str = "--out") -
         lock.__enter__()
     except FolderBusy as err:
         parser.error(f"{flag}: {err}")
+    except OSError as err:
+        parser.error(f"{flag}: {folder} cannot be written ({err.strerror or err}: {err.filename or folder})")
     try:
         yield
     finally:

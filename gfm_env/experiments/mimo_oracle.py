@@ -28,8 +28,9 @@ across events less cleanly. What coordinate search can miss: optima reached only
 moving several channels together (strong interactions); the result is an upper bound on
 the true per-event optimum, tighter with more passes (the number is recorded).
 
-Cache: ``<cache_dir>/mimo_oracle_<hash>.json`` (hash of the model, cost, window, penalty,
-action mode, search settings and the code that shapes J), evaluations keyed by event hash
+Cache: ``<cache_dir>/mimo_oracle_<hash>.json`` (:func:`gfm_env.keys.cache_key`: the model,
+cost, window, penalty, the action kind by name with its ranges, the search settings and the
+code that computes J), evaluations keyed by event hash
 and action vector, the optima by event hash and start, every entry sealed
 (:class:`gfm_env.experiments.oracle.SealedCache`: an edited one is named, set aside and recomputed);
 a cache that does not parse is set aside and rebuilt.
@@ -49,7 +50,7 @@ from gfm_env.env import PlannedEvent
 from gfm_env.evaluate import charged_cost, score
 from gfm_env.executor import Executor
 from gfm_env.experiments.oracle import MAX_BATCH, SealedCache, event_hash, golden_section, simulate_missing
-from gfm_env.provenance import SIMULATION, code_hash, content_hash
+from gfm_env.keys import cache_key, setting, simulated
 from gfm_env.simulator import get_system
 
 
@@ -92,9 +93,8 @@ class VectorCostTable:
         self.cfg, self.executor, self.batch = cfg, executor, batch
         self.grid, self.golden_rounds, self.passes = grid, golden_rounds, passes
         self.n = cfg.n_actions
-        self.key = content_hash("mimo-oracle-v2", code_hash(SIMULATION), cfg.model, cfg.cost, cfg.t_end, cfg.penalty,
-                                cfg.unstable_penalty, cfg.mp_range, cfg.mq_range, cfg.per_gfm, cfg.zonal, cfg.tune_mq,
-                                grid, golden_rounds, passes)
+        self.key = cache_key("mimo-oracle-v3", simulated=simulated(cfg), setting=setting(cfg), code=(action_chunk,),
+                             grid=grid, golden_rounds=golden_rounds, passes=passes)
         self.path = None if cache_dir is None else Path(cache_dir) / f"mimo_oracle_{self.key}.json"
         self._store = SealedCache(self.path, self.key)
         self.evals: dict[str, float] = {}

@@ -17,8 +17,8 @@ best *fixed* gain over a whole episode, :meth:`CostTable.best_fixed_gains`) reus
 
 Cache: ``<cache_dir>/oracle_<scoring hash>.json``, keyed inside by a hash of each event's
 content (topology, disturbance, references) under a hash of everything else that sets
-J (model, cost, window, penalty rule, the search's sizes and the code of
-:data:`gfm_env.provenance.SIMULATION`); optima are kept per search range (the config's
+J (:func:`gfm_env.keys.cache_key`: model, cost, window, penalty rule, the action kind, the
+search's sizes and the code that computes J); optima are kept per search range (the config's
 ``mp_range``). Every entry is sealed (:class:`SealedCache`): an edited or damaged one is
 named, set aside and computed again; a file that does not parse is set aside (renamed
 ``.corrupt``) and rebuilt, with a warning naming it.
@@ -41,7 +41,8 @@ from gfm_env.config import EnvConfig
 from gfm_env.env import PlannedEvent
 from gfm_env.evaluate import charged_cost, score
 from gfm_env.executor import Executor, mapper
-from gfm_env.provenance import SIMULATION, code_hash, content_hash
+from gfm_env.keys import cache_key, setting, simulated
+from gfm_env.provenance import content_hash
 from gfm_env.simulator import get_system
 
 logger = logging.getLogger(__name__)
@@ -55,12 +56,14 @@ T = TypeVar("T")
 
 
 def scoring_hash(cfg: EnvConfig) -> str:
-    """Hash of everything besides the event that sets an event's J (model, cost, window, penalty)."""
-    if cfg.n_actions != 1:
-        raise ValueError("the scalar oracle needs a common gain and no mq action (per_gfm, zonal, tune_mq off); "
+    """The cache's key (:func:`gfm_env.keys.cache_key`): what sets an event's J besides the
+    event (model, cost, window, penalty), the action kind (one common gain: each entry is
+    keyed by its gain) and the code of :func:`charged_chunk`, which computes every J."""
+    if cfg.action != "common" or cfg.tune_mq:
+        raise ValueError("the scalar oracle needs a common gain and no mq action (action='common', tune_mq off); "
                          "gfm_env.experiments.mimo_oracle searches the others")
-    return content_hash("oracle-v2", GRID_POINTS, GOLDEN_ITERATIONS, cfg.model, cfg.cost, cfg.t_end, cfg.penalty,
-                        cfg.unstable_penalty, code_hash(SIMULATION))
+    return cache_key("oracle-v3", simulated=simulated(cfg), setting=setting(cfg, ranges=False), code=(charged_chunk,),
+                     grid=GRID_POINTS, golden=GOLDEN_ITERATIONS)
 
 
 def event_hash(event: PlannedEvent) -> str:

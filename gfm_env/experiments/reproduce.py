@@ -25,7 +25,6 @@ from gfm_env.experiments.fig5 import FIG5_DAMPED_PP_HZ, FIG5_OSCILLATING_PP_HZ
 from gfm_env.experiments.study import Step, Study
 from gfm_env.experiments.sweep import QUICK_STEP, STEP
 from gfm_env.paper import COST_LEVELS, ESC_BANDS, FIG5_DAMPED_MP, FIG5_LATE, FIG5_T_END, MP_RANGE, OPTIMA, REFERENCE_MP
-from gfm_env.provenance import AGENT_RESULTS, SWEEPS
 from gfm_env.results import read_frame, write_csv
 
 logger = logging.getLogger(__name__)
@@ -204,10 +203,9 @@ class Reproduction(Study):
     def steps(self) -> list[Step]:
         out, step = self.out, self.budget.sweep_step
         return [Step("sweep", ("sweep.csv",), lambda: run_sweep(out, step, self.executor),
-                     lambda: {"sweep_step": step}, code=SWEEPS),
-                Step("esc tracking", ("esc_tracking.csv",), lambda: run_esc_tracking(out), reads=("sweep.csv",),
-                     code=AGENT_RESULTS),
-                Step("fig5", ("fig5.csv",), lambda: run_fig5(out), reads=("esc_tracking.csv",), code=SWEEPS)]
+                     lambda: {"sweep_step": step}),
+                Step("esc tracking", ("esc_tracking.csv",), lambda: run_esc_tracking(out), reads=("sweep.csv",)),
+                Step("fig5", ("fig5.csv",), lambda: run_fig5(out), reads=("esc_tracking.csv",))]
 
 
 def _weights_section(out: Path) -> list[str]:

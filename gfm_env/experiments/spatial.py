@@ -54,7 +54,7 @@ from gfm_env.experiments.flags import check_out, locked, require_positive
 from gfm_env.experiments.oracle import CostTable, event_hash
 from gfm_env.experiments.statistics import score_matrix
 from gfm_env.experiments.study import Step, Study, check_counts, sealed_as
-from gfm_env.provenance import AGENT_RESULTS, REPORT, SIMULATION, ProvenanceError, content_hash, read_sidecar, verified
+from gfm_env.provenance import ProvenanceError, content_hash, read_sidecar, verified
 from gfm_env.results import read_csv, read_frame, records, replace_block
 
 if TYPE_CHECKING:
@@ -158,13 +158,11 @@ class SpatialStudy(Study):
 
         # Every mode's coordinate relay ESC is a point of the learning curve, so it is drawn whenever a mode is.
         curve = ("spatial_learning_curve.csv", "spatial_learning_curve.png") if self.budget.modes else ()
-        return [Step("oracle", ("spatial_oracle.csv", "spatial_static.csv"), self.oracle, fields, code=SIMULATION),
-                Step("training", ("spatial_training.csv",), self.train, fields, code=AGENT_RESULTS,
-                     intact=self.runs_intact),
-                Step("evaluation", ("spatial_traces.csv",), self.evaluate, fields, reads=("spatial_training.csv",),
-                     code=AGENT_RESULTS),
+        return [Step("oracle", ("spatial_oracle.csv", "spatial_static.csv"), self.oracle, fields),
+                Step("training", ("spatial_training.csv",), self.train, fields, intact=self.runs_intact),
+                Step("evaluation", ("spatial_traces.csv",), self.evaluate, fields, reads=("spatial_training.csv",)),
                 Step("report", ("spatial_summary.csv", "spatial.md", "spatial_network.png", *curve), self.report,
-                     fields, reads=("spatial_oracle.csv", "spatial_static.csv", "spatial_traces.csv"), code=REPORT)]
+                     fields, reads=("spatial_oracle.csv", "spatial_static.csv", "spatial_traces.csv"))]
 
     # -- steps ---------------------------------------------------------------------------
     def oracle(self) -> None:

@@ -2,7 +2,7 @@
 
 A :class:`Study` declares its :class:`Step` s; each names the files it writes, the files
 of earlier steps it reads, the fields that define it (budgets, configuration and event
-hashes, computed when the step comes up) and the code groups that shape its numbers. The
+hashes, computed when the step comes up) and its entry points besides its own function. The
 runner owns what every job needs and no step repeats:
 
 - **Freshness and resume.** A step is skipped when every output is intact and sealed
@@ -14,9 +14,11 @@ runner owns what every job needs and no step repeats:
 - **One writer.** The folder is locked for the run (:func:`gfm_env.results.folder_lock`).
 - **The executor's lifetime.** A study that made its own executor closes it at the end,
   at once if a step raised.
-- **The run record** (``run.json``, or the study's ``record_name``): every invocation
-  (start, end, wall time, the seconds of each step or ``"reused"``, executor, host, commit), and the wall time summed
-  over them, so a study finished across interruptions reports what it really took. A
+- **The run record** (``run.json``, or the study's ``record_name``): every invocation,
+  finished or interrupted (start, end, wall time, the seconds of each step or ``"reused"``,
+  the step it was interrupted in, executor, host, commit), and the wall time and each
+  step's time summed over them, so a study finished across interruptions (an exception,
+  Ctrl-C, SIGTERM) reports what it really took. A
   record that is damaged is set aside (named) and a new one begun.
 
 Steps write their files with :meth:`Study.write_csv` (atomic) or any writer of their own;
@@ -25,19 +27,33 @@ the runner seals them afterwards.
 
 from __future__ import annotations
 
+import contextlib
 import datetime
 import json
 import logging
 import os
 import platform
+import signal
+import threading
 import time
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from gfm_env.codehash import Entry
 from gfm_env.executor import Executor, LocalExecutor
-from gfm_env.provenance import SIMULATION, commit, make_stamp, read_sidecar, seal, status, up_to_date, verified
+from gfm_env.provenance import (
+    ProvenanceError,
+    commit,
+    make_stamp,
+    read_sidecar,
+    seal,
+    status,
+    up_to_date,
+    verified,
+    why_stale,
+)
 from gfm_env.results import folder_lock, write_csv
 
 logger = logging.getLogger(__name__)
@@ -76,7 +92,8 @@ class Step:
             (budgets, configuration and event-list hashes); called only when the step
             comes up, so it may read earlier steps' files.
         reads: Files of earlier steps the step reads; their hashes enter its stamp.
-        code: Code groups that shape the step's numbers (:data:`gfm_env.provenance.CODE_GROUPS`).
+        code: Entry points besides ``run`` whose code shapes the step's numbers; ``run`` is
+            one always (its code and everything it reaches: :mod:`gfm_env.codehash`).
         intact: Whether what the step makes besides its outputs (a training run's models,
             sealed by the runs themselves) is still there as its outputs record it; when
             not, the step is redone even though its outputs are fresh.
@@ -87,7 +104,7 @@ class Step:
     run: Callable[[], None]
     fields: Callable[[], Mapping[str, Any]] = dict
     reads: tuple[str, ...] = ()
-    code: tuple[str, ...] = SIMULATION
+    code: tuple[Entry, ...] = ()
     intact: Callable[[], bool] = lambda: True
 
 
@@ -143,7 +160,8 @@ class Study:
         for name in step.reads:
             record = read_sidecar(verified(self.path(name)))
             inputs[name] = record["sha256"]
-        return make_stamp(f"{self.kind}:{step.name}", code=step.code, **dict(step.fields()), inputs=inputs)
+        return make_stamp(f"{self.kind}:{step.name}", code=(step.run, *step.code), **dict(step.fields()),
+                          inputs=inputs)
 
     def fresh(self, step: Step, stamp: dict[str, Any]) -> bool:
         if self.force or not all(up_to_date(self.path(o), stamp, f"{self.kind} {step.name}") for o in step.outputs):
@@ -154,14 +172,54 @@ class Study:
             return False
         return True
 
+    def plan(self) -> list[tuple[str, str]]:
+        """What :meth:`run` would do now, without doing it: per step, ``"reuse"`` or why it
+        would be redone (an output missing, damaged or made by other fields or code, the
+        files whose code changed named; or an input that an earlier step remakes)."""
+        out: list[tuple[str, str]] = []
+        redone: set[str] = set()
+        for step in self.steps():
+            upstream = sorted(set(step.reads) & redone)
+            if upstream:
+                reason = f"redo: reads {', '.join(upstream)}, which an earlier step remakes"
+            elif self.force:
+                reason = "redo: --force"
+            else:
+                reason = self._why_redo(step)
+            if reason != "reuse":
+                redone.update(step.outputs)
+            out.append((step.name, reason))
+        return out
+
+    def _why_redo(self, step: Step) -> str:
+        try:
+            stamp = self.stamp(step)
+        except ProvenanceError as err:
+            return f"redo: an input is not usable ({err})"
+        for name in step.outputs:
+            state = status(self.path(name), stamp)
+            if state == "missing":
+                return f"redo: {name} is missing"
+            if state == "corrupt":
+                return f"redo: {name} does not match its seal (truncated or edited)"
+            if state == "stale":
+                return f"redo: {name} {why_stale(self.path(name), stamp)}"
+        if not step.intact():
+            return "redo: its outputs are fresh, but what they record (models, checkpoints) is missing or changed"
+        return "reuse"
+
     # -- the runner ------------------------------------------------------------------------------
     def run(self) -> dict[str, Any]:
-        """Every step in order (see the module docstring); returns this invocation's record."""
+        """Every step in order (see the module docstring); returns this invocation's record.
+
+        The record is written however the invocation ends: finished, or interrupted by an
+        exception, Ctrl-C or SIGTERM (which raises ``SystemExit`` here, so the executor is
+        closed and the time spent, the interrupted step's included, is counted)."""
         self.out.mkdir(parents=True, exist_ok=True)
         started = time.time()
         seconds: dict[str, float | str] = {}
-        ok = False
-        with folder_lock(self.out):
+        state = {"ok": False, "at": None}
+        with folder_lock(self.out), _sigterm_raises():
             try:
                 for step in self.steps():
                     stamp = self.stamp(step)
@@ -170,21 +228,27 @@ class Study:
                         logger.info("%s %s: up to date", self.kind, step.name)
                         continue
                     t0 = time.perf_counter()
-                    step.run()
+                    state["at"] = step.name
+                    try:
+                        step.run()
+                    finally:
+                        seconds[step.name] = time.perf_counter() - t0
                     for name in step.outputs:
                         if not self.path(name).exists():
                             raise RuntimeError(f"{self.kind} step {step.name!r} did not write {name}")
                         seal(self.path(name), stamp)
-                    seconds[step.name] = time.perf_counter() - t0
+                    state["at"] = None
                     logger.info("%s %s: %.1f s", self.kind, step.name, seconds[step.name])
-                ok = True
+                state["ok"] = True
             finally:
                 if self._owned and self.executor is not None:
-                    self.executor.close(wait=ok)
+                    self.executor.close(wait=state["ok"])
+                record = self._record(started, seconds, state["at"])
+                if self._owned:
                     self.executor = LocalExecutor(self.jobs)  # a later run() gets a fresh one
-            return self._record(started, seconds)
+            return record
 
-    def _record(self, started: float, seconds: dict[str, float | str]) -> dict[str, Any]:
+    def _record(self, started: float, seconds: dict[str, float | str], interrupted: str | None) -> dict[str, Any]:
         path = self.path(self.record_name)
         previous: list[dict[str, Any]] = []
         if path.exists():
@@ -205,7 +269,8 @@ class Study:
             "wall_time_s": round(finished - started, 1), "steps_s": seconds,
             "executor": self.executor.name if self.executor is not None else "none",
             "workers": self.executor.workers if self.executor is not None else 0,
-            "host": platform.node(), "cpus": os.cpu_count(), "commit": commit()}
+            "host": platform.node(), "cpus": os.cpu_count(), "commit": commit(),
+            **({"interrupted": interrupted} if interrupted else {})}
         invocations = [*previous, invocation]
         step_totals: dict[str, float] = {}
         for inv in invocations:
@@ -221,6 +286,24 @@ class Study:
         os.replace(tmp, path)
         seal(path, make_stamp(f"{self.kind}:run", code=()))
         return record
+
+
+@contextlib.contextmanager
+def _sigterm_raises() -> Iterator[None]:
+    """SIGTERM raises ``SystemExit(143)`` for the block (in the main thread), so a study's
+    ``finally`` runs: its workers are stopped and its run record counts the invocation."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+
+    def handler(signum: int, frame: Any) -> None:
+        raise SystemExit(128 + signum)
+
+    previous = signal.signal(signal.SIGTERM, handler)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
 
 
 def read_run_record(path: Path) -> dict[str, Any]:

@@ -28,7 +28,6 @@ from gfm_env.experiments.flags import check_out, locked
 from gfm_env.experiments.study import Step, Study
 from gfm_env.metrics import CostSpec
 from gfm_env.paper import MP_RANGE, REFERENCE_MP, TOPOLOGIES
-from gfm_env.provenance import SWEEPS
 from gfm_env.scenarios import Disturbance
 from gfm_env.simulator import get_system
 
@@ -109,7 +108,7 @@ class Sweep(Study):
 
     def steps(self) -> list[Step]:
         return [Step("sweep", ("sweep.csv",), lambda: run_sweep(self.out, self.step, self.config, self.executor),
-                     lambda: {"sweep_step": self.step, "config": self.config}, code=SWEEPS)]
+                     lambda: {"sweep_step": self.step, "config": self.config})]
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -130,6 +129,7 @@ def main(argv: list[str] | None = None) -> None:
     csv_path = args.out / "sweep.csv"
 
     from gfm_env.figures import plot_sweep
+    from gfm_env.provenance import ProvenanceError, verified
     from gfm_env.results import read_frame
 
     if not args.plot_only:
@@ -146,5 +146,13 @@ def main(argv: list[str] | None = None) -> None:
         for topology, on in rows[rows["mp"] <= MP_RANGE[1]].groupby("scenario", sort=False):
             best = on.loc[on["J"].idxmin()]
             print(f"  {topology}: min J {best['J']:.2f} at mp {best['mp']:.4f}")
+    else:
+        try:
+            columns = set(read_frame(verified(csv_path)).columns)
+        except ProvenanceError as err:
+            parser.error(f"--plot-only: {err} (gfm-env sweep --out {args.out} makes it)")
+        missing = sorted({"scenario", "mp", "J", "stable"} - columns)
+        if missing:
+            parser.error(f"--plot-only: {csv_path} is not a sweep table: no column {missing}")
     plot_sweep(csv_path, args.out / "sweep.png")
     print(f"figure -> {args.out / 'sweep.png'}")

@@ -8,7 +8,8 @@ every other key goes to the algorithm. One timestep is one disturbance event. Ru
 under ``out_dir``: ``checkpoints/`` (an interrupted run resumes from the newest),
 ``best/`` (EvalCallback), ``monitor.csv`` (with the cost terms) and ``final.zip``; every
 checkpoint and the final model carry a provenance stamp (:mod:`gfm_env.provenance`), so
-rerunning resumes only a run made with the same settings and never retrains a finished one.
+rerunning resumes only a run made with the same settings, bit for bit as if it had not been
+interrupted (:mod:`gfm_env.experiments.checkpoints`), and never retrains a finished one.
 
 Command line (``gfm-env train`` or ``python scripts/train.py``)::
 
@@ -19,7 +20,6 @@ from __future__ import annotations
 
 import argparse
 import logging
-import os
 import re
 from dataclasses import dataclass, field
 from importlib import resources
@@ -38,7 +38,16 @@ from stable_baselines3.common.vec_env import VecMonitor
 from agents.sb3 import BatchedVecEnv
 from gfm_env import ENV_IDS
 from gfm_env.config import make_config
-from gfm_env.provenance import AGENT_RESULTS, content_hash, make_stamp, read_sidecar, seal, sidecar, status, up_to_date
+from gfm_env.experiments.checkpoints import (
+    StampedCheckpoint,
+    checkpoints,
+    model_hash,
+    resume_point,
+    save_checkpoint,
+    set_aside,
+    truncate_lines,
+)
+from gfm_env.provenance import content_hash, make_stamp, seal, sidecar, status, up_to_date
 
 logger = logging.getLogger(__name__)
 
@@ -87,93 +96,6 @@ def _model(algo: str, env: Any, hp: dict[str, Any], seed: int) -> BaseAlgorithm:
     return ALGOS[algo](policy, env, seed=seed, verbose=0, device="cpu", **hp)
 
 
-class StampedCheckpoint(BaseCallback):
-    """Save the model (and an off-policy replay buffer) once every ``every`` events, each
-    sealed with the run's stamp, the events done and the monitor's length, so a resume can
-    pick the newest *intact* checkpoint and cut the monitor back to it.
-
-    A checkpoint is taken at the start of a rollout, when the model has made every update
-    of the events it has seen (SB3 calls a callback's ``on_step`` inside a rollout, before
-    that rollout's update). A resume from it therefore continues the same sequence of
-    rollouts and updates: the resumed run ends with the update count of an uninterrupted
-    one, whatever checkpoint it resumed from (before, a checkpoint taken mid-rollout at
-    the budget resumed into a run that skipped its last update).
-    """
-
-    def __init__(self, every: int, folder: Path, prefix: str, stamp: dict[str, Any], monitor: Path):
-        super().__init__()
-        self.every, self.folder, self.prefix, self.stamp, self.monitor = every, folder, prefix, stamp, monitor
-        self.next_at: int | None = None
-
-    def _on_rollout_start(self) -> None:
-        done = int(self.model.num_timesteps)
-        if self.next_at is None:  # a fresh run or a resume: the next multiple of the spacing
-            self.next_at = (done // self.every + 1) * self.every
-        if done >= self.next_at:
-            save_checkpoint(self.model, self.folder, self.prefix, self.stamp, self.monitor)
-            self.next_at = (done // self.every + 1) * self.every
-
-    def _on_step(self) -> bool:
-        return True
-
-
-def save_checkpoint(model: BaseAlgorithm, folder: Path, prefix: str, stamp: dict[str, Any], monitor: Path) -> Path:
-    folder.mkdir(parents=True, exist_ok=True)
-    path = folder / f"{prefix}_{model.num_timesteps}_steps.zip"
-    model.save(path)
-    extra: dict[str, Any] = {"events": int(model.num_timesteps), "updates": int(getattr(model, "_n_updates", 0)),
-                             "monitor_lines": _count_lines(monitor)}
-    if getattr(model, "replay_buffer", None) is not None:
-        buffer = folder / f"{prefix}_replay_buffer_{model.num_timesteps}_steps.pkl"
-        model.save_replay_buffer(buffer)
-        seal(buffer, stamp)
-        extra["replay_buffer"] = buffer.name
-    seal(path, stamp, extra)
-    return path
-
-
-def _count_lines(path: Path) -> int:
-    if not path.exists():
-        return 0
-    with open(path, "rb") as f:
-        return sum(1 for _ in f)
-
-
-def checkpoints(folder: Path) -> list[tuple[int, Path]]:
-    """``(events, path)`` of every checkpoint in ``folder``, oldest first."""
-    found = []
-    for p in folder.glob("*_steps.zip") if folder.exists() else []:
-        m = re.search(r"_(\d+)_steps\.zip$", p.name)
-        if m:
-            found.append((int(m.group(1)), p))
-    return sorted(found)
-
-
-def _resume_point(algo: str, folder: Path, stamp: dict[str, Any], env: Any
-                  ) -> tuple[BaseAlgorithm, dict[str, Any]] | None:
-    """The newest checkpoint that is intact, made by this run and loads (with its replay
-    buffer); older ones are tried in turn when the newest is truncated."""
-    for events, path in reversed(checkpoints(folder)):
-        if events == 0:  # the untrained policy: starting afresh is the same run (same seed, same init)
-            return None
-        if status(path, stamp) != "ok":
-            logger.warning("checkpoint %s is %s; trying an older one", path, status(path, stamp))
-            continue
-        record = read_sidecar(path) or {}
-        try:
-            model = ALGOS[algo].load(path, env=env, device="cpu")
-            if record.get("replay_buffer"):
-                buffer = folder / record["replay_buffer"]
-                if status(buffer, stamp) != "ok":
-                    raise ValueError(f"replay buffer {buffer.name} is missing or truncated")
-                model.load_replay_buffer(buffer)
-        except Exception as err:  # a checkpoint that does not load is skipped, whatever the cause
-            logger.warning("checkpoint %s does not load (%s); trying an older one", path, err)
-            continue
-        return model, record
-    return None
-
-
 def run_stamps(algo: str, env_id: str, timesteps: int, seed: int, n_envs: int, hp: dict[str, Any],
                env_kwargs: dict[str, Any], checkpoint_every: int) -> tuple[dict[str, Any], dict[str, Any]]:
     """``(final, checkpoint)`` stamps of a training run. Both name the algorithm, the env
@@ -184,10 +106,10 @@ def run_stamps(algo: str, env_id: str, timesteps: int, seed: int, n_envs: int, h
     schedules are constant), while anything else starts afresh."""
     fields = {"algo": algo, "env_id": env_id, "seed": seed, "n_envs": n_envs}
     config = make_config(**env_kwargs)
-    final = make_stamp("train", code=AGENT_RESULTS, budget_events=timesteps, checkpoint_every=checkpoint_every,
+    final = make_stamp("train", code=(train,), budget_events=timesteps, checkpoint_every=checkpoint_every,
                        config_hash=content_hash(hp, config), **fields)
     hp = {k: v for k, v in hp.items() if k != "n_timesteps"}
-    return final, make_stamp("train-checkpoint", code=AGENT_RESULTS, config_hash=content_hash(hp, config), **fields)
+    return final, make_stamp("train-checkpoint", code=(train,), config_hash=content_hash(hp, config), **fields)
 
 
 def train(algo: str, env_id: str = DEFAULT_ENV, timesteps: int | None = None, seed: int = 0,
@@ -200,8 +122,10 @@ def train(algo: str, env_id: str = DEFAULT_ENV, timesteps: int | None = None, se
     as it is; an interrupted one resumes from its newest intact checkpoint (older ones if
     that is truncated), with the replay buffer of SAC/TD3/DDPG, and the monitor log cut
     back to that checkpoint and appended to; a run folder made with other settings is
-    started afresh. (A resumed run is not bit-identical to an uninterrupted one: the
-    random streams restart at the checkpoint.)
+    started afresh. A resumed run is the uninterrupted run, bit for bit: the checkpoint
+    holds the lanes' and the generators' states too (:mod:`gfm_env.experiments.checkpoints`);
+    one written without them is not resumed (the run starts afresh, saying so). The final
+    model's seal records :func:`~gfm_env.experiments.checkpoints.model_hash`.
 
     Args:
         algo: ``ppo``, ``sac``, ``td3``, ``a2c`` or ``ddpg``.
@@ -243,10 +167,10 @@ def train(algo: str, env_id: str = DEFAULT_ENV, timesteps: int | None = None, se
     monitor = out_dir / "monitor.csv"
     env = VecMonitor(BatchedVecEnv(n_envs, **kwargs), info_keywords=INFO_KEYWORDS)
     env.seed(seed)
-    resumed = _resume_point(algo, ckpt_dir, ckpt_stamp, env)
+    resumed = resume_point(ALGOS[algo], ckpt_dir, ckpt_stamp, env)
     if resumed is not None:
         model, record = resumed
-        _truncate_lines(monitor, int(record.get("monitor_lines", 0)))
+        truncate_lines(monitor, int(record.get("monitor_lines", 0)))
         logger.info("resuming %s from %d events", out_dir, model.num_timesteps)
     else:
         # The untrained policy (0 events) is the same model whenever the run starts afresh
@@ -273,7 +197,8 @@ def train(algo: str, env_id: str = DEFAULT_ENV, timesteps: int | None = None, se
                     progress_bar=progress)
     env.close()
     model.save(final)
-    seal(final, stamp, {"events": int(model.num_timesteps), "updates": int(getattr(model, "_n_updates", 0))})
+    seal(final, stamp, {"events": int(model.num_timesteps), "updates": int(getattr(model, "_n_updates", 0)),
+                        "model_hash": model_hash(model)})
     return final
 
 
@@ -319,31 +244,6 @@ def train_task(task: TrainRun | tuple) -> str:
     train(task.algo, task.env_id, task.events, seed=task.seed, out_dir=path, n_envs=n_envs, eval_freq=0,
           progress=False, hyperparams=hp, checkpoint_every=task.checkpoint_every, **task.env_overrides)
     return str(path)
-
-
-def set_aside(folder: Path, files: list[Path] | None = None) -> None:
-    """Move what an earlier run left in ``folder`` (or just ``files``) to ``folder/stale/``
-    when a run starts afresh (none of it could be resumed: other settings, truncated,
-    unloadable, or a forced redo) or redoes its end, so it neither mixes with this run's
-    checkpoints nor counts in its learning curve."""
-    if not folder.exists():
-        return
-    files = [f for f in folder.iterdir() if f.is_file()] if files is None else [f for f in files if f.exists()]
-    if files:
-        (folder / "stale").mkdir(exist_ok=True)
-        for f in files:
-            os.replace(f, folder / "stale" / f.name)
-        logger.warning("%d files of an earlier run moved to %s", len(files), folder / "stale")
-
-
-def _truncate_lines(path: Path, n: int) -> None:
-    """Keep the first ``n`` lines of ``path`` (the monitor rows logged up to a checkpoint)."""
-    if not path.exists():
-        return
-    with open(path, "rb") as f:
-        lines = f.readlines()
-    if len(lines) > n:
-        path.write_bytes(b"".join(lines[:n]))
 
 
 def main(argv: list[str] | None = None) -> None:

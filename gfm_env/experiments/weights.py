@@ -54,7 +54,7 @@ from gfm_env.experiments.flags import check_out, locked, require_positive
 from gfm_env.experiments.study import Step, Study, check_counts
 from gfm_env.metrics import TERMS
 from gfm_env.paper import MP_RANGE, TOPOLOGIES, WEIGHT_SENSITIVITY, WEIGHTS
-from gfm_env.provenance import REPORT, SWEEPS, ProvenanceError, verified
+from gfm_env.provenance import ProvenanceError, verified
 from gfm_env.results import read_frame, replace_block
 
 logger = logging.getLogger(__name__)
@@ -195,11 +195,11 @@ class WeightsStudy(Study):
 
     def steps(self) -> list[Step]:
         b = self.budget
-        return [Step("terms", ("weights_terms.csv",), self.simulate, lambda: {"step": b.step}, code=SWEEPS),
+        return [Step("terms", ("weights_terms.csv",), self.simulate, lambda: {"step": b.step}),
                 Step("analysis", ("weights_sensitivity.csv", "weights_pareto.csv", "weights_samples.csv",
                                   "weights.md", "weights.png"), self.analyse,
                      lambda: {"samples": b.samples, "factor": b.factor, "weights": list(b.weights), "seed": b.seed},
-                     reads=("weights_terms.csv",), code=(*REPORT, "weights"))]
+                     reads=("weights_terms.csv",))]
 
     def simulate(self) -> None:
         from gfm_env.experiments.sweep import sweep_rows
