@@ -294,8 +294,7 @@ class Benchmark(Study):
             record = read_sidecar(path / "final.zip") or {}
             points = [(e, read_sidecar(p)["sha256"]) for e, p in checkpoints(path / "checkpoints")]
             rows.append({"algo": algo, "train_seed": seed, "events": record.get("events"),
-                         "updates": record.get("updates"), "model_hash": record.get("model_hash"),
-                         "final_sha256": record.get("sha256"),
+                         "updates": record.get("updates"), "final_sha256": record.get("sha256"),
                          "checkpoints": json.dumps(points)})
         self.write_csv("training.csv", rows)
 
