@@ -4,6 +4,8 @@ The env arguments are in tests/test_config.py; the simulator's window, gain and 
 checks in tests/test_simulator.py. This file holds the rest, one case per promise.
 """
 
+import re
+
 import gymnasium as gym
 import numpy as np
 import pytest
@@ -40,6 +42,7 @@ from gfm_env.simulator import get_system, simulate
         (lambda: DisturbanceSampler(pulse_probability=-0.1), "pulse_probability"),
         (lambda: DisturbanceSampler(t_off=float("nan")), "t_off must be a finite removal time"),
         (lambda: DisturbanceSampler(trippable=("26-99",)), "trippable: branch"),
+        (lambda: LineTrip("26"), "LineTrip branch must be written 'from-to'"),
         # the cost and the model, refused when the env is made (they failed at the first step before)
         (lambda: CostSpec(weights={"E_avg": float("nan"), "R_mean": 1.0, "R_max": 1.0, "F_final": 1.0}),
          r"weights\['E_avg'\] must be a finite number >= 0"),
@@ -55,6 +58,9 @@ from gfm_env.simulator import get_system, simulate
                                                                       "R_max": 1.0, "F_final": 1.0}}),
          r"cost: weights\['E_avg'\]"),
         (lambda: gym.make("gfm_env/DroopTuning-v3", t_end=1e6), "t_end must be longer than"),
+        # a setting that cannot change the reward is refused, saying why
+        (lambda: gym.make("gfm_env/DroopTuning-v3", cost={"v_inertia": 1e12}),
+         "cost.v_inertia has no effect on the reward, so only 1.0 is taken"),
         # the case tables
         (lambda: load_case68().branch_index("26-99"), "not in the 68-bus case"),
         (lambda: load_case68().check_bus(99, "LoadChange buses"), r"LoadChange buses=99 is not a bus"),
@@ -109,3 +115,85 @@ def test_vector_env_actions_are_checked():
         venv.step(np.zeros((3, 1), dtype=np.float32))
     with pytest.raises(ValueError, match="action must be finite"):
         venv.step(np.array([[0.0], [np.inf]], dtype=np.float32))
+
+
+def test_a_line_trip_of_the_wrong_type_names_the_field():
+    with pytest.raises(TypeError, match=r"LineTrip branch must be a str 'from-to'.*got 26 \(int\)"):
+        LineTrip(26)
+    with pytest.raises(TypeError, match="LineTrip t must be a real number"):
+        LineTrip("26-28", t="0.5")
+
+
+def test_v_inertia_cancels_in_the_normalised_cost():
+    """Why it is refused: the same event at any v_inertia gives the same normalised J."""
+    from gfm_env.evaluate import score
+    from gfm_env.scenarios import default_disturbance
+
+    system = get_system("S1")
+    J = [float(score(system, default_disturbance(), 0.011, spec=CostSpec(v_inertia=v)).J[0]) for v in (1e-6, 1.0, 1e6)]
+    assert J[0] == pytest.approx(J[1], rel=1e-12) and J[2] == pytest.approx(J[1], rel=1e-12)
+
+
+@pytest.mark.parametrize("argv, match", [
+    (["reproduce", "--quick", "--out", "/proc/gfm_env_x"], "--out: /proc/gfm_env_x cannot be written"),
+    (["benchmark", "--quick", "--out", "/proc/gfm_env_x"], "--out: /proc/gfm_env_x cannot be written"),
+    (["sweep", "--plot-only", "--out", "{tmp}/none"], r"--plot-only: .*none/sweep.csv does not exist"),
+    (["sweep", "--plot-only", "--out", "{tmp}/garbage"], r"--plot-only: .*garbage/sweep.csv is truncated or corrupted"),
+])
+def test_jobs_name_the_path_they_cannot_read_or_write(argv, match, tmp_path):
+    """A folder that cannot be written, or a result file that is missing or not the job's,
+    gets one sentence naming it (exit 2), not a traceback."""
+    import subprocess
+    import sys
+
+    (tmp_path / "garbage").mkdir()
+    (tmp_path / "garbage" / "sweep.csv").write_text("garbage,,x\n")
+    argv = [a.replace("{tmp}", str(tmp_path)) for a in argv]
+    done = subprocess.run([sys.executable, "-m", "gfm_env.experiments.cli", *argv], capture_output=True, text=True,
+                          timeout=300)
+    assert done.returncode == 2 and "Traceback" not in done.stderr
+    assert re.search(match, done.stderr), done.stderr
+
+
+def test_a_read_only_out_folder_is_named(tmp_path):
+    """``--out`` on a read-only file system (EROFS: root cannot write there either): one
+    sentence naming the folder, exit 2. Needs a read-only mount, which the test makes (and
+    removes) where it may."""
+    import os
+    import subprocess
+    import sys
+
+    ro = tmp_path / "ro"
+    ro.mkdir()
+    made = subprocess.run(["mount", "-t", "tmpfs", "-o", "ro,size=1m", "tmpfs", str(ro)], capture_output=True)
+    if made.returncode != 0:
+        pytest.skip(f"cannot make a read-only mount here ({made.stderr.decode().strip()})")
+    try:
+        assert not os.access(ro, os.W_OK) or subprocess.run(["touch", str(ro / "x")]).returncode != 0
+        for job in (["benchmark", "--quick"], ["sweep", "--quick"], ["train", "--timesteps", "8"]):
+            done = subprocess.run([sys.executable, "-m", "gfm_env.experiments.cli", *job, "--out", str(ro / "b")],
+                                  capture_output=True, text=True, timeout=300)
+            assert done.returncode == 2 and "Traceback" not in done.stderr, done.stderr
+            assert f"--out: {ro / 'b'} cannot be written" in done.stderr and "Read-only file system" in done.stderr
+    finally:
+        subprocess.run(["umount", str(ro)], capture_output=True)
+
+
+def test_the_lock_of_a_folder_that_cannot_be_written_is_a_parser_error(tmp_path, monkeypatch, capsys):
+    """Where the folder checks pass but taking the lock fails (a mount gone read-only since):
+    the job's parser names the folder."""
+    import argparse
+    import errno
+
+    from gfm_env.experiments import flags
+
+    def refuse(folder):
+        raise OSError(errno.EROFS, "Read-only file system", str(folder / ".gfm_env.lock"))
+
+    monkeypatch.setattr(flags, "folder_lock", refuse)
+    parser = argparse.ArgumentParser(prog="gfm-env job")
+    with pytest.raises(SystemExit) as exit_, flags.locked(parser, tmp_path):
+        pass
+    assert exit_.value.code == 2
+    assert f"--out: {tmp_path} cannot be written (Read-only file system: {tmp_path / '.gfm_env.lock'})" in \
+        capsys.readouterr().err
