@@ -18,7 +18,7 @@ def optima_from_sweep(csv_path: Path, mp_range: tuple[float, float] = MP_RANGE) 
     lo, hi = mp_range
     usable = rows[(rows["mp"] >= lo) & (rows["mp"] <= hi) & rows["stable"]]
     optima = {}
-    for t in TOPOLOGY_NAMES:
+    for t in dict.fromkeys(rows["scenario"]):
         on = usable[usable["scenario"] == t]
         optima[t] = min(zip(on["J"], on["mp"]))[1]  # the lowest J, then the lowest gain
     return optima
@@ -46,17 +46,19 @@ class Oracle(Agent):
     It needs the topology, so it only runs on envs built with ``observe_topology=True``.
 
     Args:
-        best: Optimal gain per topology name [pu].
+        best: Optimal gain per topology name [pu], for every topology of the grid (its
+            ``layout``'s; without one, the 68-bus's S1-S4).
     """
 
     needs = ("topology",)
 
     def __init__(self, best: dict[str, float], **kwargs):
         super().__init__(**kwargs)
-        missing = [t for t in TOPOLOGY_NAMES if t not in best]
+        names = self.layout.topologies if self.layout is not None else TOPOLOGY_NAMES
+        missing = [t for t in names if t not in best]
         if missing:
             raise ValueError(f"best must give a gain for every topology, missing {missing}")
-        self.best = np.array([best[t] for t in TOPOLOGY_NAMES])
+        self.best = np.array([best[t] for t in names])
 
     @classmethod
     def from_sweep(cls, csv_path: Path, **kwargs) -> Oracle:

@@ -1,4 +1,4 @@
-"""Action kinds: how an env's action vector in [-1, 1] becomes the settings of the 35 GFMs.
+"""Action kinds: how an env's action vector in [-1, 1] becomes the settings of a grid's GFMs.
 
 Each kind owns its space, the map from actions to settings (:meth:`ActionKind.settings`)
 and back (:meth:`ActionKind.actions`), and the ``info`` keys it adds. The env asks its
@@ -7,13 +7,14 @@ is a class and a registration (:func:`register_action`), with nothing to change 
 env, the simulator, the oracles or the agents:
 
 - ``"common"`` (:class:`CommonGain`): one P-f droop gain for every GFM, ``Box(-1, 1, (1,))``;
-- ``"zonal"`` (:class:`ZonalGains`): one gain per area (:data:`gfm_env.areas.AREAS`), ``(5,)``;
-- ``"per_gfm"`` (:class:`PerGFMGains`): one gain per GFM (load-bus order), ``(35,)``;
+- ``"zonal"`` (:class:`ZonalGains`): one gain per area of the grid (:attr:`gfm_env.grid.Grid.areas`;
+  5 on the 68-bus);
+- ``"per_gfm"`` (:class:`PerGFMGains`): one gain per GFM (site order; 35 on the 68-bus);
 - :class:`WithMq` around any of them (``tune_mq=True``): one more action, the Q-V droop mq
   of every GFM.
 
 Settings are :class:`Settings`: the droop gains, (B,) shared by the GFMs of a row or
-(B, 35) per GFM, and per-row overrides of named REGFM_A1 scalars that
+(B, n_gfm) per GFM, and per-row overrides of named REGFM_A1 scalars that
 :func:`gfm_env.simulator.simulate` applies (``{"mq": (B,)}``). Every map is linear,
 ``x = lo + (a + 1)(hi - lo)/2`` on its range, the action clipped to [-1, 1] first.
 """
@@ -26,11 +27,8 @@ from typing import Any, ClassVar
 import numpy as np
 from gymnasium import spaces
 
-from gfm_env.areas import AREAS, gfm_area_index
+from gfm_env.grid import DEFAULT_GRID, Grid, as_grid
 from gfm_env.paper import MP_RANGE
-
-#: GFMs of the system (one per load bus).
-N_GFM = 35
 
 
 @dataclass(frozen=True)
@@ -38,7 +36,7 @@ class Settings:
     """What a batch of actions sets.
 
     Attributes:
-        mp: P-f droop gains [pu]: (B,) one per row, or (B, 35) per row and GFM.
+        mp: P-f droop gains [pu]: (B,) one per row, or (B, n_gfm) per row and GFM.
         overrides: Per-row REGFM_A1 scalars by name, each (B,) (``"mq"`` [pu V / pu Q]).
     """
 
@@ -60,21 +58,27 @@ def from_range(x: np.ndarray, value_range: tuple[float, float]) -> np.ndarray:
 
 @dataclass(frozen=True)
 class ActionKind:
-    """Base of the action kinds: ``size`` actions, each mapped onto ``mp_range``.
+    """Base of the action kinds: :attr:`n_gains` actions, each mapped onto ``mp_range``.
 
     Attributes:
         mp_range: The gain range the actions map onto [pu].
+        grid: The grid whose GFMs the actions set (a name or a Grid; default the 68-bus).
     """
 
     mp_range: tuple[float, float]
+    grid: str | Grid = DEFAULT_GRID
     #: The kind's name in :data:`ACTION_KINDS` (what ``EnvConfig.action`` takes).
     name: ClassVar[str] = ""
-    #: Actions of the droop gains (a wrapper adds its own after them).
+    #: Actions of the droop gains of a kind of fixed size (a kind sized by the grid overrides :attr:`n_gains`).
     size: ClassVar[int] = 1
 
     @property
+    def the_grid(self) -> Grid:
+        return as_grid(self.grid)
+
+    @property
     def n_actions(self) -> int:
-        return self.size
+        return self.n_gains
 
     @property
     def n_gains(self) -> int:
@@ -114,35 +118,42 @@ class CommonGain(ActionKind):
 
 @dataclass(frozen=True)
 class ZonalGains(ActionKind):
-    """One droop gain per area, shared by the area's GFMs: ``Box(-1, 1, (5,))``."""
+    """One droop gain per area of the grid, shared by the area's GFMs: ``Box(-1, 1, (n_areas,))``."""
 
     name: ClassVar[str] = "zonal"
-    size: ClassVar[int] = len(AREAS)
+
+    @property
+    def n_gains(self) -> int:
+        return len(self.the_grid.areas)
 
     def settings(self, actions: np.ndarray) -> Settings:
         a = np.clip(np.asarray(actions, dtype=float), -1.0, 1.0)
-        return Settings(to_range(a[:, :self.size], self.mp_range)[:, gfm_area_index()])
+        return Settings(to_range(a[:, :self.n_gains], self.mp_range)[:, self.the_grid.gfm_area_index])
 
     def actions(self, settings: Settings) -> np.ndarray:
         mp = np.asarray(settings.mp, dtype=float)
-        index = gfm_area_index()
-        return from_range(np.stack([mp[:, index == k].mean(axis=1) for k in range(self.size)], axis=1), self.mp_range)
+        index = self.the_grid.gfm_area_index
+        return from_range(np.stack([mp[:, index == k].mean(axis=1) for k in range(self.n_gains)], axis=1),
+                          self.mp_range)
 
     def info(self, actions: np.ndarray, settings: Settings, row: int) -> dict[str, Any]:
         a = np.clip(np.asarray(actions, dtype=float), -1.0, 1.0)
-        return {"mp_per_gfm": settings.mp[row].copy(), "mp_per_area": to_range(a[row, :self.size], self.mp_range)}
+        return {"mp_per_gfm": settings.mp[row].copy(), "mp_per_area": to_range(a[row, :self.n_gains], self.mp_range)}
 
 
 @dataclass(frozen=True)
 class PerGFMGains(ActionKind):
-    """One droop gain per GFM (load-bus order): ``Box(-1, 1, (35,))``."""
+    """One droop gain per GFM of the grid (site order): ``Box(-1, 1, (n_gfm,))``."""
 
     name: ClassVar[str] = "per_gfm"
-    size: ClassVar[int] = N_GFM
+
+    @property
+    def n_gains(self) -> int:
+        return self.the_grid.n_gfm
 
     def settings(self, actions: np.ndarray) -> Settings:
         a = np.clip(np.asarray(actions, dtype=float), -1.0, 1.0)
-        return Settings(to_range(a[:, :self.size], self.mp_range))
+        return Settings(to_range(a[:, :self.n_gains], self.mp_range))
 
     def actions(self, settings: Settings) -> np.ndarray:
         return from_range(np.asarray(settings.mp, dtype=float), self.mp_range)
@@ -217,9 +228,10 @@ def check_action(name: str) -> type[ActionKind]:
 
 
 def action_kind(cfg: Any) -> ActionKind:
-    """The action kind of an env configuration (its ``action``, and ``tune_mq``)."""
-    kind = check_action(cfg.action)(tuple(cfg.mp_range))
-    return WithMq(tuple(cfg.mp_range), inner=kind, mq_range=tuple(cfg.mq_range)) if cfg.tune_mq else kind
+    """The action kind of an env configuration (its ``action`` on its ``grid``, and ``tune_mq``)."""
+    grid = getattr(cfg, "grid", DEFAULT_GRID)
+    kind = check_action(cfg.action)(tuple(cfg.mp_range), grid)
+    return WithMq(tuple(cfg.mp_range), grid, inner=kind, mq_range=tuple(cfg.mq_range)) if cfg.tune_mq else kind
 
 
 __all__ = ["Settings", "ActionKind", "CommonGain", "ZonalGains", "PerGFMGains", "WithMq", "ACTION_KINDS",

@@ -1,4 +1,7 @@
-"""The five areas of the 68-bus system, and which load bus (and so which GFM) lies in each.
+"""The areas of a grid, and which load bus (and so which GFM) lies in each (default: the 68-bus's five).
+
+Thin views of :class:`gfm_env.grid.Grid` (its ``areas``, ``bus_area`` and helpers), each
+taking the grid (a name or a Grid; default the 68-bus of the tables). On the 68-bus:
 
 The 68-bus system is the reduced model of the New England Test System (NETS, G1-G9) and
 the New York Power System (NYPS, G10-G13) with three equivalent neighbouring areas
@@ -10,7 +13,7 @@ and Canizares et al., *Benchmark Models for the Analysis and Control of Small-Si
 Oscillatory Dynamics in Power Systems*, IEEE Trans. Power Syst. 32(1), 2017.
 
 Buses: each bus belongs to the area of the generator it is nearest to along the network,
-measured by the summed series reactance of the path (:func:`bus_areas`). This reproduces
+measured by the summed series reactance of the path (:func:`gfm_env.grid.nearest_generator_areas`). This reproduces
 the partition's tie lines: NETS-NYPS 60-61, 53-54 and 27-53, the ties the Task-Force
 report names (tested); the equivalents' areas are the buses on their radial connections
 (AREA3: 40, 41 with G14; AREA4: 42 with G15; AREA5: 18, 50, 51 with G16). Load buses per
@@ -19,70 +22,40 @@ area: NETS 17, NYPS 12, AREA3 2, AREA4 1, AREA5 3 (35 in all).
 
 from __future__ import annotations
 
-import functools
-import heapq
-
 import numpy as np
 
-from gfm_env.case68 import _col, _read, load_case68
+from gfm_env.grid import Grid, as_grid
 
-#: Area names, in the order of zonal actions and of the area one-hot.
+#: The 68-bus's area names, in the order of zonal actions and of the area one-hot (the
+#: default grid's :attr:`gfm_env.grid.Grid.areas`; another grid has its own).
 AREAS: tuple[str, ...] = ("NETS", "NYPS", "AREA3", "AREA4", "AREA5")
 
 
-def check_area(name: str) -> str:
-    """Return ``name`` if it is an area, else raise ValueError listing them."""
-    if name not in AREAS:
-        raise ValueError(f"area must be one of {list(AREAS)}, got {name!r}")
-    return name
+def check_area(name: str, grid: str | Grid | None = None) -> str:
+    """Return ``name`` if it is an area of the grid, else raise ValueError listing them."""
+    return as_grid(grid).check_area(name)
 
 
-@functools.cache
-def bus_areas() -> dict[int, str]:
-    """Area of every bus: that of the generator nearest by summed series reactance."""
-    case = load_case68()
-    gen_area = _col(_read("gen.csv"), "area", int)
-    adj: dict[int, list[tuple[int, float]]] = {int(b): [] for b in case.bus}
-    for f, t, x in zip(case.f_bus, case.t_bus, case.x):
-        adj[int(f)].append((int(t), abs(float(x))))
-        adj[int(t)].append((int(f), abs(float(x))))
-    owner: dict[int, str] = {}
-    heap = [(0.0, int(bus), AREAS[area - 1]) for bus, area in zip(case.gen_bus, gen_area)]
-    heapq.heapify(heap)
-    while heap:
-        d, bus, area = heapq.heappop(heap)
-        if bus in owner:
-            continue
-        owner[bus] = area
-        for nxt, x in adj[bus]:
-            if nxt not in owner:
-                heapq.heappush(heap, (d + x, nxt, area))
-    return owner
+def bus_areas(grid: str | Grid | None = None) -> dict[int, str]:
+    """Area of every bus (the 68-bus: that of the generator nearest by summed series reactance)."""
+    return as_grid(grid).bus_area
 
 
-@functools.cache
-def load_buses_of(area: str) -> tuple[int, ...]:
+def load_buses_of(area: str, grid: str | Grid | None = None) -> tuple[int, ...]:
     """The load buses (GFM buses) of ``area``, ascending."""
-    check_area(area)
-    return tuple(b for b in load_case68().load_buses if bus_areas()[b] == area)
+    return as_grid(grid).gfm_buses_of(area)
 
 
-@functools.cache
-def gfm_area_index() -> np.ndarray:
-    """Area index (into :data:`AREAS`) of each of the 35 GFMs, in load-bus order."""
-    areas = bus_areas()
-    return np.array([AREAS.index(areas[b]) for b in load_case68().load_buses], dtype=np.int64)
+def gfm_area_index(grid: str | Grid | None = None) -> np.ndarray:
+    """Area index (into the grid's areas) of each GFM, in site order."""
+    return as_grid(grid).gfm_area_index
 
 
-def tie_lines() -> tuple[str, ...]:
+def tie_lines(grid: str | Grid | None = None) -> tuple[str, ...]:
     """Branches whose ends lie in different areas, as ``"from-to"``."""
-    case, areas = load_case68(), bus_areas()
-    return tuple(bid for bid, f, t in zip(case.branch_ids, case.f_bus, case.t_bus) if areas[int(f)] != areas[int(t)])
+    return as_grid(grid).tie_lines()
 
 
-def branches_within(area: str) -> tuple[str, ...]:
+def branches_within(area: str, grid: str | Grid | None = None) -> tuple[str, ...]:
     """Branches with both ends in ``area``."""
-    check_area(area)
-    case, areas = load_case68(), bus_areas()
-    return tuple(bid for bid, f, t in zip(case.branch_ids, case.f_bus, case.t_bus)
-                 if areas[int(f)] == area and areas[int(t)] == area)
+    return as_grid(grid).branches_within(area)

@@ -43,6 +43,10 @@ class Case:
         D: Damping on the system base [pu power / pu speed].
         xd_p: Transient reactance x'd on the system base [pu].
         pg: Scheduled generation [pu].
+        gs, bs: Bus shunt conductance and susceptance [pu] (None: no shunts, as in the tables).
+        ckt: Branch circuit ids (None: one circuit per bus pair, as in the tables).
+        transformer: Which branches are transformers (None: those with a tap or no charging).
+        gen_id: Generator ids (PSS/E's machine id; None: one machine per bus).
     """
 
     bus: np.ndarray
@@ -62,6 +66,11 @@ class Case:
     D: np.ndarray
     xd_p: np.ndarray
     pg: np.ndarray
+    gs: np.ndarray | None = None
+    bs: np.ndarray | None = None
+    ckt: tuple[str, ...] | None = None
+    transformer: np.ndarray | None = None
+    gen_id: tuple[str, ...] | None = None
 
     @property
     def n_bus(self) -> int:
@@ -82,34 +91,53 @@ class Case:
 
     @functools.cached_property
     def branch_ids(self) -> tuple[str, ...]:
-        return tuple(f"{f}-{t}" for f, t in zip(self.f_bus, self.t_bus))
+        """``"from-to"`` per branch; a second (third, ...) circuit between the same buses is
+        ``"from-to#2"`` (``#3``, ...), in file order."""
+        seen: dict[tuple[int, int], int] = {}
+        out = []
+        for f, t in zip(self.f_bus, self.t_bus):
+            key = (min(int(f), int(t)), max(int(f), int(t)))
+            seen[key] = seen.get(key, 0) + 1
+            out.append(f"{f}-{t}" + (f"#{seen[key]}" if seen[key] > 1 else ""))
+        return tuple(out)
+
+    @property
+    def name(self) -> str:
+        return f"{self.n_bus}-bus case"
 
     def branch_index(self, branch: str | tuple[int, int]) -> int:
-        """Row of a branch given as ``"26-28"`` or ``(26, 28)`` (either orientation).
+        """Row of a branch given as ``"26-28"`` or ``(26, 28)`` (either orientation); the
+        k-th circuit between the same buses as ``"26-28#k"``.
 
         Raises:
             ValueError: The branch is not in the case.
         """
+        circuit = 1
         if isinstance(branch, str):
+            text, _, k = branch.partition("#")
             try:
-                a, b = (int(s) for s in branch.split("-"))
+                a, b = (int(s) for s in text.split("-"))
+                circuit = int(k) if k else 1
             except ValueError:
-                raise ValueError(f"branch {branch!r} must be written 'from-to', e.g. '26-28'") from None
+                raise ValueError(f"branch {branch!r} must be written 'from-to', e.g. '26-28' (a second circuit: "
+                                 "'26-28#2')") from None
         else:
             a, b = (int(v) for v in branch)
         hits = np.flatnonzero(
             ((self.f_bus == a) & (self.t_bus == b)) | ((self.f_bus == b) & (self.t_bus == a))
         )
-        if len(hits) == 0:
-            raise ValueError(f"branch {a}-{b} is not in the 68-bus case (83 branches, e.g. '26-28')")
-        return int(hits[0])
+        if len(hits) < circuit or circuit < 1:
+            raise ValueError(f"branch {a}-{b}{'#' + str(circuit) if circuit > 1 else ''} is not in the "
+                             f"{self.name} ({len(self.f_bus)} branches, e.g. {self.branch_ids[0]!r})")
+        return int(hits[circuit - 1])
 
     def check_bus(self, bus: int, name: str = "bus") -> int:
         """Row of bus number ``bus``; raises ValueError naming ``name`` if unknown."""
         try:
             return self.bus_index[int(bus)]
         except (KeyError, TypeError, ValueError):
-            raise ValueError(f"{name}={bus!r} is not a bus of the 68-bus case (1..68)") from None
+            raise ValueError(f"{name}={bus!r} is not a bus of the {self.name} "
+                             f"({int(self.bus.min())}..{int(self.bus.max())})") from None
 
 
 def _read(name: str) -> list[dict[str, str]]:

@@ -30,11 +30,11 @@ from typing import Any, Literal
 import numpy as np
 
 from gfm_env.actions import action_kind, check_action
-from gfm_env.areas import AREAS, check_area
 from gfm_env.devices import PRESETS, ModelConfig, preset
+from gfm_env.grid import DEFAULT_GRID, Grid, as_grid, is_default
 from gfm_env.metrics import ROCOF_WINDOW_S, CostSpec
-from gfm_env.paper import CASES, MP_RANGE, N_EVENTS
-from gfm_env.scenarios import DisturbanceSampler, check_topology
+from gfm_env.paper import MP_RANGE, N_EVENTS
+from gfm_env.scenarios import DisturbanceSampler
 
 #: Range of the common Q-V droop gain ``mq`` that ``tune_mq=True`` adds to the action
 #: [pu V / pu Q]: a 1-10 % reactive-power droop, the span grid codes and inverter
@@ -55,11 +55,17 @@ class EnvConfig:
     the configuration is made: types, ranges, and the rules between fields.
 
     Attributes:
+        grid: The grid: a shipped one's name (:data:`gfm_env.grid.GRIDS`: ``"ieee68"``, the
+            default, ``"ieee68_tf"``, ``"ieee39"``, ``"kundur"``) or a
+            :class:`~gfm_env.grid.Grid` (``Grid.from_psse`` reads your own RAW + DYR). It sizes
+            the per-GFM and zonal actions and the topology and area one-hots, and names the
+            topologies, areas and events.
         schedule: ``"fixed"`` (always ``topology``), ``"case"`` (paper case ``case``) or
             ``"random"`` (a random topology at reset, switching with ``switch_probability``
             before each event).
-        topology: Topology of the fixed schedule.
-        case: Paper case 1, 2 or 3 for ``schedule="case"``.
+        topology: Topology of the fixed schedule (one of the grid's).
+        case: Switching case for ``schedule="case"`` (the paper's 1, 2 or 3; the grid's
+            :attr:`~gfm_env.grid.Grid.cases`).
         disturbance: ``"paper"`` (the repeatable load pulse) or ``"random"`` (one drawn
             each step by ``sampler`` from the env's generator).
         n_events: Events per episode, the only source of the episode length: the env
@@ -75,8 +81,8 @@ class EnvConfig:
         tune_mq: Add one action, the Q-V droop ``mq`` of every GFM, mapped onto ``mq_range``
             (last action).
         mq_range: Range of ``mq`` under ``tune_mq`` [pu V / pu Q]; positive and increasing.
-        event_area: Confine random events to one area: an area name, or ``"random"`` for
-            an area drawn (uniformly) before each event; load changes at that area's load
+        event_area: Confine random events to one area: an area name (of the grid's), or
+            ``"random"`` for an area drawn (uniformly) before each event; load changes at that area's load
             buses, trips among its own lines (an area without a trippable line gets load
             changes only). None: events anywhere. Needs ``disturbance="random"``.
         observe_area: Append a one-hot of the area of the *next* event (needs ``event_area``).
@@ -105,6 +111,7 @@ class EnvConfig:
         sampler: Random event distribution.
     """
 
+    grid: str | Grid = DEFAULT_GRID
     schedule: Literal["fixed", "case", "random"] = "fixed"
     topology: str = "S1"
     case: int = 1
@@ -132,9 +139,13 @@ class EnvConfig:
 
     def __post_init__(self) -> None:
         check_types(self)
-        check_topology(self.topology)
-        if self.case not in CASES:
-            raise ValueError(f"case must be one of {sorted(CASES)}, got {self.case!r}")
+        try:
+            g = as_grid(self.grid)
+        except ValueError as err:
+            raise ValueError(str(err)) from None
+        g.check_topology(self.topology)
+        if self.case not in g.cases and (self.schedule == "case" or g.cases):
+            raise ValueError(f"case must be one of {sorted(g.cases)} (grid {g.name}), got {self.case!r}")
         if self.n_events <= 0:
             raise ValueError(f"n_events must be a positive integer, got {self.n_events!r}")
         lo, hi = self.mp_range
@@ -169,24 +180,37 @@ class EnvConfig:
             raise ValueError(f"mq_range must be positive and increasing (0 < low < high) [pu V / pu Q], "
                              f"got {self.mq_range!r}")
         if self.event_area is not None:
-            if self.event_area != "random":
-                try:
-                    check_area(self.event_area)
-                except ValueError:
-                    raise ValueError(f"event_area must be None, 'random' or one of {list(AREAS)}, "
-                                     f"got {self.event_area!r}") from None
+            if self.event_area != "random" and self.event_area not in g.areas:
+                raise ValueError(f"event_area must be None, 'random' or one of {list(g.areas)} (grid {g.name}), "
+                                 f"got {self.event_area!r}")
             if self.disturbance != "random":
                 raise ValueError("event_area needs disturbance='random' (the paper event changes every load)")
         if self.observe_area and self.event_area is None:
             raise ValueError("observe_area needs event_area ('random' or an area name)")
+        try:
+            self.sampler.check(g)
+        except ValueError as err:
+            raise ValueError(f"sampler.{err}") from None
 
     def _canonical_fields(self) -> dict[str, Any]:
-        """The fields as :func:`gfm_env.provenance.content_hash` sees them: ``per_gfm`` and
-        ``zonal`` as the action kind they stood for, so every configuration hashes as it did
-        when they were how the kind was chosen, whichever spelling made it."""
+        """The fields as :func:`gfm_env.provenance.content_hash` sees them, so that every
+        configuration made before the grid field hashes as it did: ``per_gfm`` and ``zonal``
+        as the action kind they stood for (whichever spelling made it), the default grid
+        left out (another grid by its name and data hash), and the sampler's lines as the
+        grid's catalogue they stand for when it names none."""
         fields = {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}
         fields["per_gfm"], fields["zonal"] = self.action == "per_gfm", self.action == "zonal"
+        if is_default(self.grid):
+            del fields["grid"]
+        else:
+            fields["grid"] = as_grid(self.grid)
+        fields["sampler"] = dataclasses.replace(self.sampler, trippable=self.sampler.lines(as_grid(self.grid)))
         return fields
+
+    @property
+    def the_grid(self) -> Grid:
+        """The :class:`~gfm_env.grid.Grid` ``grid`` names."""
+        return as_grid(self.grid)
 
     @property
     def n_gains(self) -> int:
@@ -264,7 +288,7 @@ def check_types(obj: Any, name: str = "") -> None:
     _check_values(type(obj), {f.name: getattr(obj, f.name) for f in dataclasses.fields(obj)}, name)
     for f in dataclasses.fields(obj):
         value = getattr(obj, f.name)
-        if dataclasses.is_dataclass(value):
+        if dataclasses.is_dataclass(value) and not isinstance(value, Grid):  # a grid is data, checked when built
             check_types(value, f"{name}.{f.name}" if name else f.name)
 
 

@@ -18,13 +18,11 @@ from gymnasium import spaces
 from gymnasium.vector import AutoresetMode, VectorEnv
 
 from gfm_env.actions import action_kind
-from gfm_env.areas import AREAS
 from gfm_env.config import EnvConfig, make_config
 from gfm_env.evaluate import charged_cost, event_references, reference_terms, score
 from gfm_env.metrics import TERMS
 from gfm_env.observation import OBS_CAP, TOPOLOGY_NAMES, ObservationLayout
-from gfm_env.paper import CASES
-from gfm_env.scenarios import Disturbance, default_disturbance, topology_schedule
+from gfm_env.scenarios import Disturbance, default_disturbance
 from gfm_env.simulator import get_system
 
 __all__ = ["DroopTuningEnv", "DroopTuningVectorEnv", "EnvConfig", "PlannedEvent", "make_config", "observation_space",
@@ -37,8 +35,10 @@ def observation_space(cfg: EnvConfig) -> spaces.Box:
 
 
 def layout_of(cfg: EnvConfig) -> ObservationLayout:
-    """The observation layout of an env with configuration ``cfg``."""
-    return ObservationLayout(cfg.n_actions, cfg.observe_topology, cfg.observe_area, cfg.observe_progress)
+    """The observation layout of an env with configuration ``cfg`` (its grid's topologies and areas)."""
+    grid = cfg.the_grid
+    return ObservationLayout(cfg.n_actions, cfg.observe_topology, cfg.observe_area, cfg.observe_progress,
+                             grid.topology_names, grid.areas)
 
 
 def check_model(cfg: EnvConfig) -> None:
@@ -52,7 +52,7 @@ def check_model(cfg: EnvConfig) -> None:
     from gfm_env.network import PowerFlowError
 
     try:
-        get_system(cfg.topology if cfg.schedule == "fixed" else "S1", cfg.model)
+        get_system(cfg.topology if cfg.schedule == "fixed" else cfg.the_grid.topology_names[0], cfg.model, cfg.grid)
     except (PowerFlowError, ValueError) as err:
         raise ValueError(f"model: no equilibrium with these settings ({err})") from None
 
@@ -61,7 +61,7 @@ def gains_of(cfg: EnvConfig, actions: np.ndarray) -> tuple[np.ndarray, np.ndarra
     """The droop gains and the Q-V droop an env with ``cfg`` applies for actions (B, n_actions).
 
     Actions are clipped to [-1, 1] and mapped by the env's action kind
-    (:func:`gfm_env.actions.action_kind`). Returns ``mp``: (B,) for a common gain, (B, 35)
+    (:func:`gfm_env.actions.action_kind`). Returns ``mp``: (B,) for a common gain, (B, n_gfm)
     per GFM or per area (each GFM takes its area's gain); and ``mq`` (B,) or None.
     """
     settings = action_kind(cfg).settings(actions)
@@ -120,6 +120,7 @@ class _Episodes:
         self.limit = cfg.n_events
         self.layout = layout_of(cfg)
         self.kind = action_kind(cfg)
+        self.grid = cfg.the_grid
 
     # -- topology and events ---------------------------------------------------------
     def _topology_for_event(self, i: int) -> str:
@@ -128,10 +129,10 @@ class _Episodes:
         if cfg.schedule == "fixed":
             return cfg.topology
         if cfg.schedule == "case":
-            return topology_schedule(cfg.case, max(cfg.n_events, int(self.k[i]) + 1))[self.k[i]]
+            return self.grid.schedule(cfg.case, max(cfg.n_events, int(self.k[i]) + 1))[self.k[i]]
         rng = self.rngs[i]
         if self.k[i] > 0 and rng.random() < cfg.switch_probability:
-            others = [t for t in TOPOLOGY_NAMES if t != self.topology[i]]
+            others = [t for t in self.grid.topology_names if t != self.topology[i]]
             return others[int(rng.integers(len(others)))]
         return self.topology[i]
 
@@ -139,13 +140,13 @@ class _Episodes:
         """Area of env ``i``'s next event (localised events), decided before it like the topology."""
         area = self.cfg.event_area
         if area == "random":
-            return AREAS[int(self.rngs[i].integers(len(AREAS)))]
+            return self.grid.areas[int(self.rngs[i].integers(len(self.grid.areas)))]
         return area
 
     def _event(self, i: int, topology: str) -> Disturbance:
         if self.cfg.disturbance == "paper":
             return default_disturbance()
-        return self.cfg.sampler.sample(self.rngs[i], topology, self.area[i])
+        return self.cfg.sampler.sample(self.rngs[i], topology, self.area[i], self.grid)
 
     def draw(self, i: int) -> tuple[str, Disturbance]:
         """The topology and event of env ``i``'s next step (consumes its generator)."""
@@ -161,8 +162,8 @@ class _Episodes:
         """Reference terms of each event, and where event normalisation fell back."""
         cfg = self.cfg
         if cfg.normalise == "event":
-            return event_references(get_system(topology, cfg.model), events, cfg.cost, cfg.t_end)
-        ref = reference_terms(topology, cfg.model, default_disturbance(), cfg.cost, cfg.t_end)
+            return event_references(get_system(topology, cfg.model, cfg.grid), events, cfg.cost, cfg.t_end)
+        ref = reference_terms(topology, cfg.model, default_disturbance(), cfg.cost, cfg.t_end, grid=cfg.grid)
         return [ref] * len(events), np.zeros(len(events), dtype=bool)
 
     # -- the two verbs -----------------------------------------------------------------
@@ -170,9 +171,10 @@ class _Episodes:
         self.rngs[i] = rng
         self.k[i] = 0
         if self.cfg.schedule == "random":
-            self.topology[i] = TOPOLOGY_NAMES[int(rng.integers(len(TOPOLOGY_NAMES)))]
+            names = self.grid.topology_names
+            self.topology[i] = names[int(rng.integers(len(names)))]
         elif self.cfg.schedule == "case":
-            self.topology[i] = CASES[self.cfg.case][0][1]
+            self.topology[i] = self.grid.cases[self.cfg.case][0][1]
         else:
             self.topology[i] = self.cfg.topology
         self.area[i] = self._area_for_event(i)
@@ -197,8 +199,8 @@ class _Episodes:
             extra = {name: np.array([v[r] for r, *_ in group]) for name, v in settings.overrides.items()}
             events = [p[3] for p in group]
             refs, fallback = self.references(topology, events)
-            sc = score(get_system(topology, cfg.model), events, gains, spec=cfg.cost, t_end=cfg.t_end, refs=refs,
-                       **({"gfm": extra} if extra else {}))
+            sc = score(get_system(topology, cfg.model, cfg.grid), events, gains, spec=cfg.cost, t_end=cfg.t_end,
+                       refs=refs, **({"gfm": extra} if extra else {}))
             charged = charged_cost(sc, cfg.cost.weights, cfg.penalty, cfg.unstable_penalty)
             self.last_score = sc
             for g, (r, i, _, ev) in enumerate(group):

@@ -14,6 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from gfm_env.devices import ModelConfig
+from gfm_env.grid import Grid, as_grid, is_default
 from gfm_env.keys import cache_key
 from gfm_env.metrics import TERMS, CostSpec, nan_to, total_cost, trajectory_terms
 from gfm_env.observation import OBS_CAP
@@ -48,33 +49,36 @@ _REFERENCES: LRUCache[str, dict[str, float]] = LRUCache(REFERENCE_CACHE_SIZE)
 
 
 def reference_terms(topology: str, config: ModelConfig, disturbance: Disturbance, spec: CostSpec,
-                    t_end: float = 10.0, dt_out: float = 0.01, mp_ref: float = REFERENCE_MP) -> dict[str, float]:
-    """Raw terms of the baseline run (mp = ``mp_ref``) of one event in one topology (cached,
-    keyed by :func:`gfm_env.keys.cache_key` on what was simulated and set).
+                    t_end: float = 10.0, dt_out: float = 0.01, mp_ref: float = REFERENCE_MP,
+                    grid: str | Grid | None = None) -> dict[str, float]:
+    """Raw terms of the baseline run (mp = ``mp_ref``) of one event in one topology of a grid
+    (cached, keyed by :func:`gfm_env.keys.cache_key` on what was simulated and set).
 
     Raises:
         ValueError: The disturbance is empty, or a reference term is zero (the event does
             not excite that term).
     """
-    key = cache_key("reference-terms", simulated={"topology": topology, "model": config, "event": disturbance,
-                                                  "cost": spec, "t_end": t_end, "dt_out": dt_out},
-                    setting={"kind": "common", "mp": mp_ref}, code=None)
+    simulated = {"topology": topology, "model": config, "event": disturbance, "cost": spec, "t_end": t_end,
+                 "dt_out": dt_out}
+    if not is_default(grid):
+        simulated["grid"] = as_grid(grid)
+    key = cache_key("reference-terms", simulated=simulated, setting={"kind": "common", "mp": mp_ref}, code=None)
     ref = _REFERENCES.get(key)
     if ref is None:
-        ref = _reference_terms(topology, config, disturbance, spec, t_end, dt_out, mp_ref)
+        ref = _reference_terms(topology, config, disturbance, spec, t_end, dt_out, mp_ref, grid)
         _REFERENCES.put(key, ref)
     return dict(ref)
 
 
 def _reference_terms(topology: str, config: ModelConfig, disturbance: Disturbance, spec: CostSpec, t_end: float,
-                     dt_out: float, mp_ref: float) -> dict[str, float]:
+                     dt_out: float, mp_ref: float, grid: str | Grid | None) -> dict[str, float]:
     if not disturbance.loads and not disturbance.trips:
         # Without an event the baseline holds its equilibrium to the integration tolerance
         # (at mp_ref = 0.0235, linearly unstable in the default model, round-off grows),
         # so its terms are noise, not a reference.
         raise ValueError(f"disturbance {disturbance.name!r} changes no load and trips no line: it has no "
                          f"reference terms to normalise by")
-    traj = simulate(get_system(topology, config), disturbance, mp_ref, t_end=t_end, dt_out=dt_out)
+    traj = simulate(get_system(topology, config, grid), disturbance, mp_ref, t_end=t_end, dt_out=dt_out)
     raw = trajectory_terms(traj, spec)
     ref = {k: float(raw[k][0]) for k in TERMS}
     for k, v in ref.items():
@@ -106,7 +110,8 @@ def event_references(system: System, events: Sequence[Disturbance], spec: CostSp
     ok = traj.stable.copy()
     for k in TERMS:
         ok &= np.isfinite(raw[k]) & (raw[k] > 0)
-    scenario = reference_terms(system.topology, system.config, default_disturbance(), spec, t_end, dt_out)
+    scenario = reference_terms(system.topology, system.config, default_disturbance(), spec, t_end, dt_out,
+                               grid=system.grid)
     refs = [{k: float(raw[k][b]) for k in TERMS} if ok[b] else dict(scenario) for b in range(len(events))]
     return refs, ~ok
 
@@ -131,7 +136,7 @@ def score(system: System, disturbance: Disturbance | Sequence[Disturbance] | Non
     raw = trajectory_terms(traj, spec)
     events = traj.disturbances
     if refs is None:
-        own = {ev: reference_terms(system.topology, system.config, ev, spec, t_end, dt_out)
+        own = {ev: reference_terms(system.topology, system.config, ev, spec, t_end, dt_out, grid=system.grid)
                for ev in dict.fromkeys(events)}
         refs = [own[ev] for ev in events]
     elif len(refs) != len(events):

@@ -5,8 +5,8 @@ the code that did it. :func:`cache_key` is the one place those are put together;
 scalar and vector oracles (their on-disk :class:`~gfm_env.experiments.oracle.SealedCache`
 files) and the reference terms of :mod:`gfm_env.evaluate` (a memo in memory) key on it:
 
-- **what was simulated** (:func:`simulated`): the model configuration, the cost, the
-  window and the penalty rule; the event itself is keyed per entry by its content
+- **what was simulated** (:func:`simulated`): the grid's data, the model configuration,
+  the cost, the window and the penalty rule; the event itself is keyed per entry by its content
   (:func:`gfm_env.experiments.oracle.event_hash`) or passed here;
 - **what was set** (:func:`setting`): the action kind by name, with the ranges that map
   its actions onto settings, so two kinds of the same size never share an entry;
@@ -27,9 +27,16 @@ if TYPE_CHECKING:
 
 
 def simulated(cfg: EnvConfig) -> dict[str, Any]:
-    """What an env configuration simulates and charges, besides the event: model, cost, window, penalty."""
-    return {"model": cfg.model, "cost": cfg.cost, "t_end": cfg.t_end, "penalty": cfg.penalty,
-            "unstable_penalty": cfg.unstable_penalty}
+    """What an env configuration simulates and charges, besides the event: model, cost, window,
+    penalty, and the grid (by its name and data hash; the default 68-bus left out, so its keys
+    are what they were before grids)."""
+    from gfm_env.grid import is_default
+
+    out = {"model": cfg.model, "cost": cfg.cost, "t_end": cfg.t_end, "penalty": cfg.penalty,
+           "unstable_penalty": cfg.unstable_penalty}
+    if not is_default(cfg.grid):
+        out["grid"] = cfg.the_grid
+    return out
 
 
 def setting(cfg: EnvConfig, ranges: bool = True) -> dict[str, Any]:

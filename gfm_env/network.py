@@ -58,7 +58,7 @@ def build_ybus(case: Case, out: Iterable[int] = ()) -> np.ndarray:
     """Dense bus admittance matrix (no loads) with the branches in ``out`` removed.
 
     Args:
-        case: The 68-bus case.
+        case: The case (its bus shunts included).
         out: Branch rows (see :meth:`Case.branch_index`) that are out of service.
 
     Returns:
@@ -76,6 +76,10 @@ def build_ybus(case: Case, out: Iterable[int] = ()) -> np.ndarray:
     np.add.at(Y, (t, t), y + bc)
     np.add.at(Y, (f, t), -y / tap)
     np.add.at(Y, (t, f), -y / tap)
+    if case.gs is not None or case.bs is not None:  # bus shunts (the 68-bus tables have none)
+        zero = np.zeros(case.n_bus)
+        Y[np.diag_indices(case.n_bus)] += (zero if case.gs is None else case.gs) + 1j * (
+            zero if case.bs is None else case.bs)
     return Y
 
 

@@ -19,9 +19,10 @@ field          size                        meaning
 ``terms``      4 (E_avg, R_mean, R_max,    last normalised cost terms, clipped to [0, OBS_CAP]
                F_final)
 ``progress``   1, optional (v0-v2)         fraction of the episode elapsed, in [0, 1]
-``topology``   4 (S1-S4), optional         one-hot of the topology the *next* event happens in
-``area``       5 (NETS ... AREA5),         one-hot of the area the *next* event happens in
-               optional                    (localised events, ``observe_area``)
+``topology``   the grid's topologies (4:   one-hot of the topology the *next* event happens in
+               S1-S4), optional
+``area``       the grid's areas (5: NETS   one-hot of the area the *next* event happens in
+               ... AREA5), optional        (localised events, ``observe_area``)
 =============  ==========================  =====================================================
 
 After ``reset`` everything but ``progress`` (0) is 0: no event has happened yet, so
@@ -50,7 +51,7 @@ from gfm_env.areas import AREAS
 from gfm_env.metrics import TERMS
 from gfm_env.paper import J_REFERENCE, TOPOLOGIES
 
-#: Topology names in one-hot order.
+#: The 68-bus's topology names in one-hot order (another grid's are its own).
 TOPOLOGY_NAMES = tuple(TOPOLOGIES)
 #: Clip of the cost and its normalised terms in the observation (J of the baseline gain is 42).
 OBS_CAP = 25.0
@@ -65,9 +66,9 @@ class Observation:
         J: Cost of the last event (0 before the first event, at most OBS_CAP x 42), (n,).
         terms: Normalised cost terms of the last event, (n, 4).
         progress: Fraction of the episode elapsed, (n,), when observed (v0-v2), else None.
-        topology: Index into S1-S4 of the next event's topology when observed, else None.
-        area: Index into :data:`gfm_env.areas.AREAS` of the next event's area when
-            observed, else None.
+        topology: Index into the layout's topologies (S1-S4) of the next event's topology
+            when observed, else None.
+        area: Index into the layout's areas of the next event's area when observed, else None.
     """
 
     action: np.ndarray
@@ -84,13 +85,14 @@ class Part:
 
     Attributes:
         name: The field's name (an :class:`Observation` attribute, an :class:`ObservationLayout` slice).
-        size: Values it takes (``None``: the env's ``n_actions``).
+        size: Values it takes (``None``: the env's ``n_actions``; a name: as many as the
+            layout's attribute of that name holds, its topologies or areas).
         low, high: Bounds of each value in the observation space.
         optional: Whether a layout may leave it out (the ``observe_<name>`` flag).
     """
 
     name: str
-    size: int | None
+    size: int | str | None
     low: float
     high: float
     optional: bool = False
@@ -102,8 +104,8 @@ PARTS: tuple[Part, ...] = (
     Part("J", 1, 0.0, OBS_CAP),
     Part("terms", len(TERMS), 0.0, OBS_CAP),
     Part("progress", 1, 0.0, 1.0, optional=True),
-    Part("topology", len(TOPOLOGY_NAMES), 0.0, 1.0, optional=True),
-    Part("area", len(AREAS), 0.0, 1.0, optional=True),
+    Part("topology", "topologies", 0.0, 1.0, optional=True),
+    Part("area", "areas", 0.0, 1.0, optional=True),
 )
 #: Names of the fields a layout may leave out, in layout order.
 OPTIONAL_PARTS = tuple(p.name for p in PARTS if p.optional)
@@ -126,16 +128,20 @@ class ObservationLayout:
     """Where each field of the observation sits: the parts of :data:`PARTS` it has, in order.
 
     Attributes:
-        n_actions: Action size of the env (1, 5 per area, 35 per GFM; one more with mq).
+        n_actions: Action size of the env (1, 5 per area, 35 per GFM on the 68-bus; one more with mq).
         observe_topology: Whether the one-hot of the topology is appended.
         observe_area: Whether the one-hot of the next event's area is appended.
         observe_progress: Whether the fraction of the episode elapsed is shown (v0-v2).
+        topologies: The grid's topology names, in one-hot order (default the 68-bus's).
+        areas: The grid's area names, in one-hot order (default the 68-bus's).
     """
 
     n_actions: int = 1
     observe_topology: bool = False
     observe_area: bool = False
     observe_progress: bool = False
+    topologies: tuple[str, ...] = TOPOLOGY_NAMES
+    areas: tuple[str, ...] = AREAS
 
     @classmethod
     def of(cls, n_actions: int = 1, fields: tuple[str, ...] = ()) -> ObservationLayout:
@@ -157,7 +163,8 @@ class ObservationLayout:
         for part in PARTS:
             if part.optional and not getattr(self, f"observe_{part.name}"):
                 continue
-            size = self.n_actions if part.size is None else part.size
+            size = (self.n_actions if part.size is None else len(getattr(self, part.size))
+                    if isinstance(part.size, str) else part.size)
             out.append((part, slice(start, start + size)))
             start += size
         return tuple(out)
@@ -205,10 +212,12 @@ class ObservationLayout:
         return self.parts[-1][1].stop
 
     @classmethod
-    def candidates(cls, obs_dim: int, n_actions: int = 1) -> list[ObservationLayout]:
-        """Every layout of ``obs_dim`` values for ``n_actions`` (newest versions' first)."""
-        layouts = [cls(n_actions, topo, area, progress) for progress in (False, True) for area in (False, True)
-                   for topo in (False, True)]
+    def candidates(cls, obs_dim: int, n_actions: int = 1, topologies: tuple[str, ...] = TOPOLOGY_NAMES,
+                   areas: tuple[str, ...] = AREAS) -> list[ObservationLayout]:
+        """Every layout of ``obs_dim`` values for ``n_actions`` on a grid with these
+        topologies and areas (newest versions' first)."""
+        layouts = [cls(n_actions, topo, area, progress, tuple(topologies), tuple(areas)) for progress in (False, True)
+                   for area in (False, True) for topo in (False, True)]
         return [layout for layout in layouts if layout.size == obs_dim]
 
     @classmethod
@@ -257,9 +266,9 @@ class ObservationLayout:
         if self.progress is not None:
             out[self.progress] = min(progress, 1.0)
         if self.topology is not None:
-            out[self.topology] = [float(t == topology) for t in TOPOLOGY_NAMES]
+            out[self.topology] = [float(t == topology) for t in self.topologies]
         if self.area is not None:
-            out[self.area] = [float(a == area) for a in AREAS]
+            out[self.area] = [float(a == area) for a in self.areas]
         return out
 
     def unpack(self, obs: np.ndarray) -> Observation:

@@ -14,34 +14,24 @@ from typing import Literal
 
 import numpy as np
 
-from gfm_env.areas import branches_within, load_buses_of
-from gfm_env.case68 import Case, load_case68
+from gfm_env.case68 import Case
+from gfm_env.grid import Grid, as_grid
 from gfm_env.network import is_connected
-from gfm_env.paper import CASES as PAPER_CASES
-from gfm_env.paper import N_EVENTS, TOPOLOGIES
+from gfm_env.paper import N_EVENTS
 
 
-def check_topology(name: str) -> str:
-    """Return ``name`` if it is a known topology, else raise ValueError listing them."""
-    if name not in TOPOLOGIES:
-        raise ValueError(f"topology must be one of {sorted(TOPOLOGIES)}, got {name!r}")
-    return name
+def check_topology(name: str, grid: str | Grid | None = None) -> str:
+    """Return ``name`` if it is a topology of the grid (default the 68-bus), else raise ValueError listing them."""
+    return as_grid(grid).check_topology(name)
 
 
-def topology_schedule(case: int, n_events: int = N_EVENTS) -> tuple[str, ...]:
-    """Topology of each event of paper case 1, 2 or 3 (switches at events 20/30/40).
+def topology_schedule(case: int, n_events: int = N_EVENTS, grid: str | Grid | None = None) -> tuple[str, ...]:
+    """Topology of each event of Switching case ``case`` (the paper's 1, 2 or 3: switches at events 20/30/40).
 
     Raises:
         ValueError: Unknown case or non-positive ``n_events``.
     """
-    if case not in PAPER_CASES:
-        raise ValueError(f"case must be one of {sorted(PAPER_CASES)}, got {case!r}")
-    if not (isinstance(n_events, (int, np.integer)) and n_events > 0):
-        raise ValueError(f"n_events must be a positive integer, got {n_events!r}")
-    out = []
-    for k in range(n_events):
-        out.append([name for start, name in PAPER_CASES[case] if start <= k][-1])
-    return tuple(out)
+    return as_grid(grid).schedule(case, n_events)
 
 
 @dataclass(frozen=True)
@@ -52,7 +42,7 @@ class LoadChange:
         size: Amount: a fraction of each bus's own load (``unit="fraction"``) or a total
             in pu on 100 MVA spread over the buses by their load share (``unit="pu"``).
             Negative values shed load.
-        buses: Bus numbers; None means all 35 load buses.
+        buses: Bus numbers; None means every load bus of the case.
         unit: ``"fraction"`` or ``"pu"``.
         power_factor: cos φ of the added load (lagging, 0 < pf <= 1); None keeps each
             bus's own P/Q ratio.
@@ -124,7 +114,8 @@ class LineTrip:
     """A branch opened at time ``t``.
 
     Attributes:
-        branch: ``"from-to"`` as in the case tables (either orientation), e.g. ``"26-28"``.
+        branch: ``"from-to"`` as in the case tables (either orientation), e.g. ``"26-28"``;
+            a second circuit between the same buses ``"from-to#2"``.
         t: Trip time [s].
     """
 
@@ -135,10 +126,11 @@ class LineTrip:
         if not isinstance(self.branch, str):
             raise TypeError(f"LineTrip branch must be a str 'from-to' as in the case tables, e.g. '26-28', got "
                             f"{self.branch!r} ({type(self.branch).__name__})")
-        parts = self.branch.split("-")
-        if len(parts) != 2 or not all(p.strip().isdigit() for p in parts):
-            raise ValueError(f"LineTrip branch must be written 'from-to' with two bus numbers, e.g. '26-28', got "
-                             f"{self.branch!r}")
+        ends, _, circuit = self.branch.partition("#")
+        parts = ends.split("-")
+        if len(parts) != 2 or not all(p.strip().isdigit() for p in parts) or (circuit and not circuit.isdigit()):
+            raise ValueError(f"LineTrip branch must be written 'from-to' with two bus numbers, e.g. '26-28' (a "
+                             f"second circuit '26-28#2'), got {self.branch!r}")
         if isinstance(self.t, bool) or not isinstance(self.t, (int, float)):
             raise TypeError(f"LineTrip t must be a real number [s], got {self.t!r} ({type(self.t).__name__})")
         if not (math.isfinite(self.t) and self.t >= 0.0):
@@ -191,8 +183,10 @@ def default_disturbance() -> Disturbance:
     return load_pulse()
 
 
-def fig5_disturbance(branch: str = TOPOLOGIES["S2"][0], size: float = 0.3) -> Disturbance:
-    """Paper Fig. 5: a line trip (default 26-28) and a large load change at the same instant (sustained)."""
+def fig5_disturbance(branch: str | None = None, size: float = 0.3, grid: str | Grid | None = None) -> Disturbance:
+    """Paper Fig. 5: a line trip (default the grid's first line out in S2: 26-28 on the
+    68-bus) and a large load change at the same instant (sustained)."""
+    branch = as_grid(grid).fig5_branch() if branch is None else branch
     return Disturbance(loads=(LoadChange(size=size),), trips=(LineTrip(branch),),
                        name=f"trip {branch} + load {size:+.0%}")
 
@@ -203,10 +197,14 @@ class DisturbanceSampler:
 
     Attributes:
         size_range: Range of the load change as a fraction of the chosen buses' load.
-        n_buses_range: Inclusive range of the number of load buses that change.
+        n_buses_range: Inclusive range of the number of load buses that change (the top
+            capped at the buses there are: 35 on the 68-bus).
         trip_probability: Chance that a line trip accompanies the load change.
         pulse_probability: Chance the load change is a pulse (else sustained).
         t_off: Removal time of a pulse [s].
+        trippable: The lines a trip may take; empty: the grid's catalogue
+            (:attr:`gfm_env.grid.Grid.trippable`: every line whose loss alone keeps the
+            network in one piece). Checked against the grid by :meth:`check`.
     """
 
     size_range: tuple[float, float] = (0.05, 0.2)
@@ -221,35 +219,47 @@ class DisturbanceSampler:
         if not (math.isfinite(lo) and math.isfinite(hi) and -1.0 < lo <= hi):
             raise ValueError(f"size_range must be finite with -1 < low <= high, got {self.size_range!r}")
         n_lo, n_hi = self.n_buses_range
-        if not (1 <= n_lo <= n_hi <= 35):
-            raise ValueError(f"n_buses_range must satisfy 1 <= low <= high <= 35, got {self.n_buses_range!r}")
+        if not (1 <= n_lo <= n_hi):
+            raise ValueError(f"n_buses_range must satisfy 1 <= low <= high, got {self.n_buses_range!r}")
         for name in ("trip_probability", "pulse_probability"):
             if not 0.0 <= getattr(self, name) <= 1.0:
                 raise ValueError(f"{name} must be in [0, 1], got {getattr(self, name)!r}")
         if not (math.isfinite(self.t_off) and self.t_off > 0):
             raise ValueError(f"t_off must be a finite removal time > 0 s, got {self.t_off!r}")
-        if not self.trippable:
-            object.__setattr__(self, "trippable", _trippable_lines(load_case68()))
-        else:
-            case = load_case68()
-            for branch in self.trippable:
-                try:
-                    k = case.branch_index(branch)
-                except ValueError as err:
-                    raise ValueError(f"trippable: {err}") from None
-                if not is_connected(case, [k]):
-                    raise ValueError(f"trippable: tripping {branch!r} alone islands the S1 network")
+        object.__setattr__(self, "trippable", tuple(self.trippable))
 
-    def sample(self, rng: np.random.Generator, topology: str = "S1", area: str | None = None) -> Disturbance:
+    def lines(self, grid: str | Grid | None = None) -> tuple[str, ...]:
+        """The lines a trip may take on ``grid``: :attr:`trippable`, or the grid's catalogue."""
+        return self.trippable or as_grid(grid).trippable
+
+    def check(self, grid: str | Grid | None = None) -> DisturbanceSampler:
+        """Raise ValueError unless the sampler fits ``grid``: its lines are branches whose loss
+        alone keeps the network in one piece, its fewest buses no more than there are."""
+        g = as_grid(grid)
+        for branch in self.trippable:
+            try:
+                k = g.case.branch_index(branch)
+            except ValueError as err:
+                raise ValueError(f"trippable: {err}") from None
+            if not is_connected(g.case, [k]):
+                raise ValueError(f"trippable: tripping {branch!r} alone islands the S1 network of grid {g.name}")
+        if self.n_buses_range[0] > g.n_gfm:
+            raise ValueError(f"n_buses_range: grid {g.name} has {g.n_gfm} load buses, fewer than the low end "
+                             f"{self.n_buses_range[0]}")
+        return self
+
+    def sample(self, rng: np.random.Generator, topology: str = "S1", area: str | None = None,
+               grid: str | Grid | None = None) -> Disturbance:
         """Draw one event using only ``rng``; trips never island ``topology``.
 
-        With ``area`` (:data:`gfm_env.areas.AREAS`) the load change hits only that area's
+        With ``area`` (one of the grid's areas) the load change hits only that area's
         load buses (at most as many as it has) and a trip only one of its own lines; an area
         without a trippable line gets the load change alone. Without it the draws are
         exactly those of the unconfined sampler.
         """
-        case = load_case68()
-        pool = case.load_buses if area is None else load_buses_of(area)
+        g = as_grid(grid)
+        case = g.case
+        pool = g.gfm_buses if area is None else g.gfm_buses_of(area)
         n_hi = min(self.n_buses_range[1], len(pool))
         n = int(rng.integers(min(self.n_buses_range[0], n_hi), n_hi + 1))
         buses = tuple(sorted(int(b) for b in rng.choice(pool, size=n, replace=False)))
@@ -258,8 +268,10 @@ class DisturbanceSampler:
         loads = (LoadChange(size=size, buses=buses, t_off=t_off),)
         trips: tuple[LineTrip, ...] = ()
         if rng.random() < self.trip_probability:
-            out = [case.branch_index(b) for b in TOPOLOGIES[check_topology(topology)]]
-            lines = self.trippable if area is None else tuple(b for b in self.trippable if b in branches_within(area))
+            out = [case.branch_index(b) for b in g.topologies[g.check_topology(topology)]]
+            lines = self.lines(g)
+            if area is not None:
+                lines = tuple(b for b in lines if b in g.branches_within(area))
             ok = [b for b in lines
                   if case.branch_index(b) not in out and is_connected(case, out + [case.branch_index(b)])]
             if ok:
@@ -268,11 +280,3 @@ class DisturbanceSampler:
         name = f"load {size:+.1%} at {n} buses{where}" + (f" + trip {trips[0].branch}" if trips else "")
         return Disturbance(loads=loads, trips=trips, name=name)
 
-
-def _trippable_lines(case: Case) -> tuple[str, ...]:
-    """Lines (not transformers) whose loss alone leaves the S1 network connected."""
-    out = []
-    for k, bid in enumerate(case.branch_ids):
-        if case.tap[k] == 1.0 and case.b[k] > 0 and is_connected(case, [k]):
-            out.append(bid)
-    return tuple(out)

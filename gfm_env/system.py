@@ -10,20 +10,19 @@ that integrates events is :mod:`gfm_env.simulator`.
 
 from __future__ import annotations
 
-import functools
 from collections import OrderedDict
 from collections.abc import Hashable
 from typing import Generic, TypeVar
 
 import numpy as np
 
-from gfm_env.case68 import Case, load_case68
 from gfm_env.devices import GFM_STATES, REGFMA1, SG_STATES, ClassicalGenerator, StateLayout
+from gfm_env.grid import Grid, as_grid
 from gfm_env.interface import N_NET, NET_E, NET_LIMITED, NET_P, NET_Q, NET_V, omega_rows, rhs_rows
 from gfm_env.model import ANGLE_LIMIT, OMEGA_LIMIT, diverged_rows
 from gfm_env.network import PowerFlow, build_ybus, is_connected, kron_reduce, newton_power_flow
 from gfm_env.parameters import ModelConfig
-from gfm_env.scenarios import TOPOLOGIES, Disturbance, check_topology
+from gfm_env.scenarios import Disturbance
 
 #: Reduced matrices kept per System (51 x 51 complex, 42 KB each: at most 5.3 MB).
 YRED_CACHE_SIZE = 128
@@ -65,28 +64,29 @@ class LRUCache(Generic[K, V]):
 
 
 class System:
-    """The 68-bus system in one topology, initialised at equilibrium.
+    """A grid in one topology, initialised at equilibrium.
 
     Args:
-        topology: ``"S1"``..``"S4"`` (branches out before the event, see
-            :data:`gfm_env.scenarios.TOPOLOGIES`).
+        topology: A topology of the grid (the 68-bus: ``"S1"``..``"S4"``, branches out
+            before the event, :data:`gfm_env.paper.TOPOLOGIES`).
         config: Model configuration (GFM parameters, sizing, SG inertia scaling).
-        case: The case tables (default: the packaged 68-bus case).
+        grid: The grid (a name or a :class:`~gfm_env.grid.Grid`; default the 68-bus of the tables).
 
     Attributes:
         pf: Power flow the dynamic model starts from.
         sg: Classical generators.
-        gfm: REGFM_A1 inverters (one per load bus, :attr:`gfm_buses`).
+        gfm: REGFM_A1 inverters (one per GFM site of the grid, :attr:`gfm_buses`).
         x0: Equilibrium state, shape (n_states,).
     """
 
-    def __init__(self, topology: str = "S1", config: ModelConfig | None = None, case: Case | None = None):
-        self.topology = check_topology(topology)
+    def __init__(self, topology: str = "S1", config: ModelConfig | None = None, grid: str | Grid | None = None):
+        self.grid = as_grid(grid)
+        self.topology = self.grid.check_topology(topology)
         self.config = config if config is not None else ModelConfig()
-        self.case = case if case is not None else load_case68()
+        self.case = self.grid.case
         c, cfg = self.case, self.config
-        self.out_branches = tuple(c.branch_index(b) for b in TOPOLOGIES[topology])
-        self.gfm_buses = c.load_buses
+        self.out_branches = tuple(c.branch_index(b) for b in self.grid.topologies[topology])
+        self.gfm_buses = self.grid.gfm_buses
         self.gen_rows = np.array([c.bus_index[b] for b in c.gen_bus])
         self.gfm_rows = np.array([c.bus_index[b] for b in self.gfm_buses])
         self.Y_bus = build_ybus(c, self.out_branches)
@@ -98,7 +98,7 @@ class System:
         self.Y_load = (c.p_load - 1j * c.q_load) / np.abs(V) ** 2
         self.sg, x_sg = ClassicalGenerator.init(
             H=cfg.inertia_scale * c.H, D=cfg.damping_scale * c.D, xd_p=c.xd_p,
-            V=V[self.gen_rows], S=self.pf.S_inj[self.gen_rows],
+            V=V[self.gen_rows], S=self._machine_power(p_gfm),
         )
         self.gfm, x_gfm = REGFMA1.init(cfg.gfm, rating, V[self.gfm_rows], p_gfm + 0j)
         self.mp_default = np.broadcast_to(np.asarray(cfg.gfm.mp, float), (self.n_gfm,)).copy()
@@ -133,15 +133,45 @@ class System:
     def _power_flow(self, p_gfm: np.ndarray) -> PowerFlow:
         c = self.case
         pg_bus = np.zeros(c.n_bus)
-        pg_bus[self.gen_rows] = c.pg
+        np.add.at(pg_bus, self.gen_rows, c.pg)  # several machines at a bus add up
         p_spec = pg_bus - c.p_load
         q_spec = -c.q_load.copy()
         if p_gfm.sum() > 0 and self.config.sizing.rebalance_sg:
             base = newton_power_flow(self.Y_bus, c.bus_type, c.v_set, p_spec, q_spec)
-            total_sg = base.S_inj.real[self.gen_rows].sum()
-            p_spec[self.gen_rows] *= 1.0 - p_gfm.sum() / total_sg
+            sg_rows = np.array(list(dict.fromkeys(self.gen_rows.tolist())))  # each machine bus once, in order
+            total_sg = base.S_inj.real[sg_rows].sum() + c.p_load[sg_rows].sum()
+            p_spec[sg_rows] = (p_spec[sg_rows] + c.p_load[sg_rows]) * (1.0 - p_gfm.sum() / total_sg) \
+                - c.p_load[sg_rows]
         p_spec[self.gfm_rows] += p_gfm
         return newton_power_flow(self.Y_bus, c.bus_type, c.v_set, p_spec, q_spec)
+
+    def _machine_power(self, p_gfm: np.ndarray) -> np.ndarray:
+        """Each machine's output at the power flow [pu]: its bus's net injection plus the
+        bus's load, less a GFM's dispatch at the bus, split among the bus's machines in
+        proportion to their scheduled P (equally when none is scheduled) and, for Q, to
+        their MVA ratings."""
+        c = self.case
+        S = self.pf.S_inj[self.gen_rows]
+        extra = (c.p_load + 1j * c.q_load)[self.gen_rows]
+        gfm_at = np.zeros(c.n_bus, dtype=complex)
+        np.add.at(gfm_at, self.gfm_rows, p_gfm)
+        extra = extra - gfm_at[self.gen_rows]
+        if np.any(extra != 0):  # a load or a GFM at a machine's bus (none on the 68-bus)
+            S = S + extra
+        rows, counts = np.unique(self.gen_rows, return_counts=True)
+        if np.any(counts > 1):
+            shared = np.isin(self.gen_rows, rows[counts > 1])
+            p_sum, q_sum = np.zeros(c.n_bus), np.zeros(c.n_bus)
+            np.add.at(p_sum, self.gen_rows, c.pg)
+            np.add.at(q_sum, self.gen_rows, c.gen_mva)
+            n_at = np.zeros(c.n_bus)
+            np.add.at(n_at, self.gen_rows, 1.0)
+            p_share = np.where(p_sum[self.gen_rows] != 0, c.pg / np.where(p_sum[self.gen_rows] != 0,
+                                                                          p_sum[self.gen_rows], 1.0),
+                               1.0 / n_at[self.gen_rows])
+            q_share = c.gen_mva / q_sum[self.gen_rows]
+            S = np.where(shared, S.real * p_share + 1j * S.imag * q_share, S)
+        return S
 
     def validate(self, disturbance: Disturbance) -> None:
         """Raise ValueError if the event names an unknown bus or branch, makes a load
@@ -165,7 +195,7 @@ class System:
     def network_at(self, disturbance: Disturbance | None, t: float) -> np.ndarray:
         """Reduced admittance matrix (n_src, n_src) seen at time ``t`` of an event [pu].
 
-        Source order: the 16 SG internal nodes, then the 35 GFM internal nodes.
+        Source order: the SG internal nodes, then the GFM internal nodes (16 and 35 on the 68-bus).
         """
         trips, dY = self._configuration(disturbance, t)
         key = (trips, dY.tobytes())
@@ -209,7 +239,7 @@ class System:
         """Source currents and bus voltages from the unreduced network (for checks).
 
         Args:
-            E_src: Complex internal voltages of the 51 sources [pu].
+            E_src: Complex internal voltages of the sources (SGs, then GFMs) [pu].
 
         Returns:
             ``(I_src, V_bus)`` [pu].
@@ -276,7 +306,15 @@ class System:
         return dx, net
 
 
-@functools.lru_cache(maxsize=SYSTEM_CACHE_SIZE)
-def get_system(topology: str = "S1", config: ModelConfig | None = None) -> System:
-    """A cached :class:`System` per (topology, config); build cost ~10 ms otherwise."""
-    return System(topology, config)
+_SYSTEMS: LRUCache[tuple, System] = LRUCache(SYSTEM_CACHE_SIZE)
+
+
+def get_system(topology: str = "S1", config: ModelConfig | None = None, grid: str | Grid | None = None) -> System:
+    """A cached :class:`System` per (grid, topology, config); build cost ~10 ms on the 68-bus otherwise."""
+    g = as_grid(grid)
+    key = (g.name, g.data_hash, topology, config)
+    system = _SYSTEMS.get(key)
+    if system is None:
+        system = System(topology, config, g)
+        _SYSTEMS.put(key, system)
+    return system

@@ -67,7 +67,8 @@ def action_chunk(task: tuple[EnvConfig, str, list, np.ndarray, list]) -> np.ndar
     cfg, topology, disturbances, actions, refs = task
     settings = action_kind(cfg).settings(actions)
     extra = {"gfm": settings.overrides} if settings.overrides else {}
-    sc = score(get_system(topology, cfg.model), disturbances, settings.mp, spec=cfg.cost, t_end=cfg.t_end, refs=refs,
+    sc = score(get_system(topology, cfg.model, cfg.grid), disturbances, settings.mp, spec=cfg.cost, t_end=cfg.t_end,
+               refs=refs,
                **extra)
     return charged_cost(sc, cfg.cost.weights, cfg.penalty, cfg.unstable_penalty)
 

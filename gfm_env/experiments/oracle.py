@@ -277,7 +277,8 @@ def simulate_missing(cfg: EnvConfig, todo: dict[Hashable, tuple[PlannedEvent, An
 def charged_chunk(task: tuple[EnvConfig, str, list, np.ndarray, list]) -> np.ndarray:
     """J the env charges for one batch ``(cfg, topology, disturbances, gains, refs)`` of one topology."""
     cfg, topology, disturbances, gains, refs = task
-    sc = score(get_system(topology, cfg.model), disturbances, gains, spec=cfg.cost, t_end=cfg.t_end, refs=refs)
+    sc = score(get_system(topology, cfg.model, cfg.grid), disturbances, gains, spec=cfg.cost, t_end=cfg.t_end,
+               refs=refs)
     return charged_cost(sc, cfg.cost.weights, cfg.penalty, cfg.unstable_penalty)
 
 
