@@ -107,13 +107,20 @@ class Grid:
 
     # -- identity ------------------------------------------------------------------------------
     def _data_hash(self) -> str:
-        h = hashlib.sha256()
-        for f in dataclasses.fields(self.case):
-            value = getattr(self.case, f.name)
-            h.update(f.name.encode() + b"\0" + (b"-" if value is None else np.ascontiguousarray(value).tobytes()))
+        """The numbers that shape a simulation and the names above it (labels such as circuit
+        and machine ids aside, absent shunts as zeros), so a grid written to PSS/E files and
+        read back hashes as it did."""
+        c, h = self.case, hashlib.sha256()
+        zero = np.zeros(c.n_bus)
+        arrays = {f.name: getattr(c, f.name) for f in dataclasses.fields(c) if f.name not in ("ckt", "gen_id")}
+        arrays["gs"] = zero if c.gs is None else c.gs
+        arrays["bs"] = zero if c.bs is None else c.bs
+        arrays["transformer"] = transformer_flags(c)
+        for name, value in arrays.items():
+            h.update(name.encode() + b"\0" + np.ascontiguousarray(value, dtype=float).tobytes())
         h.update(repr((self.gfm_buses, sorted(self.topologies.items()), self.areas, sorted(self.bus_area.items()),
                        sorted(self.cases.items()), self.trippable,
-                       [(r.bus, r.model, r.id, r.params) for r in self.dyr])).encode())
+                       sorted((r.bus, r.model, r.params) for r in self.dyr))).encode())
         return h.hexdigest()[:16]
 
     @property
@@ -234,14 +241,18 @@ def nearest_generator_areas(case: Case, gen_area: Sequence[str]) -> dict[int, st
     return owner
 
 
+def transformer_flags(case: Case) -> np.ndarray:
+    """Which branches are transformers: as the case says (PSS/E), else (the tables) those with
+    an off-nominal tap or no line charging."""
+    if case.transformer is not None:
+        return np.asarray(case.transformer, dtype=bool)
+    return ~((case.tap == 1.0) & (case.b > 0))
+
+
 def trippable_lines(case: Case) -> tuple[str, ...]:
     """Lines (not transformers) whose loss alone leaves the all-in-service network connected."""
-    out = []
-    for k, bid in enumerate(case.branch_ids):
-        line = (not case.transformer[k]) if case.transformer is not None else (case.tap[k] == 1.0 and case.b[k] > 0)
-        if line and is_connected(case, [k]):
-            out.append(bid)
-    return tuple(out)
+    transformer = transformer_flags(case)
+    return tuple(bid for k, bid in enumerate(case.branch_ids) if not transformer[k] and is_connected(case, [k]))
 
 
 def ieee68() -> Grid:
@@ -283,7 +294,7 @@ def psse_case(raw: Raw, dyr: Sequence[DyrRecord] = (), strict: bool = False, not
       network's branch holds the ratio at bus I: tap t = t1 / t2 and impedance Z·t2² (the
       same admittances as t1 : 1, Z, 1 : t2). No phase shift (ANG1 = 0).
     - **Machines** (in service): P = PG / SBASE; from the DYR record on the machine base
-      MBASE: H·MBASE/SBASE [s], D·MBASE/SBASE [pu power / pu speed], X'd·SBASE/MBASE [pu]
+      MBASE: H·(MBASE/SBASE) [s], D·(MBASE/SBASE) [pu power / pu speed], X'd·(SBASE/MBASE) [pu]
       (GENCLS: X'd is the source reactance ZX of the RAW; GENROU and GENSAL: their X'd).
     - **Bus types**: PSS/E 1 PQ, 2 PV, 3 swing; a PV bus without a machine in service is PQ;
       PV and swing buses hold the machines' VS.
@@ -402,7 +413,7 @@ def psse_case(raw: Raw, dyr: Sequence[DyrRecord] = (), strict: bool = False, not
             raise PsseError(raw.path, g.line, f"generator at bus {g.bus} id {g.id!r} has no machine record "
                                               f"({' or '.join(MODELED)}) in the DYR")
         h, d, xdp = _classical(machine, g)
-        machines_rows.append((g.bus, g.mbase, h * g.mbase / sbase, d * g.mbase / sbase, xdp * sbase / g.mbase,
+        machines_rows.append((g.bus, g.mbase, h * (g.mbase / sbase), d * (g.mbase / sbase), xdp * (sbase / g.mbase),
                               g.pg / sbase, g.id))
         used += mine
     machines = {(g.bus, g.id) for g in gens}
@@ -487,6 +498,16 @@ def from_psse(raw: Path | str, dyr: Path | str | None = None, *, name: str | Non
     """
     raw_rec = read_raw(raw)
     records = read_dyr(dyr) if dyr is not None else ()
+    gfm_records = [r for r in records if r.model == "REGFMA1"]
+    if gfm_records:  # GFMs written as generators with REGFMA1 records: sites, not machines
+        sites_of = {(r.bus, r.id) for r in gfm_records}
+        raw_rec = dataclasses.replace(raw_rec, generators=tuple(g for g in raw_rec.generators
+                                                                if (g.bus, g.id) not in sites_of))
+        records = tuple(r for r in records if (r.bus, r.id) not in sites_of)
+        if isinstance(gfm_sites, str) and gfm_sites == "load_buses":
+            gfm_sites = [r.bus for r in gfm_records]
+    if topologies is None:
+        topologies = _title_topologies(raw_rec)
     case, used = psse_case(raw_rec, records, strict=strict, notices=notices)
     if not is_connected(case, []):
         raise PsseError(raw_rec.path, None, "the network is not one piece: it has an island (every bus must be "
@@ -567,6 +588,125 @@ def n1_topologies(case: Case, candidates: Sequence[str]) -> dict[str, tuple[str,
     if len(ok) >= 2:
         tops["S4"] = (ok[1],)
     return dict(sorted(tops.items()))
+
+
+# -- export -------------------------------------------------------------------------------------------
+#: The marker of the RAW title line that carries a written grid's topologies.
+_TOPOLOGY_TITLE = "gfm_env topologies:"
+#: REGFM_A1's DYR record in PSS/E 36 (``REGFMA1``): its ICONs, then its CONs, in order.
+REGFMA1_ICONS = ("Vflag", "QVflag")
+REGFMA1_CONS = ("TPf", "TQf", "TVf", "Imax", "Emax", "Emin", "Pmax", "Pmin", "Qmax", "Qmin", "mp", "mq", "kppmax",
+                "kipmax", "kpqmax", "kiqmax", "kpv", "kiv")
+
+
+def _exact(target: float, guess: float, reads: Callable[[float], float]) -> float:
+    """A float ``v`` near ``guess`` with ``reads(v) == target`` exactly (``reads``: the reader's
+    own per-unit rule), so that a written file reads back to the same numbers."""
+    up = down = float(guess)
+    for _ in range(64):
+        for v in (up, down):
+            if reads(v) == target:
+                return v
+        up, down = float(np.nextafter(up, np.inf)), float(np.nextafter(down, -np.inf))
+    return float(guess)
+
+
+def write_psse(grid: Grid, raw: Path | str, dyr: Path | str, config: Any = None) -> tuple[Path, Path]:
+    """Write ``grid`` as RAW v33 and DYR, so that a user with PSS/E can rerun its cases.
+
+    The synchronous machines are written with their DYR records (the classical data as
+    ``GENCLS``, with X'd as the source reactance, when the grid has none); every GFM is a
+    generator at its site with MBASE its rating, ZSORCE Re + jXe on that base and PG its
+    dispatch, and a PSS/E 36 ``REGFMA1`` record (``bus 'REGFMA1' id Vflag QVflag TPf TQf TVf
+    Imax Emax Emin Pmax Pmin Qmax Qmin mp mq kppmax kipmax kpqmax kiqmax kpv kiv /``) of
+    ``config`` (a :class:`~gfm_env.parameters.ModelConfig`; default the current one). The
+    model's P-measurement delay (``p_avg_cycles``, ``p_delay``) has no REGFMA1 field and is
+    not written. The topologies go in the second title line. :func:`from_psse` reads the
+    files back into the same grid (the same data hash).
+    """
+    from gfm_env.parameters import ModelConfig
+    from gfm_env.psse import (
+        Area,
+        Branch,
+        Bus,
+        DyrRecord,
+        FixedShunt,
+        Generator,
+        Load,
+        Raw,
+        Transformer,
+        write_dyr,
+        write_raw,
+    )
+
+    cfg = config if config is not None else ModelConfig()
+    c, sb = grid.case, 100.0
+    numbers = {a: k + 1 for k, a in enumerate(dict.fromkeys([*grid.areas, *grid.bus_area.values()]))}
+    ide = {SLACK: 3, PV: 2, PQ: 1}
+    buses = tuple(Bus(int(n), str(n), 100.0, ide[int(t)], numbers[grid.bus_area[int(n)]], 1, float(v), 0.0)
+                  for n, t, v in zip(c.bus, c.bus_type, c.v_set))
+    def mw(value: float) -> float:  # a pu value as MW that reads back (the rule: MW / SBASE)
+        return _exact(float(value), float(value) * sb, lambda v: (v + 0.0 + 0.0) / sb)
+
+    loads = tuple(Load(int(n), "1", 1, numbers[grid.bus_area[int(n)]], mw(p), mw(q), 0.0, 0.0, 0.0, 0.0)
+                  for n, p, q in zip(c.bus, c.p_load, c.q_load) if p != 0 or q != 0)
+    gs = np.zeros(c.n_bus) if c.gs is None else c.gs
+    bs = np.zeros(c.n_bus) if c.bs is None else c.bs
+    shunts = tuple(FixedShunt(int(n), "1", 1, _exact(float(g), float(g) * sb, lambda v: 0.0 + v / sb),
+                              _exact(float(b), float(b) * sb, lambda v: 0.0 + v / sb))
+                   for n, g, b in zip(c.bus, gs, bs) if g != 0 or b != 0)
+    transformer = transformer_flags(c)
+    branches = tuple(Branch(int(f), int(t), "1", float(r), float(x), float(b), 0.0, 0.0, 0.0, 0.0, 1)
+                     for f, t, r, x, b, tr in zip(c.f_bus, c.t_bus, c.r, c.x, c.b, transformer) if not tr)
+    transformers = tuple(Transformer(int(f), int(t), "1", 1, 1, 1, 0.0, 0.0, 1, float(r), float(x), sb, float(tap),
+                                     0.0, 0.0, 1.0, 0.0)
+                         for f, t, r, x, b, tap, tr in zip(c.f_bus, c.t_bus, c.r, c.x, c.b, c.tap, transformer) if tr)
+    records = {(r.bus, r.id): r for r in grid.dyr if r.model in MODELED}
+    gens, dyr_out = [], []
+    for k, (n, mva, H, D, xdp, pg) in enumerate(zip(c.gen_bus, c.gen_mva, c.H, c.D, c.xd_p, c.pg)):
+        gid = c.gen_id[k] if c.gen_id is not None else "1"
+        vs = float(c.v_set[c.bus_index[int(n)]])
+        own = records.get((int(n), gid))
+        mva = float(mva)
+        if own is None or own.model == "GENCLS":  # X'd is the source reactance (the reader's rule: ZX SBASE / MBASE)
+            zx = _exact(float(xdp), float(xdp) * mva / sb, lambda v, m=mva: v * (sb / m))
+        else:  # ZSORCE is X''d (GENROU's 11th, GENSAL's 9th parameter)
+            zx = own.params[10 if own.model == "GENROU" else 8]
+        gens.append(Generator(int(n), gid, mw(pg), 0.0, 9999.0, -9999.0, vs, 0, mva, 0.0, zx, 0.0, 0.0, 1.0, 1))
+        if own is None:  # H and D on the machine base (the rule: H MBASE / SBASE)
+            on_machine = tuple(_exact(float(v), float(v) * sb / mva, lambda x, m=mva: x * (m / sb)) for v in (H, D))
+            own = DyrRecord(int(n), "GENCLS", gid, on_machine)
+        dyr_out.append(own)
+    dyr_out += [r for r in grid.dyr if r.model not in MODELED]
+    g = cfg.gfm
+    rating = cfg.sizing.rating_factor * np.abs(c.p_load + 1j * c.q_load)[[c.bus_index[b] for b in grid.gfm_buses]]
+    mp = np.broadcast_to(np.asarray(g.mp, float), (grid.n_gfm,))
+    for k, (n, s_rated) in enumerate(zip(grid.gfm_buses, rating)):
+        gens.append(Generator(int(n), "GF", float(cfg.sizing.dispatch * s_rated * sb), 0.0, g.Qmax * s_rated * sb,
+                              g.Qmin * s_rated * sb, float(c.v_set[c.bus_index[n]]), 0, float(s_rated * sb), g.Re,
+                              g.Xe, 0.0, 0.0, 1.0, 1))
+        cons = {"TPf": g.TPf, "TQf": g.TQf, "TVf": g.TVf, "Imax": g.Imax, "Emax": g.Emax, "Emin": g.Emin,
+                "Pmax": g.Pmax, "Pmin": g.Pmin, "Qmax": g.Qmax, "Qmin": g.Qmin, "mp": float(mp[k]), "mq": g.mq,
+                "kppmax": g.kppmax, "kipmax": g.kipmax, "kpqmax": g.kpqmax, "kiqmax": g.kiqmax, "kpv": g.kpv,
+                "kiv": g.kiv}
+        dyr_out.append(DyrRecord(int(n), "REGFMA1", "GF", (1.0, 1.0, *(float(cons[k]) for k in REGFMA1_CONS))))
+    topologies = "; ".join(f"{name}={','.join(out)}" for name, out in grid.topologies.items())
+    areas = tuple(Area(k, a) for a, k in numbers.items())
+    title = (f"{grid.name}: written by gfm_env from {grid.source or 'a Grid'}"[:80], f"{_TOPOLOGY_TITLE} {topologies}")
+    case_raw = Raw(str(raw), 33, sb, 60.0, title, buses, loads, shunts, tuple(gens), branches, transformers, (), areas)
+    return write_raw(case_raw, raw), write_dyr(dyr_out, dyr)
+
+
+def _title_topologies(raw: Raw) -> dict[str, tuple[str, ...]] | None:
+    """The topologies a RAW written by :func:`write_psse` carries in its title, or None."""
+    for line in raw.title:
+        if line.startswith(_TOPOLOGY_TITLE):
+            out = {}
+            for item in line[len(_TOPOLOGY_TITLE):].split(";"):
+                name, _, branches = item.strip().partition("=")
+                out[name] = tuple(b for b in branches.split(",") if b)
+            return out
+    return None
 
 
 # -- shipped grids ----------------------------------------------------------------------------------

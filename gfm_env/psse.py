@@ -25,6 +25,8 @@ import logging
 from dataclasses import dataclass
 from pathlib import Path
 
+import numpy as np
+
 logger = logging.getLogger(__name__)
 
 #: RAW versions read.
@@ -481,48 +483,49 @@ def _q(text: str) -> str:
     return "'" + text.replace("'", "") + "'"
 
 
+def _f(value: float) -> str:
+    """A number as it reads back exactly (``repr`` of the float)."""
+    return repr(float(value))
+
+
+def _row(*fields: object) -> str:
+    """One RAW record: floats as ``repr`` (they read back exactly), ints as they are, strings quoted."""
+    return ", ".join(_q(v) if isinstance(v, str) else str(v) if isinstance(v, (int, np.integer)) and not
+                     isinstance(v, bool) else _f(v) for v in fields)
+
+
 def write_raw(raw: Raw, path: Path | str) -> Path:
     """Write ``raw`` as a RAW v33 file (fixed shunts in their own block)."""
     path = Path(path)
-    lines = [f"0, {raw.sbase:.2f}, 33, 0, 1, {raw.frequency:.2f}     / written by gfm_env",
-             raw.title[0], raw.title[1]]
-    for b in raw.buses:
-        lines.append(f"{b.number}, {_q(b.name)}, {b.base_kv!r}, {b.ide}, {b.area}, {b.zone}, 1, {b.vm!r}, "
-                     f"{b.va_deg!r}, 1.1, 0.9, 1.1, 0.9")
+    lines = [f"0, {raw.sbase:.2f}, 33, 0, 1, {raw.frequency:.2f}     / written by gfm_env", raw.title[0], raw.title[1]]
+    lines += [_row(b.number, b.name, b.base_kv, b.ide, b.area, b.zone, 1, b.vm, b.va_deg, 1.1, 0.9, 1.1, 0.9)
+              for b in raw.buses]
     lines.append("0 / END OF BUS DATA, BEGIN LOAD DATA")
-    for d in raw.loads:
-        lines.append(f"{d.bus}, {_q(d.id)}, {d.status}, {d.area}, 1, {d.pl!r}, {d.ql!r}, {d.ip!r}, {d.iq!r}, "
-                     f"{d.yp!r}, {d.yq!r}, 1, 1, 0")
+    lines += [_row(d.bus, d.id, d.status, d.area, 1, d.pl, d.ql, d.ip, d.iq, d.yp, d.yq, 1, 1, 0) for d in raw.loads]
     lines.append("0 / END OF LOAD DATA, BEGIN FIXED SHUNT DATA")
     shunts = list(raw.shunts) + [FixedShunt(b.number, "1", 1, b.gl_mw, b.bl_mvar) for b in raw.buses
                                  if b.gl_mw or b.bl_mvar]
-    for s in shunts:
-        lines.append(f"{s.bus}, {_q(s.id)}, {s.status}, {s.gl!r}, {s.bl!r}")
+    lines += [_row(s.bus, s.id, s.status, s.gl, s.bl) for s in shunts]
     lines.append("0 / END OF FIXED SHUNT DATA, BEGIN GENERATOR DATA")
-    for g in raw.generators:
-        lines.append(f"{g.bus}, {_q(g.id)}, {g.pg!r}, {g.qg!r}, {g.qt!r}, {g.qb!r}, {g.vs!r}, {g.ireg}, {g.mbase!r}, "
-                     f"{g.zr!r}, {g.zx!r}, {g.rt!r}, {g.xt!r}, {g.gtap!r}, {g.status}, 100.0, 9999.0, -9999.0, 1, 1.0")
+    lines += [_row(g.bus, g.id, g.pg, g.qg, g.qt, g.qb, g.vs, g.ireg, g.mbase, g.zr, g.zx, g.rt, g.xt, g.gtap,
+                   g.status, 100.0, 9999.0, -9999.0, 1, 1.0) for g in raw.generators]
     lines.append("0 / END OF GENERATOR DATA, BEGIN BRANCH DATA")
-    for r in raw.branches:
-        lines.append(f"{r.i}, {r.j}, {_q(r.ckt)}, {r.r!r}, {r.x!r}, {r.b!r}, 0.0, 0.0, 0.0, {r.gi!r}, {r.bi!r}, "
-                     f"{r.gj!r}, {r.bj!r}, {r.status}, 1, 0.0, 1, 1.0")
+    lines += [_row(r.i, r.j, r.ckt, r.r, r.x, r.b, 0.0, 0.0, 0.0, r.gi, r.bi, r.gj, r.bj, r.status, 1, 0.0, 1, 1.0)
+              for r in raw.branches]
     lines.append("0 / END OF BRANCH DATA, BEGIN TRANSFORMER DATA")
     for t in raw.transformers:
-        lines += [f"{t.i}, {t.j}, 0, {_q(t.ckt)}, {t.cw}, {t.cz}, {t.cm}, {t.mag1!r}, {t.mag2!r}, 2, '', {t.status}, "
-                  "1, 1.0, 0, 1.0, 0, 1.0, 0, 1.0, ''",
-                  f"{t.r12!r}, {t.x12!r}, {t.sbase12!r}",
-                  f"{t.windv1!r}, {t.nomv1!r}, {t.ang1!r}, 0.0, 0.0, 0.0, 0, 0, 1.1, 0.9, 1.1, 0.9, 33, 0, 0.0, 0.0, "
-                  "0.0",
-                  f"{t.windv2!r}, {t.nomv2!r}"]
+        lines += [_row(t.i, t.j, 0, t.ckt, t.cw, t.cz, t.cm, t.mag1, t.mag2, 2, "", t.status, 1, 1.0, 0, 1.0, 0, 1.0,
+                       0, 1.0, ""),
+                  _row(t.r12, t.x12, t.sbase12),
+                  _row(t.windv1, t.nomv1, t.ang1, 0.0, 0.0, 0.0, 0, 0, 1.1, 0.9, 1.1, 0.9, 33, 0, 0.0, 0.0, 0.0),
+                  _row(t.windv2, t.nomv2)]
     lines.append("0 / END OF TRANSFORMER DATA, BEGIN AREA DATA")
-    for a in raw.areas:
-        lines.append(f"{a.number}, 0, 0.0, 10.0, {_q(a.name)}")
+    lines += [_row(a.number, 0, 0.0, 10.0, a.name) for a in raw.areas]
     lines.append("0 / END OF AREA DATA, BEGIN TWO-TERMINAL DC DATA")
     for block in ("TWO-TERMINAL DC", "VOLTAGE SOURCE CONVERTER", "IMPEDANCE CORRECTION", "MULTI-TERMINAL DC",
                   "MULTI-SECTION LINE", "ZONE", "INTER-AREA TRANSFER", "OWNER", "FACTS CONTROL DEVICE"):
         lines.append(f"0 / END OF {block} DATA")
-    for s in raw.switched_shunts:
-        lines.append(f"{s.bus}, 0, 0, {s.status}, 1.1, 0.9, 0, 100.0, '', {s.binit!r}, 1, {s.binit!r}")
+    lines += [_row(s.bus, 0, 0, s.status, 1.1, 0.9, 0, 100.0, "", s.binit, 1, s.binit) for s in raw.switched_shunts]
     lines += ["0 / END OF SWITCHED SHUNT DATA", "0 / END OF GNE DEVICE DATA", "0 / END OF INDUCTION MACHINE DATA",
               "Q"]
     path.write_text("\n".join(lines) + "\n")
