@@ -22,9 +22,9 @@ import matplotlib.pyplot as plt  # noqa: E402
 PAPER_OPTIMA = OPTIMA
 
 
-def plot_sweep(csv_path: Path, png_path: Path) -> None:
-    """J vs mp, one curve per scenario, our minimum and the paper's optimum marked, and the
-    gains beyond the critical gain (linearly unstable) shaded."""
+def plot_sweep(csv_path: Path, png_path: Path, paper: bool = True, title: str = "") -> None:
+    """J vs mp, one curve per scenario, our minimum and (``paper``: a 68-bus grid) the paper's
+    optimum marked, and the gains beyond the critical gain (linearly unstable) shaded."""
     rows = read_frame(csv_path)
     scenarios = sorted(rows["scenario"].unique())
     fig, axes = plt.subplots(1, len(scenarios), figsize=(3.2 * len(scenarios), 3.2), sharey=True)
@@ -41,7 +41,8 @@ def plot_sweep(csv_path: Path, png_path: Path) -> None:
         inside = [(j, m) for m, j, _ in pts if m <= MP_RANGE[1]]
         j_min, m_min = min(inside)
         ax.axvline(m_min, color="C0", ls=":", lw=1)
-        ax.axvline(PAPER_OPTIMA.get(sc, float("nan")), color="C1", ls="--", lw=1, label="paper optimum")
+        if paper:
+            ax.axvline(PAPER_OPTIMA.get(sc, float("nan")), color="C1", ls="--", lw=1, label="paper optimum")
         critical = on["mp_critical"].dropna().unique() if "mp_critical" in on else []
         c = float(critical[0]) if len(critical) else float("inf")
         if c < mp[-1]:
@@ -50,7 +51,10 @@ def plot_sweep(csv_path: Path, png_path: Path) -> None:
         ax.set_xlabel("droop gain mp [pu]")
         ax.grid(alpha=0.3)
     axes[0].set_ylabel("cost J")
-    axes[0].legend(fontsize=7)
+    if axes[0].get_legend_handles_labels()[0]:
+        axes[0].legend(fontsize=7)
+    if title:
+        fig.suptitle(title, fontsize=10)
     fig.tight_layout()
     png_path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(png_path, dpi=120)

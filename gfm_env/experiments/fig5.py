@@ -29,7 +29,8 @@ def fig5_response(system: System, gains: Sequence[float] | np.ndarray) -> tuple[
     over :data:`~gfm_env.paper.FIG5_T_END` s, and the peak-to-peak GFM frequency over
     :data:`~gfm_env.paper.FIG5_LATE` s to the end [Hz] (B,): the largest over the 35 GFMs,
     NaN for a diverged run."""
-    traj = simulate(system, fig5_disturbance(size=FIG5_LOAD), np.asarray(gains, float), t_end=FIG5_T_END)
+    traj = simulate(system, fig5_disturbance(size=FIG5_LOAD, grid=system.grid), np.asarray(gains, float),
+                    t_end=FIG5_T_END)
     late = F_NOM_HZ * traj.dw_gfm[:, traj.t >= FIG5_LATE - 1e-9]
     pp = (late.max(axis=1) - late.min(axis=1)).max(axis=1)
     return traj, np.where(traj.stable, pp, np.nan)

@@ -3,6 +3,9 @@
 A :class:`~gfm_env.experiments.study.Study` of three stamped steps (the sweep, the ESC
 tracking, the Fig. 5 response), then the benchmark (a study of its own in
 ``<out>/benchmark``), then the figures and ``report.md``, drawn from the result files only.
+On another grid (``--grid``) the same study runs on its topologies and Switching cases, the
+report states ours beside the paper's only for the 68-bus grids, and the benchmark (the
+paper's grid's) is left out.
 A step is skipped only when its files are intact and carry the stamp it would write, so an
 interrupted run resumes where it stopped and a full run after ``--quick`` redoes
 everything (``force=True`` redoes it anyway).
@@ -23,7 +26,8 @@ from gfm_env.experiments.benchmark import QUICK as BENCH_QUICK
 from gfm_env.experiments.benchmark import SCENARIOS, Benchmark, BenchmarkBudget
 from gfm_env.experiments.fig5 import FIG5_DAMPED_PP_HZ, FIG5_OSCILLATING_PP_HZ
 from gfm_env.experiments.study import Step, Study
-from gfm_env.experiments.sweep import QUICK_STEP, STEP
+from gfm_env.experiments.sweep import QUICK_STEP, STEP, grid_field
+from gfm_env.grid import DEFAULT_GRID, GRIDS, Grid, as_grid, is_default
 from gfm_env.paper import COST_LEVELS, ESC_BANDS, FIG5_DAMPED_MP, FIG5_LATE, FIG5_T_END, MP_RANGE, OPTIMA, REFERENCE_MP
 from gfm_env.results import read_frame, write_csv
 
@@ -48,25 +52,31 @@ FULL = Budget(sweep_step=STEP, benchmark=BENCH_FULL)
 
 
 # -- simulation steps (each writes CSV) --------------------------------------------------
-def run_sweep(out: Path, step: float, executor: Executor | None = None) -> None:
-    """Fig. 3 data: J and its terms vs mp in S1-S4 (``sweep.csv``)."""
+def run_sweep(out: Path, step: float, executor: Executor | None = None, grid: str | Grid = DEFAULT_GRID) -> None:
+    """Fig. 3 data: J and its terms vs mp in the grid's topologies, S1-S4 (``sweep.csv``)."""
     from gfm_env.experiments.sweep import run_sweep as sweep
 
-    sweep(out, step, executor=executor)
+    sweep(out, step, executor=executor, grid=grid)
 
 
-def run_esc_tracking(out: Path) -> None:
-    """Fig. 4 data: relay ESC gain and cost per iteration in paper cases 1-3 (``esc_tracking.csv``)."""
+def run_esc_tracking(out: Path, grid: str | Grid = DEFAULT_GRID) -> None:
+    """Fig. 4 data: relay ESC gain and cost per iteration in the grid's Switching cases, the
+    paper's 1-3 (``esc_tracking.csv``)."""
     from agents import Oracle, RelayESC
-    from gfm_env.experiments.rollouts import run_policies
+    from gfm_env.config import make_config
+    from gfm_env.env import layout_of
+    from gfm_env.experiments.rollouts import env_kwargs, run_policies
     from gfm_env.paper import N_EVENTS
 
     best = _optima(out)
     rows = []
-    for case in (1, 2, 3):
-        env_id, extra = SCENARIOS[f"case{case}"]
-        esc = run_policies({"esc": RelayESC()}, env_id, [0], N_EVENTS, **extra)["esc"]
-        oracle = run_policies({"o": Oracle(best)}, env_id, [0], N_EVENTS, **extra, observe_topology=True)["o"]
+    on = {} if is_default(grid) else {"grid": grid}
+    for case in sorted(as_grid(grid).cases):
+        env_id, extra = SCENARIOS["case1"][0], {"case": case}
+        layout = layout_of(make_config(**env_kwargs(env_id, **extra, **on, observe_topology=True)))
+        esc = run_policies({"esc": RelayESC()}, env_id, [0], N_EVENTS, **extra, **on)["esc"]
+        oracle = run_policies({"o": Oracle(best, layout=layout)}, env_id, [0], N_EVENTS, **extra, **on,
+                              observe_topology=True)["o"]
         for t in range(esc.J.shape[1]):
             rows.append({"case": case, "iteration": t, "mp": esc.mp[0, t], "J": esc.J[0, t],
                          "topology": esc.topology[0, t], "mp_oracle": oracle.mp[0, t], "J_oracle": oracle.J[0, t]})
@@ -82,14 +92,14 @@ def fig5_gains(out: Path) -> tuple[float, ...]:
     return tuple(dict.fromkeys((mp_esc, FIG5_DAMPED_MP, REFERENCE_MP)))
 
 
-def run_fig5(out: Path) -> None:
-    """Fig. 5 data: frequencies after tripping 26-28 with +20 % load (sustained) over 20 s,
-    at :func:`fig5_gains` (``fig5.csv``)."""
+def run_fig5(out: Path, grid: str | Grid = DEFAULT_GRID) -> None:
+    """Fig. 5 data: frequencies after tripping 26-28 (the grid's first line out in S2) with
+    +20 % load (sustained) over 20 s, at :func:`fig5_gains` (``fig5.csv``)."""
     from gfm_env.experiments.fig5 import fig5_response
     from gfm_env.simulator import get_system
 
     gains = fig5_gains(out)
-    traj, _ = fig5_response(get_system("S1"), gains)
+    traj, _ = fig5_response(get_system("S1", grid=grid), gains)
     rows = []
     for k, t in enumerate(traj.t):
         for b, mp in enumerate(gains):
@@ -106,14 +116,19 @@ def _optima(out: Path) -> dict[str, float]:
 
 
 # -- figures and report (read results only) ----------------------------------------------
-def draw(out: Path) -> None:
+def draw(out: Path, grid: str | Grid = DEFAULT_GRID) -> None:
     """All figures and ``report.md`` from the result files."""
     from gfm_env.figures import plot_esc_tracking, plot_fig5, plot_sweep
 
-    plot_sweep(out / "sweep.csv", out / "fig3_cost_vs_droop.png")
+    name = as_grid(grid).name
+    plot_sweep(out / "sweep.csv", out / "fig3_cost_vs_droop.png", paper=name.startswith("ieee68"),
+               title="" if is_default(grid) else f"grid {name}")
     plot_esc_tracking(out / "esc_tracking.csv", out / "fig4_esc_tracking.png")
     plot_fig5(out / "fig5.csv", out / "fig5_frequency_response.png")
-    write_report(out)
+    if is_default(grid):
+        write_report(out)
+    else:
+        write_grid_report(out, as_grid(grid))
 
 
 def write_report(out: Path) -> None:
@@ -173,6 +188,58 @@ def write_report(out: Path) -> None:
     tmp.replace(out / "report.md")
 
 
+def write_grid_report(out: Path, grid: Grid) -> None:
+    """``report.md`` of the study on another grid: per topology the optimum, the cost's range,
+    its shape (convex on the grid of gains? an interior optimum?) and the critical gain; the
+    relay ESC's band after each switch; Fig. 5's oscillation. The paper's numbers are the
+    68-bus's, so they stand beside ours only for ``ieee68_tf``."""
+    from gfm_env.paper import OPTIMA
+
+    best = _optima(out)
+    sweep = read_frame(out / "sweep.csv")
+    paper = grid.name.startswith("ieee68")
+    lines = [f"# gfm_env reproduction report: grid {grid.name}", "",
+             f"{grid!r}; {grid.source}. Model: `ModelConfig()` defaults; event: +10 % load pulse 0-5 s, 10-s "
+             f"window; cost on the SG centre-of-inertia frequency, references at mp = {REFERENCE_MP}. Topologies: "
+             + "; ".join(f"{t} ({', '.join(o) + ' out' if o else 'all in service'})"
+                         for t, o in grid.topologies.items()) + ".", "", "![Fig. 3](fig3_cost_vs_droop.png)", "",
+             "| topology | optimum [pu] | " + ("paper (68-bus) | " if paper else "") + "J range | convex on the "
+             "gain grid | interior optimum | critical gain [pu] |",
+             "|---|---|" + ("---|" if paper else "") + "---|---|---|---|"]
+    for t in grid.topology_names:
+        on = sweep[(sweep["scenario"] == t) & (sweep["mp"] <= MP_RANGE[1])].sort_values("mp")
+        J = on["J"].to_numpy(float)
+        slopes = np.diff(J) / np.diff(on["mp"].to_numpy(float))
+        convex = bool(np.all(np.diff(slopes) >= -1e-9))
+        interior = MP_RANGE[0] < best[t] < MP_RANGE[1]
+        critical = on["mp_critical"].dropna().unique()
+        lines.append(f"| {t} | {best[t]:.4f} | " + (f"≈ {OPTIMA.get(t, float('nan'))} | " if paper else "")
+                     + f"{J.min():.1f}-{J.max():.1f} | {'yes' if convex else 'no'} | {'yes' if interior else 'no'} | "
+                     + (f"{float(critical[0]):.4f}" if len(critical) else "-") + " |")
+    tracking = read_frame(out / "esc_tracking.csv")
+    lines += ["", "Relay ESC (the paper's Algorithm 1, x0 at 90 % of the range, K = 10 %) in each Switching case: "
+              "the band of its last 10 gains in each topology, and the topology's optimum.", "",
+              "| case | topology | ESC band [pu] | optimum [pu] |", "|---|---|---|---|"]
+    for case in sorted(grid.cases):
+        on = tracking[tracking["case"] == case]
+        for topo in dict.fromkeys(on["topology"]):
+            mp = on[on["topology"] == topo]["mp"].to_numpy(float)[-10:]
+            lines.append(f"| {case} | {topo} | {min(mp):.4f}-{max(mp):.4f} | {best[topo]:.4f} |")
+    fig5 = read_frame(out / "fig5.csv")
+    lines += ["", f"Fig. 5 (trip {grid.fig5_branch()} with +20 % load, sustained): GFM frequency peak-to-peak over "
+              f"{FIG5_LATE:g}-{FIG5_T_END:g} s.", "", "| mp [pu] | peak-to-peak [Hz] | stable |", "|---|---|---|"]
+    for mp in sorted(fig5["mp"].unique()):
+        on = fig5[fig5["mp"] == mp]
+        late = on[on["t"] >= FIG5_LATE - 1e-9]
+        pp = float(late["gfm_max_hz"].max()) - float(late["gfm_min_hz"].min())
+        lines.append(f"| {mp} | {pp:.3g} | {bool(on['stable'].all())} |")
+    lines += ["", "![Fig. 4](fig4_esc_tracking.png)", "", "![Fig. 5](fig5_frequency_response.png)", "",
+              "The agent benchmark runs on the paper's grid only (`gfm-env reproduce` without `--grid`).", ""]
+    tmp = out / "report.tmp"
+    tmp.write_text("\n".join(lines))
+    tmp.replace(out / "report.md")
+
+
 def _spatial_section(out: Path) -> list[str]:
     """The spatial study's block when ``<out>/spatial`` holds an intact one, else how to make it
     (it is not part of the reproduction: about 40 minutes here, ``gfm-env spatial --full``)."""
@@ -191,21 +258,22 @@ class Reproduction(Study):
     as stamped steps (:class:`~gfm_env.experiments.study.Study`)."""
 
     def __init__(self, out: Path, budget: Budget, force: bool = False, executor: Executor | None = None,
-                 jobs: int = 1):
+                 jobs: int = 1, grid: str | Grid = DEFAULT_GRID):
         super().__init__(Path(out), force=force, executor=executor, jobs=jobs)
         self.kind = "reproduce"
         self.record_name = "reproduce_run.json"
-        self.budget = budget
+        self.budget, self.grid = budget, grid
 
     def record_fields(self) -> dict:
         return {"sweep_step": self.budget.sweep_step}
 
     def steps(self) -> list[Step]:
-        out, step = self.out, self.budget.sweep_step
-        return [Step("sweep", ("sweep.csv",), lambda: run_sweep(out, step, self.executor),
-                     lambda: {"sweep_step": step}),
-                Step("esc tracking", ("esc_tracking.csv",), lambda: run_esc_tracking(out), reads=("sweep.csv",)),
-                Step("fig5", ("fig5.csv",), lambda: run_fig5(out), reads=("esc_tracking.csv",))]
+        out, step, grid, on = self.out, self.budget.sweep_step, self.grid, grid_field(self.grid)
+        return [Step("sweep", ("sweep.csv",), lambda: run_sweep(out, step, self.executor, grid),
+                     lambda: {"sweep_step": step, **on}),
+                Step("esc tracking", ("esc_tracking.csv",), lambda: run_esc_tracking(out, grid), lambda: on,
+                     reads=("sweep.csv",)),
+                Step("fig5", ("fig5.csv",), lambda: run_fig5(out, grid), lambda: on, reads=("esc_tracking.csv",))]
 
 
 def _weights_section(out: Path) -> list[str]:
@@ -221,9 +289,10 @@ def _weights_section(out: Path) -> list[str]:
 
 
 def reproduce(out: Path = Path("results"), quick: bool = False, force: bool = False,
-              executor: Executor | None = None) -> Path:
+              executor: Executor | None = None, grid: str | Grid = DEFAULT_GRID) -> Path:
     """Run every step whose results are missing or were made with another budget, version or
-    code, then the benchmark, then draw the figures and the report; returns report.md.
+    code, then the benchmark (the paper's grid only), then draw the figures and the report;
+    returns report.md.
 
     ``executor`` runs the sweep's and the benchmark's tasks (default: the benchmark's
     local processes, :data:`~gfm_env.experiments.benchmark.DEFAULT_JOBS`).
@@ -233,9 +302,10 @@ def reproduce(out: Path = Path("results"), quick: bool = False, force: bool = Fa
 
     budget = QUICK if quick else FULL
     with folder_lock(out):
-        Reproduction(out, budget, force=force, executor=executor, jobs=DEFAULT_JOBS).run()
-        Benchmark(out / "benchmark", budget.benchmark, force=force, executor=executor).run()
-        draw(out)
+        Reproduction(out, budget, force=force, executor=executor, jobs=DEFAULT_JOBS, grid=grid).run()
+        if is_default(grid):
+            Benchmark(out / "benchmark", budget.benchmark, force=force, executor=executor).run()
+        draw(out, grid)
     return out / "report.md"
 
 
@@ -251,9 +321,12 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--quick", action="store_true", help="smoke run (about a minute)")
     parser.add_argument("--force", action="store_true", help="redo steps whose results exist")
     parser.add_argument("--out", type=Path, default=Path("results"))
+    parser.add_argument("--grid", default=DEFAULT_GRID, help=f"the grid, among {sorted(GRIDS)}")
     executors.add_arguments(parser, jobs=DEFAULT_JOBS)
     args = parser.parse_args(argv)
     check_out(parser, args.out)
+    if args.grid not in GRIDS:
+        parser.error(f"--grid must be one of {sorted(GRIDS)}, got {args.grid!r}")
     with locked(parser, args.out), executors.from_args(parser, args) as executor:
-        report = reproduce(args.out, quick=args.quick, force=args.force, executor=executor)
+        report = reproduce(args.out, quick=args.quick, force=args.force, executor=executor, grid=args.grid)
     print(f"report -> {report}")

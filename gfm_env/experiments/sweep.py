@@ -1,9 +1,9 @@
-"""Sweep the droop gain over S1-S4 (paper Fig. 3): J and its raw terms per gain.
+"""Sweep the droop gain over a grid's topologies (paper Fig. 3: S1-S4): J and its raw terms per gain.
 
 Writes ``<out>/sweep.csv`` (one row per scenario and gain) and ``<out>/sweep.png``.
 Command line (``gfm-env sweep`` or ``python scripts/sweep.py``)::
 
-    gfm-env sweep [--step 0.0005] [--quick] [--config default|bare|limited] [--out results]
+    gfm-env sweep [--step 0.0005] [--quick] [--config default|bare|limited] [--grid ieee68] [--out results]
     gfm-env sweep --executor ray [--ray-address HOST:PORT]   # one task per topology on Ray
     gfm-env sweep --plot-only          # redraw the figure from the CSV
 
@@ -26,8 +26,9 @@ from gfm_env.evaluate import score
 from gfm_env.executor import Executor, mapper
 from gfm_env.experiments.flags import check_out, locked
 from gfm_env.experiments.study import Step, Study
+from gfm_env.grid import DEFAULT_GRID, GRIDS, Grid, as_grid
 from gfm_env.metrics import CostSpec
-from gfm_env.paper import MP_RANGE, REFERENCE_MP, TOPOLOGIES
+from gfm_env.paper import MP_RANGE, REFERENCE_MP
 from gfm_env.scenarios import Disturbance
 from gfm_env.simulator import get_system
 
@@ -51,27 +52,28 @@ def sweep_gains(step: float) -> np.ndarray:
 
 def sweep_rows(gains: np.ndarray, config: ModelConfig | None = None, spec: CostSpec | None = None,
                disturbance: Disturbance | None = None, t_end: float = 10.0,
-               executor: Executor | None = None) -> list[dict[str, object]]:
-    """J, raw and normalised terms and standard metrics for every gain in every topology.
+               executor: Executor | None = None, grid: str | Grid = DEFAULT_GRID) -> list[dict[str, object]]:
+    """J, raw and normalised terms and standard metrics for every gain in every topology of ``grid``.
 
     One task per topology (a batched simulation over all gains, :func:`topology_rows`),
     run by ``executor`` (default: here, in order); one row per (topology, gain), the
     columns of ``results/sweep.csv``.
     """
-    tasks = [(topology, np.asarray(gains, dtype=float), config, spec, disturbance, t_end) for topology in TOPOLOGIES]
+    tasks = [(topology, np.asarray(gains, dtype=float), config, spec, disturbance, t_end, grid)
+             for topology in as_grid(grid).topology_names]
     return [row for rows in mapper(executor)(topology_rows, tasks) for row in rows]
 
 
 def topology_rows(task: tuple) -> list[dict[str, object]]:
-    """The sweep rows of one topology: ``(topology, gains, config, spec, disturbance, t_end)``.
+    """The sweep rows of one topology: ``(topology, gains, config, spec, disturbance, t_end[, grid])``.
 
     Each row also carries the topology's critical gain (``mp_critical``, where the
     linearised system loses stability, :func:`gfm_env.linear.critical_gain`) and whether
     its gain lies below it (``small_signal_stable``)."""
     from gfm_env.linear import critical_gain
 
-    topology, gains, config, spec, disturbance, t_end = task
-    system = get_system(topology, config)
+    topology, gains, config, spec, disturbance, t_end, *grid = task
+    system = get_system(topology, config, *grid)
     sc = score(system, disturbance, gains, spec=spec, t_end=t_end)
     mp_critical = critical_gain(system)
     rows = []
@@ -85,12 +87,13 @@ def topology_rows(task: tuple) -> list[dict[str, object]]:
     return rows
 
 
-def run_sweep(out: Path, step: float = STEP, config: str = "default", executor: Executor | None = None) -> Path:
-    """J and its terms vs mp in S1-S4 under preset ``config``; writes and returns ``sweep.csv``."""
+def run_sweep(out: Path, step: float = STEP, config: str = "default", executor: Executor | None = None,
+              grid: str | Grid = DEFAULT_GRID) -> Path:
+    """J and its terms vs mp in the grid's topologies under preset ``config``; writes and returns ``sweep.csv``."""
     from gfm_env.devices import preset
     from gfm_env.results import write_csv
 
-    rows = sweep_rows(sweep_gains(step), preset(config), executor=executor)
+    rows = sweep_rows(sweep_gains(step), preset(config), executor=executor, grid=grid)
     path = Path(out) / "sweep.csv"
     write_csv(path, rows)
     return path
@@ -101,14 +104,26 @@ class Sweep(Study):
     step, preset and code reuses it."""
 
     def __init__(self, out: Path, step: float = STEP, config: str = "default", executor: Executor | None = None,
-                 force: bool = False):
+                 force: bool = False, grid: str | Grid = DEFAULT_GRID):
         super().__init__(Path(out), force=force, executor=executor)
-        self.kind, self.step, self.config = "sweep", step, config
+        self.kind, self.step, self.config, self.grid = "sweep", step, config, grid
         self.record_name = "sweep_run.json"
 
     def steps(self) -> list[Step]:
-        return [Step("sweep", ("sweep.csv",), lambda: run_sweep(self.out, self.step, self.config, self.executor),
-                     lambda: {"sweep_step": self.step, "config": self.config})]
+        return [Step("sweep", ("sweep.csv",),
+                     lambda: run_sweep(self.out, self.step, self.config, self.executor, self.grid),
+                     lambda: {"sweep_step": self.step, "config": self.config, **grid_field(self.grid)})]
+
+
+def grid_field(grid: str | Grid) -> dict[str, object]:
+    """A stamp's grid field: nothing for the default grid (its stamps stay as they were), else
+    the grid's name and data hash."""
+    from gfm_env.grid import is_default
+
+    if is_default(grid):
+        return {}
+    g = as_grid(grid)
+    return {"grid": {"name": g.name, "data_hash": g.data_hash}}
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -116,6 +131,7 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--step", type=float, default=STEP, help=f"gain step over {MP_RANGE} [pu]")
     parser.add_argument("--quick", action="store_true", help=f"coarse sweep (step {QUICK_STEP}) for a smoke run")
     parser.add_argument("--config", default="default", help="model preset: default, bare or limited")
+    parser.add_argument("--grid", default=DEFAULT_GRID, help=f"the grid, among {sorted(GRIDS)}")
     parser.add_argument("--out", type=Path, default=Path("results"))
     parser.add_argument("--plot-only", action="store_true", help="redraw sweep.png from sweep.csv")
     parser.add_argument("--force", action="store_true", help="redo the sweep even if its file is up to date")
@@ -126,6 +142,8 @@ def main(argv: list[str] | None = None) -> None:
 
     if args.config not in PRESETS:
         parser.error(f"--config must be one of {', '.join(PRESETS)}, got {args.config!r}")
+    if args.grid not in GRIDS:
+        parser.error(f"--grid must be one of {sorted(GRIDS)}, got {args.grid!r}")
     csv_path = args.out / "sweep.csv"
 
     from gfm_env.figures import plot_sweep
@@ -140,7 +158,7 @@ def main(argv: list[str] | None = None) -> None:
             parser.error(f"--step: {err}")
         with locked(parser, args.out), executors.from_args(parser, args) as executor:
             t0 = time.perf_counter()
-            Sweep(args.out, step, args.config, executor, force=args.force).run()
+            Sweep(args.out, step, args.config, executor, force=args.force, grid=args.grid).run()
         rows = read_frame(csv_path)
         print(f"{len(rows)} events in {time.perf_counter() - t0:.1f} s -> {csv_path}")
         for topology, on in rows[rows["mp"] <= MP_RANGE[1]].groupby("scenario", sort=False):
@@ -154,5 +172,6 @@ def main(argv: list[str] | None = None) -> None:
         missing = sorted({"scenario", "mp", "J", "stable"} - columns)
         if missing:
             parser.error(f"--plot-only: {csv_path} is not a sweep table: no column {missing}")
-    plot_sweep(csv_path, args.out / "sweep.png")
+    plot_sweep(csv_path, args.out / "sweep.png", paper=args.grid.startswith("ieee68"),
+               title="" if args.grid == DEFAULT_GRID else f"grid {args.grid}")
     print(f"figure -> {args.out / 'sweep.png'}")
