@@ -52,6 +52,9 @@ logger = logging.getLogger(__name__)
 
 #: The default grid: the paper's 68-bus from the project's tables.
 DEFAULT_GRID = "ieee68"
+#: The inertia [s, machine base] of a GENCLS record with H = 0, PSS/E's infinite bus: large
+#: enough that its speed does not move (1e-9 pu over a 20-s event on the 3-bus cases).
+INFINITE_BUS_H = 1e9
 #: The paper's topology schedules (cases 1-3): (first event, topology) pairs.
 PAPER_CASES: dict[int, tuple[tuple[int, str], ...]] = {
     1: ((0, "S1"), (30, "S2")),
@@ -201,9 +204,10 @@ class Grid:
         """A grid from a RAW file and its DYR (:func:`from_psse`: the same arguments)."""
         return from_psse(raw, dyr, **kwargs)
 
-    def to_psse(self, raw: Path | str, dyr: Path | str, config: Any = None) -> tuple[Path, Path]:
+    def to_psse(self, raw: Path | str, dyr: Path | str, config: Any = None, gfms: bool = True,
+                classical: bool = False) -> tuple[Path, Path]:
         """Write the grid as RAW v33 and DYR, its GFMs as PSS/E 36 ``REGFMA1`` records (:func:`write_psse`)."""
-        return write_psse(self, raw, dyr, config)
+        return write_psse(self, raw, dyr, config, gfms, classical)
 
     def replace(self, **changes: Any) -> Grid:
         """A copy with some fields changed (checked again)."""
@@ -295,7 +299,8 @@ def psse_case(raw: Raw, dyr: Sequence[DyrRecord] = (), strict: bool = False, not
       same admittances as t1 : 1, Z, 1 : t2). No phase shift (ANG1 = 0).
     - **Machines** (in service): P = PG / SBASE; from the DYR record on the machine base
       MBASE: H·(MBASE/SBASE) [s], D·(MBASE/SBASE) [pu power / pu speed], X'd·(SBASE/MBASE) [pu]
-      (GENCLS: X'd is the source reactance ZX of the RAW; GENROU and GENSAL: their X'd).
+      (GENCLS: X'd is the source reactance ZX of the RAW; GENROU and GENSAL: their X'd). A
+      GENCLS record with H = 0 is PSS/E's infinite bus: H = :data:`INFINITE_BUS_H`.
     - **Bus types**: PSS/E 1 PQ, 2 PV, 3 swing; a PV bus without a machine in service is PQ;
       PV and swing buses hold the machines' VS.
 
@@ -456,6 +461,8 @@ def _classical(rec: DyrRecord, gen: Any) -> tuple[float, float, float]:
         raise PsseError(rec.path, rec.line, f"{rec.model} at bus {rec.bus} id {rec.id!r} has {len(rec.params)} "
                                             f"parameters, needs {len(need)} ({', '.join(need)})")
     p = dict(zip(need, rec.params))
+    if rec.model == "GENCLS" and p["H"] == 0.0:  # PSS/E's infinite bus
+        return INFINITE_BUS_H, p["D"], gen.zx
     if not p["H"] > 0:
         raise PsseError(rec.path, rec.line, f"{rec.model} at bus {rec.bus} id {rec.id!r}: field H must be > 0 s, "
                                             f"got {p['H']!r}")
@@ -512,7 +519,7 @@ def from_psse(raw: Path | str, dyr: Path | str | None = None, *, name: str | Non
     if not is_connected(case, []):
         raise PsseError(raw_rec.path, None, "the network is not one piece: it has an island (every bus must be "
                                             "reached through branches in service)")
-    _check_power_flow(case, raw_rec.path)
+    base_power_flow(case, raw_rec.path)
     if isinstance(gfm_sites, str):
         if gfm_sites != "load_buses":
             raise ValueError(f"gfm_sites must be 'load_buses' or a list of bus numbers, got {gfm_sites!r}")
@@ -535,8 +542,10 @@ def from_psse(raw: Path | str, dyr: Path | str | None = None, *, name: str | Non
                 source=f"{raw}" + (f" + {dyr}" if dyr is not None else ""))
 
 
-def _check_power_flow(case: Case, path: str, out: Sequence[int] = ()) -> np.ndarray:
-    """The S1 power flow's voltages (generation as scheduled, no GFM); PsseError if it does not converge."""
+def base_power_flow(case: Case, path: str = "", out: Sequence[int] = ()) -> np.ndarray:
+    """The power flow of the case as given (generation as scheduled, no GFM; ``out``: branch
+    rows out of service): its complex bus voltages [pu]; PsseError (naming ``path``) if it
+    does not converge."""
     pg_bus = np.zeros(case.n_bus)
     np.add.at(pg_bus, [case.bus_index[b] for b in case.gen_bus], case.pg)
     try:
@@ -552,7 +561,7 @@ def n1_topologies(case: Case, candidates: Sequence[str]) -> dict[str, tuple[str,
     power flow converging, each on a corridor of its own (a parallel circuit of a line
     already chosen is skipped); S3 S2 and the next such line, if that pair does too (else
     S2 and S4)."""
-    V = _check_power_flow(case, "")
+    V = base_power_flow(case, "")
     Y = build_ybus(case, [])
     flows = []
     for bid in candidates:
@@ -566,7 +575,7 @@ def n1_topologies(case: Case, candidates: Sequence[str]) -> dict[str, tuple[str,
         if corridor in corridors:  # a parallel circuit of a line already chosen: the same outage again
             continue
         try:
-            _check_power_flow(case, "", [k])
+            base_power_flow(case, "", [k])
         except PsseError:
             continue
         ok.append(bid)
@@ -580,7 +589,7 @@ def n1_topologies(case: Case, candidates: Sequence[str]) -> dict[str, tuple[str,
         pair = [case.branch_index(ok[0]), case.branch_index(third)]
         if is_connected(case, pair):
             try:
-                _check_power_flow(case, "", pair)
+                base_power_flow(case, "", pair)
             except PsseError:
                 continue
             tops["S3"] = (ok[0], third)
@@ -611,7 +620,8 @@ def _exact(target: float, guess: float, reads: Callable[[float], float]) -> floa
     return float(guess)
 
 
-def write_psse(grid: Grid, raw: Path | str, dyr: Path | str, config: Any = None) -> tuple[Path, Path]:
+def write_psse(grid: Grid, raw: Path | str, dyr: Path | str, config: Any = None, gfms: bool = True,
+               classical: bool = False) -> tuple[Path, Path]:
     """Write ``grid`` as RAW v33 and DYR, so that a user with PSS/E can rerun its cases.
 
     The synchronous machines are written with their DYR records (the classical data as
@@ -622,7 +632,10 @@ def write_psse(grid: Grid, raw: Path | str, dyr: Path | str, config: Any = None)
     ``config`` (a :class:`~gfm_env.parameters.ModelConfig`; default the current one). The
     model's P-measurement delay (``p_avg_cycles``, ``p_delay``) has no REGFMA1 field and is
     not written. The topologies go in the second title line. :func:`from_psse` reads the
-    files back into the same grid (the same data hash).
+    files back into the same grid (the same data hash). ``gfms=False`` leaves the GFMs out
+    (the synchronous grid alone, for a tool without REGFMA1); ``classical=True`` writes every
+    machine as the classical model the simulator runs (``GENCLS``, X'd as ZSORCE, H and D of
+    the grid, its other DYR records left out).
     """
     from gfm_env.parameters import ModelConfig
     from gfm_env.psse import (
@@ -661,7 +674,7 @@ def write_psse(grid: Grid, raw: Path | str, dyr: Path | str, config: Any = None)
     transformers = tuple(Transformer(int(f), int(t), "1", 1, 1, 1, 0.0, 0.0, 1, float(r), float(x), sb, float(tap),
                                      0.0, 0.0, 1.0, 0.0)
                          for f, t, r, x, b, tap, tr in zip(c.f_bus, c.t_bus, c.r, c.x, c.b, c.tap, transformer) if tr)
-    records = {(r.bus, r.id): r for r in grid.dyr if r.model in MODELED}
+    records = {} if classical else {(r.bus, r.id): r for r in grid.dyr if r.model in MODELED}
     gens, dyr_out = [], []
     for k, (n, mva, H, D, xdp, pg) in enumerate(zip(c.gen_bus, c.gen_mva, c.H, c.D, c.xd_p, c.pg)):
         gid = c.gen_id[k] if c.gen_id is not None else "1"
@@ -677,11 +690,11 @@ def write_psse(grid: Grid, raw: Path | str, dyr: Path | str, config: Any = None)
             on_machine = tuple(_exact(float(v), float(v) * sb / mva, lambda x, m=mva: x * (m / sb)) for v in (H, D))
             own = DyrRecord(int(n), "GENCLS", gid, on_machine)
         dyr_out.append(own)
-    dyr_out += [r for r in grid.dyr if r.model not in MODELED]
+    dyr_out += [] if classical else [r for r in grid.dyr if r.model not in MODELED]
     g = cfg.gfm
     rating = cfg.sizing.rating_factor * np.abs(c.p_load + 1j * c.q_load)[[c.bus_index[b] for b in grid.gfm_buses]]
     mp = np.broadcast_to(np.asarray(g.mp, float), (grid.n_gfm,))
-    for k, (n, s_rated) in enumerate(zip(grid.gfm_buses, rating)):
+    for k, (n, s_rated) in enumerate(zip(grid.gfm_buses, rating) if gfms else ()):
         gens.append(Generator(int(n), "GF", float(cfg.sizing.dispatch * s_rated * sb), 0.0, g.Qmax * s_rated * sb,
                               g.Qmin * s_rated * sb, float(c.v_set[c.bus_index[n]]), 0, float(s_rated * sb), g.Re,
                               g.Xe, 0.0, 0.0, 1.0, 1))
