@@ -221,7 +221,7 @@ _LINE = "     {}, {},'{}', {}, {}, {}, 0,0,0, 0,0,0,0,{},1"
     ("island.raw", lambda ls: _replace(_replace(ls, "7,     8,'1 '", _LINE.format(7, 8, 1, 1.1e-2, 0.11, 0.19, 0)),
                                        "7,     8,'2 '", _LINE.format(7, 8, 2, 1.1e-2, 0.11, 0.19, 0)),
      r"island.raw: the network is not one piece: it has an island"),
-    ("diverges.raw", lambda ls: _replace(ls, "9,'1 ',1,   2,   1,  1767", "  9,'1 ',1, 2, 1, 17670.0, 1000.0, 0,0,0,0,1"),
+    ("diverges.raw", lambda ls: _replace(ls, "9,'1 ',1,   2,   1,  1767", "9,'1 ',1,2,1, 17670.0, 1000.0, 0,0,0,0,1"),
      r"diverges.raw: the power flow does not converge"),
 ])
 def test_bad_raw_files_are_named_by_file_line_and_field(tmp_path, name, edit, match):
