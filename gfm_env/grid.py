@@ -96,7 +96,10 @@ class Grid:
         if not self.gfm_buses:
             raise ValueError(f"grid {self.name!r}: no GFM site")
         for b in self.gfm_buses:
-            self.case.check_bus(b, "gfm_sites")
+            k = self.case.check_bus(b, "gfm_sites")
+            if self.case.p_load[k] == 0 and self.case.q_load[k] == 0:
+                raise ValueError(f"gfm_sites: bus {b} of grid {self.name!r} has no load, and a GFM is rated "
+                                 "ModelConfig.sizing.rating_factor times its bus's load |S|: choose buses with load")
         for name, out in self.topologies.items():
             rows = [self.case.branch_index(b) for b in out]
             if not is_connected(self.case, rows):
@@ -742,9 +745,8 @@ GRIDS: dict[str, Callable[[], Grid]] = {
 }
 
 
-@functools.cache
 def get_grid(name: str = DEFAULT_GRID) -> Grid:
-    """A shipped grid by name (cached).
+    """A shipped grid by name (cached: one object per name).
 
     Raises:
         ValueError: An unknown name; the message lists the shipped ones.
@@ -752,6 +754,11 @@ def get_grid(name: str = DEFAULT_GRID) -> Grid:
     if name not in GRIDS:
         raise ValueError(f"grid must be one of {sorted(GRIDS)} or a gfm_env.grid.Grid (Grid.from_psse reads your own "
                          f"files), got {name!r}")
+    return _shipped(name)
+
+
+@functools.cache
+def _shipped(name: str) -> Grid:
     return GRIDS[name]()
 
 

@@ -66,7 +66,7 @@ def coi_response(raw: Path, dyr: Path, event: dict, t_end: float = 10.0, h: floa
     runs = []
     for step in (h, h / 2):
         ss = load(raw, dyr, setup=False, **{"TDS.tstep": step, "TDS.fixt": 1, "TDS.shrinkt": 0, "TDS.tf": t_end,
-                                           "TDS.no_tqdm": 1, "TDS.criteria": 0, "PFlow.tol": 1e-13})
+                                           "TDS.no_tqdm": 1, "TDS.criteria": 0, "TDS.tol": 1e-12, "PFlow.tol": 1e-13})
         if "load" in event:
             bus, g, b, t = event["load"]
             ss.add("Shunt", {"idx": "step", "bus": bus, "g": g, "b": b, "u": 0, "Vn": ss.Bus.get("Vn", bus)})

@@ -1,0 +1,62 @@
+"""Every shipped grid against ANDES 2.0.0 (slow): the power flow and the COI speed of a load step
+and of a line trip, our engine against ANDES's step-converged (Richardson) result.
+
+As in the 68-bus cross-check of the design notes: GFMs inert (rated 1e-9 of their bus load),
+classical machines on both sides (the grid written with ``classical=True``: GENCLS, X'd as
+ZSORCE, H and D unscaled), constant-impedance loads (ANDES's p2z and q2z). ANDES regularises
+each branch by 1e-8 in r and x (:data:`andes_oracle.ANDES_OFFSET`); our case gets the same
+offsets here, so what is compared is the solution, not that regularisation (without it the
+power flows differ by 2e-6 in angle on the 68-bus, ANDES's offset over the lines' x).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from gfm_env.grid import GRIDS, get_grid
+from gfm_env.parameters import GFMSizing, ModelConfig
+from gfm_env.scenarios import Disturbance, LineTrip, LoadChange
+from gfm_env.simulator import System, simulate
+
+#: The targets of the issue: power flow |V| and angle, COI speed [pu].
+PF_TOL, COI_TOL = 1e-8, 1e-6
+#: ANDES's step (and half of it, for the Richardson extrapolation) [s].
+STEP = 1 / 240
+INERT = ModelConfig(sizing=GFMSizing(rating_factor=1e-9), inertia_scale=1.0, damping_scale=1.0)
+
+
+def _events(grid):
+    """A 10 % load step at the first GFM bus and the trip of the line out in S2 (else the
+    first trippable line), both at 1 s."""
+    bus = grid.gfm_buses[0]
+    branch = grid.topologies.get("S2", (grid.trippable[0],))[0]
+    return bus, branch, {"load": Disturbance(loads=(LoadChange(0.1, buses=(bus,), t_on=1.0),)),
+                         "trip": Disturbance(trips=(LineTrip(branch, t=1.0),))}
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", sorted(GRIDS))
+def test_power_flow_and_coi_speed_agree_with_andes(name, tmp_path):
+    pytest.importorskip("andes")
+    from andes_oracle import coi_response, with_andes_offsets
+
+    grid = get_grid(name)
+    raw, dyr = grid.to_psse(tmp_path / f"{name}.raw", tmp_path / f"{name}.dyr", gfms=False, classical=True)
+    ours = System("S1", INERT, with_andes_offsets(grid))
+    c = grid.case
+    bus, branch, events = _events(grid)
+    row = c.bus_index[bus]
+    V0 = abs(ours.pf.V[row])
+    f, t = (int(v) for v in branch.split("#")[0].split("-"))
+    andes_events = {"load": {"load": (bus, 0.1 * c.p_load[row] / V0 ** 2, -0.1 * c.q_load[row] / V0 ** 2, 1.0)},
+                    "trip": {"trip": (f, t, 1.0)}}
+    for key, event in events.items():
+        t_a, coi_a, V_a, a_a = coi_response(raw, dyr, andes_events[key], h=STEP)
+        np.testing.assert_allclose(V_a, np.abs(ours.pf.V), rtol=0, atol=PF_TOL)
+        angle = np.angle(ours.pf.V)
+        np.testing.assert_allclose(a_a - a_a[0], angle - angle[0], rtol=0, atol=PF_TOL)
+        tr = simulate(ours, event, 0.011, t_end=10.0, dt_out=STEP, rtol=1e-10, atol=1e-12)  # on ANDES's grid
+        err = np.max(np.abs(coi_a - np.interp(t_a, tr.t, tr.dw_coi[0])))
+        assert err <= COI_TOL, f"{name} {key}: COI speed differs from ANDES by {err:.2e} pu"
+        assert np.max(np.abs(tr.dw_coi[0])) > 100 * COI_TOL  # the event moves the COI: the check has teeth
