@@ -14,6 +14,7 @@ import gfm_env  # noqa: F401
 from agents import AdaptiveRelayESC, Oracle, PerturbationESC, RelayESC
 from agents.base import Agent, unpack
 from gfm_env.case68 import load_case68
+from gfm_env.config import make_config
 from gfm_env.devices import ModelConfig
 from gfm_env.env import DroopTuningVectorEnv
 from gfm_env.evaluate import reference_terms, score
@@ -41,7 +42,8 @@ from gfm_env.simulator import get_system, simulate
         (lambda: DisturbanceSampler(n_buses_range=(0, 3)), "n_buses_range"),
         (lambda: DisturbanceSampler(pulse_probability=-0.1), "pulse_probability"),
         (lambda: DisturbanceSampler(t_off=float("nan")), "t_off must be a finite removal time"),
-        (lambda: DisturbanceSampler(trippable=("26-99",)), "trippable: branch"),
+        (lambda: make_config(sampler={"trippable": ("26-99",)}), "sampler.trippable: branch 26-99 is not in"),
+        (lambda: make_config(grid="kundur", sampler={"n_buses_range": (3, 5)}), "n_buses_range: grid kundur has 2"),
         (lambda: LineTrip("26"), "LineTrip branch must be written 'from-to'"),
         # the cost and the model, refused when the env is made (they failed at the first step before)
         (lambda: CostSpec(weights={"E_avg": float("nan"), "R_mean": 1.0, "R_max": 1.0, "F_final": 1.0}),
