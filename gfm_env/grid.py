@@ -44,6 +44,7 @@ from typing import Any
 
 import numpy as np
 
+from gfm_env import paper
 from gfm_env.case68 import PQ, PV, SLACK, Case, load_case68
 from gfm_env.network import PowerFlowError, build_ybus, is_connected, newton_power_flow
 from gfm_env.psse import MODELED, DyrRecord, PsseError, Raw, read_dyr, read_raw
@@ -266,9 +267,7 @@ def ieee68() -> Grid:
     """The paper's 68-bus from the project's tables (the default grid)."""
     case = load_case68()
     areas, bus_area = _tables_areas(case)
-    from gfm_env.paper import TOPOLOGIES
-
-    return Grid("ieee68", case, case.load_buses, dict(TOPOLOGIES), areas, bus_area, dict(PAPER_CASES),
+    return Grid("ieee68", case, case.load_buses, dict(paper.TOPOLOGIES), areas, bus_area, dict(PAPER_CASES),
                 trippable_lines(case), source="gfm_env/data (the project's 68-bus tables)")
 
 
@@ -739,7 +738,7 @@ def _packaged(folder: str, raw: str, dyr: str, name: str, **kwargs: Any) -> Call
 GRIDS: dict[str, Callable[[], Grid]] = {
     "ieee68": ieee68,
     "ieee68_tf": _packaged("ieee68_tf", "ieee68_tf.raw", "ieee68_tf.dyr", "ieee68_tf",
-                           topologies={"S1": (), "S2": ("26-28",), "S3": ("26-28", "41-42"), "S4": ("25-26",)}),
+                           topologies=dict(paper.TOPOLOGIES)),  # the Task-Force case has the 68-bus numbering
     "ieee39": _packaged("ieee39", "ieee39.raw", "ieee39.dyr", "ieee39"),
     "kundur": _packaged("kundur", "kundur.raw", "kundur.dyr", "kundur"),
 }

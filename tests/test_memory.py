@@ -29,5 +29,5 @@ def test_system_caches_stay_within_their_bounds(monkeypatch):
 
 
 def test_module_caches_are_bounded():
-    assert system.get_system.cache_info().maxsize == system.SYSTEM_CACHE_SIZE
+    assert system._SYSTEMS.maxsize == system.SYSTEM_CACHE_SIZE
     assert evaluate._REFERENCES.maxsize == evaluate.REFERENCE_CACHE_SIZE
