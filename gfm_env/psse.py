@@ -297,14 +297,19 @@ def _end(fields: list[str]) -> bool:
 
 #: Block order after the bus data, per version (None: a block we skip).
 _BLOCKS = {
-    30: ("load", "gen", "branch", "transf", "area"),
-    32: ("load", "fshunt", "gen", "branch", "transf", "area", None, None, None, None, None, None, None, None, None,
+    32: ("load", "fshunt", "gen", "branch", "transf", "area", "-two-terminal DC", "-VSC DC", "impedance correction",
+         "-multi-terminal DC", "multi-section line", "zone", "inter-area transfer", "owner", "-FACTS device",
          "swshunt"),
-    34: ("load", "fshunt", "gen", "branch", None, "transf", "area", None, None, None, None, None, None, None, None,
-         None, "swshunt"),
+    34: ("load", "fshunt", "gen", "branch", "-system switching device", "transf", "area", "-two-terminal DC",
+         "-VSC DC", "impedance correction", "-multi-terminal DC", "multi-section line", "zone", "inter-area transfer",
+         "owner", "-FACTS device", "swshunt"),
 }
 _BLOCKS[33] = _BLOCKS[32]
-_BLOCKS[30] = ("load", "gen", "branch", "transf", "area", None, None, "swshunt")
+_BLOCKS[30] = ("load", "gen", "branch", "transf", "area", "-two-terminal DC", "-VSC DC", "swshunt")
+#: Sections read past: bookkeeping (zones, owners, transfers, line groupings) and impedance
+#: tables are skipped; a record in a section named with a leading "-" (DC links, FACTS,
+#: switching devices: they carry power or change the topology) is an error, not a silent drop.
+_RECORD_BLOCKS = {"bus", "load", "fshunt", "gen", "branch", "transf", "area", "swshunt"}
 
 
 def read_raw(path: Path | str) -> Raw:
@@ -331,7 +336,7 @@ def read_raw(path: Path | str) -> Raw:
     records: dict[str, list] = {k: [] for k in ("bus", "load", "fshunt", "gen", "branch", "transf", "area",
                                                 "swshunt")}
     for block in ("bus", *_BLOCKS[version]):
-        what = f"{block or 'skipped'} data"
+        what = f"{block.lstrip('-')} data"
         while True:
             line, text = src.next(what)
             f = tokens(text)
@@ -345,8 +350,11 @@ def read_raw(path: Path | str) -> Raw:
                     raise PsseError(path, line, "three-winding transformers are not read (convert it to a star of "
                                                 "two-winding ones)")
                 records["transf"].append(_transformer(path, version, rows))
-            elif block is not None:
+            elif block in _RECORD_BLOCKS:
                 records[block].append(_RECORD[block](path, version, line, f))
+            elif block.startswith("-"):
+                raise PsseError(path, line, f"{block[1:]} data are not read (they change the power flow); take the "
+                                            f"records out, or model them as loads or generators at their buses")
     return Raw(str(path), version, sbase, frequency, title, tuple(records["bus"]), tuple(records["load"]),
                tuple(records["fshunt"]), tuple(records["gen"]), tuple(records["branch"]), tuple(records["transf"]),
                tuple(records["swshunt"]), tuple(records["area"]))

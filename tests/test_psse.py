@@ -221,10 +221,18 @@ _LINE = "     {}, {},'{}', {}, {}, {}, 0,0,0, 0,0,0,0,{},1"
     ("island.raw", lambda ls: _replace(_replace(ls, "7,     8,'1 '", _LINE.format(7, 8, 1, 1.1e-2, 0.11, 0.19, 0)),
                                        "7,     8,'2 '", _LINE.format(7, 8, 2, 1.1e-2, 0.11, 0.19, 0)),
      r"island.raw: the network is not one piece: it has an island"),
+    ("hvdc.raw", lambda ls: ls[:53] + ["'DC1', 1, 5.0, 500.0, 400.0, 0, 0, 0, 'I', 0, 20, 1.0"] + ls[53:],
+     r"hvdc.raw, line 54: two-terminal DC data are not read \(they change the power flow\)"),
+    ("facts.raw", lambda ls: ls[:61] + ["'F1', 7, 0, 1, 0.0, 0.0, 1.0"] + ls[61:],
+     r"facts.raw, line 62: FACTS device data are not read"),
+    ("zone.raw", lambda ls: ls[:58] + ["1, 'ZONE1'"] + ls[58:], None),  # bookkeeping: read past
     ("diverges.raw", lambda ls: _replace(ls, "9,'1 ',1,   2,   1,  1767", "9,'1 ',1,2,1, 17670.0, 1000.0, 0,0,0,0,1"),
      r"diverges.raw: the power flow does not converge"),
 ])
 def test_bad_raw_files_are_named_by_file_line_and_field(tmp_path, name, edit, match):
+    if match is None:  # a section we read past: the same grid as the file without it
+        assert from_psse(_edited(tmp_path, name, edit), KUNDUR_DYR).data_hash == get_grid("kundur").data_hash
+        return
     with pytest.raises(PsseError, match=match):
         from_psse(_edited(tmp_path, name, edit), KUNDUR_DYR)
 
