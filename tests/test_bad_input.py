@@ -199,3 +199,21 @@ def test_the_lock_of_a_folder_that_cannot_be_written_is_a_parser_error(tmp_path,
     assert exit_.value.code == 2
     assert f"--out: {tmp_path} cannot be written (Read-only file system: {tmp_path / '.gfm_env.lock'})" in \
         capsys.readouterr().err
+
+
+def test_an_existing_result_file_may_be_written_again_and_a_file_under_a_file_may_not(tmp_path, capsys):
+    """``--out FILE`` (``gfm-env bench``): a second run replaces the first one's file; a path
+    under a file, or a folder where a file is wanted, is refused naming the flag."""
+    import argparse
+
+    from gfm_env.experiments.flags import check_out
+
+    parser = argparse.ArgumentParser(prog="gfm-env bench")
+    (tmp_path / "bench.json").write_text("{}\n")
+    check_out(parser, tmp_path / "bench.json", folder=False)  # no exit: written again
+    check_out(parser, tmp_path / "new" / "bench.json", folder=False)  # a folder still to make
+    for path, match in ((tmp_path / "bench.json" / "x.json", "is a file, so"), (tmp_path, "must be a file")):
+        with pytest.raises(SystemExit):
+            check_out(parser, path, folder=False)
+        err = capsys.readouterr().err
+        assert match in err and "--out" in err, err

@@ -35,7 +35,7 @@ def check_out(parser: argparse.ArgumentParser, path: Path, folder: bool = True, 
         parser.error(f"{flag} must be a folder, got the file {path}")
     if not folder and path.is_dir():
         parser.error(f"{flag} must be a file, got the folder {path}")
-    for parent in (path, *path.parents):
+    for parent in (path, *path.parents) if folder else path.parents:  # a file is replaced: its folder takes it
         if parent.exists():
             if not parent.is_dir():
                 parser.error(f"{flag}: {parent} is a file, so {path} cannot be made")
