@@ -2,7 +2,11 @@
 
 A measurement, not a test (docs/speed.md): does the grid build, what does one event cost,
 how much memory, and what dominates. The machines are the DYR's GENROU and GENSAL records
-read as their classical part (H, D, X'd); GFMs sit at the ``--gfms`` largest loads (a stated
+read as their classical part (H, D, X'd), and the generators the DYR gives no machine record
+(98 units, the grid's wind and solar ones) get a typical GENROU record, read like the others
+as H = 3 s, D = 0, X'd = 0.3 pu on their MBASE (a stated stand-in: PSS/E would not initialise
+them without a model, and their ZSORCE, 1.0 pu, makes a classical machine that slips on a 1 %
+load pulse); GFMs sit at the ``--gfms`` largest loads (a stated
 subset: the rule "every load bus" would put 1,350 there); one topology, all in service (the
 N-1 rule's power flows are left out). Usage::
 
@@ -17,10 +21,14 @@ import argparse
 import json
 import logging
 import resource
+import tempfile
 import time
 from pathlib import Path
 
 import numpy as np
+
+#: The stand-in machine record: T'do T''do T'qo T''qo H D Xd Xq X'd X'q X''d Xl S(1.0) S(1.2).
+STAND_IN = "7.0 0.03 0.75 0.05 3.0 0.0 1.8 1.75 0.3 0.55 0.25 0.2 0.1 0.3"
 
 
 def main() -> None:
@@ -42,12 +50,16 @@ def main() -> None:
     with threadpool_limits(limits=1, user_api="blas"):
         t0 = time.perf_counter()
         raw = read_raw(args.raw)
-        read_dyr(args.dyr)
+        records = read_dyr(args.dyr)
         times["read_s"] = time.perf_counter() - t0
+        machines = {(r.bus, r.id) for r in records if r.model in ("GENCLS", "GENROU", "GENSAL")}
+        bare = [g for g in raw.generators if g.status and (g.bus, g.id) not in machines]
+        dyr = Path(tempfile.mkdtemp()) / "activsg2000_with_gencls.dyr"
+        dyr.write_text(Path(args.dyr).read_text() + "".join(f"{g.bus} 'GENROU' '{g.id}' {STAND_IN} /\n" for g in bare))
         loads = sorted({d.bus: 0.0 for d in raw.loads if d.status and d.pl > 0}, key=lambda b: -sum(
             d.pl for d in raw.loads if d.bus == b and d.status))[:args.gfms]
         t0 = time.perf_counter()
-        grid = from_psse(args.raw, args.dyr, name="activsg2000", gfm_sites=sorted(loads), topologies={"S1": ()})
+        grid = from_psse(args.raw, dyr, name="activsg2000", gfm_sites=sorted(loads), topologies={"S1": ()})
         times["grid_s"] = time.perf_counter() - t0  # the case, its connectivity and its power flow (no GFM)
         t0 = time.perf_counter()
         system = System("S1", None, grid)
@@ -61,7 +73,8 @@ def main() -> None:
         t0 = time.perf_counter()
         traj = simulate(system, default_disturbance(), 0.011)
         times["event_s"] = time.perf_counter() - t0
-    result = {"buses": grid.case.n_bus, "branches": len(grid.case.f_bus), "machines": grid.case.n_gen,
+    result = {"buses": grid.case.n_bus, "machines_without_record": len(bare), "branches": len(grid.case.f_bus),
+              "machines": grid.case.n_gen,
               "gfms": grid.n_gfm, "states": system.n_states, "sources": system.n_sg + system.n_gfm,
               "stable": bool(traj.stable[0]), "derivative_calls": int(traj.stats.n_fev),
               "us_per_derivative_call": times["event_s"] / traj.stats.n_fev * 1e6,

@@ -58,5 +58,8 @@ def test_power_flow_and_coi_speed_agree_with_andes(name, tmp_path):
         np.testing.assert_allclose(a_a - a_a[0], angle - angle[0], rtol=0, atol=PF_TOL)
         tr = simulate(ours, event, 0.011, t_end=10.0, dt_out=STEP, rtol=1e-10, atol=1e-12)  # on ANDES's grid
         err = np.max(np.abs(coi_a - np.interp(t_a, tr.t, tr.dw_coi[0])))
+        pf = max(np.max(np.abs(V_a - np.abs(ours.pf.V))), np.max(np.abs(a_a - a_a[0] - angle + angle[0])))
+        # docs/grids.md quotes these (pytest -s -m slow tests/test_andes.py)
+        print(f"{name} {key}: power flow {pf:.1e}, COI speed {err:.1e} pu against ANDES")
         assert err <= COI_TOL, f"{name} {key}: COI speed differs from ANDES by {err:.2e} pu"
         assert np.max(np.abs(tr.dw_coi[0])) > 100 * COI_TOL  # the event moves the COI: the check has teeth
