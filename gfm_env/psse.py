@@ -295,7 +295,10 @@ def _end(fields: list[str]) -> bool:
     return len(fields) >= 1 and fields[0] in ("0", "Q") and (len(fields) == 1 or fields[0] == "Q")
 
 
-#: Block order after the bus data, per version (None: a block we skip).
+#: Block order after the bus data, per version. A name that is not one of ``read_raw``'s
+#: record kinds is a section read past (bookkeeping: zones, owners, transfers, line
+#: groupings, impedance tables); one with a leading "-" carries power or changes the topology
+#: (DC links, FACTS, switching devices), so a record in it is an error, not a silent drop.
 _BLOCKS = {
     32: ("load", "fshunt", "gen", "branch", "transf", "area", "-two-terminal DC", "-VSC DC", "impedance correction",
          "-multi-terminal DC", "multi-section line", "zone", "inter-area transfer", "owner", "-FACTS device",
@@ -306,10 +309,6 @@ _BLOCKS = {
 }
 _BLOCKS[33] = _BLOCKS[32]
 _BLOCKS[30] = ("load", "gen", "branch", "transf", "area", "-two-terminal DC", "-VSC DC", "swshunt")
-#: Sections read past: bookkeeping (zones, owners, transfers, line groupings) and impedance
-#: tables are skipped; a record in a section named with a leading "-" (DC links, FACTS,
-#: switching devices: they carry power or change the topology) is an error, not a silent drop.
-_RECORD_BLOCKS = {"bus", "load", "fshunt", "gen", "branch", "transf", "area", "swshunt"}
 
 
 def read_raw(path: Path | str) -> Raw:
@@ -350,7 +349,7 @@ def read_raw(path: Path | str) -> Raw:
                     raise PsseError(path, line, "three-winding transformers are not read (convert it to a star of "
                                                 "two-winding ones)")
                 records["transf"].append(_transformer(path, version, rows))
-            elif block in _RECORD_BLOCKS:
+            elif block in records:
                 records[block].append(_RECORD[block](path, version, line, f))
             elif block.startswith("-"):
                 raise PsseError(path, line, f"{block[1:]} data are not read (they change the power flow); take the "

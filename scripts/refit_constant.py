@@ -8,7 +8,7 @@ search spent 11,200. This script
    benchmark's own stream (``protocol.fit_plans``: lanes 0, 1, ... of the random mode, 60
    events each; 200 lanes = 12,000 events), with the benchmark's oracle (``CostTable``:
    the J the env charges);
-2. fits the constant as the benchmark does (the lowest total J, refined by a parabola
+2. fits the constant (the lowest total J on the gains, refined by a parabola
    through the grid's three best points), with a bootstrap over lanes (the interval of the
    fitted gain and of its mean J per event), and the fit on the first n lanes for growing n
    (how many events it takes to settle);
@@ -46,7 +46,7 @@ REPS = 2_000
 
 
 def vertex(gains: np.ndarray, totals: np.ndarray) -> float:
-    """The benchmark's refinement: the parabola through the lowest grid point and its two
+    """The fitted gain: the vertex of the parabola through the lowest grid point and its two
     neighbours (the lowest point itself at an edge of the grid)."""
     k = int(np.argmin(totals))
     if k == 0 or k == len(gains) - 1:
