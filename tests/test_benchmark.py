@@ -23,9 +23,10 @@ from gfm_env.provenance import make_stamp, seal, status
 ROOT = Path(__file__).resolve().parents[1]
 CLI = [sys.executable, "-m", "gfm_env.experiments.cli", "benchmark"]
 TRACKED = ROOT / "benchmarks" / "v3"
-FILES = ("lists.csv", "train_costs.csv", "constants.csv", "oracle.csv", "static_oracle.csv", "search.csv",
-         "tuned.json", "training.csv", "traces.csv", "episodes.csv", "case_traces.csv", "summary.csv",
-         "learning_curve.csv", "learning_curve.png", "benchmark_droop_cost.png", "run.json", "benchmark.md")
+FILES = ("lists.csv", "train_costs.csv", "train_best.csv", "constants.csv", "constants_fit.csv", "oracle.csv",
+         "static_oracle.csv", "search.csv", "search_check.csv", "tuned.json", "training.csv", "traces.csv",
+         "episodes.csv", "case_traces.csv", "summary.csv", "learning_curve.csv", "learning_curve.png",
+         "benchmark_droop_cost.png", "run.json", "benchmark.md")
 
 
 def rows(path):
@@ -104,15 +105,52 @@ def test_every_tuner_is_searched_with_the_same_budget(quick):
 
 def test_reach_is_the_central_share_of_the_training_optima_and_marks_events(quick):
     low, high = reach(quick / "constants.csv")
-    costs = rows(quick / "train_costs.csv")
-    gains = [float(k.split("@")[1]) for k in costs[0] if k.startswith("J@")]
-    best = [gains[int(np.argmin([float(r[f"J@{g:.6f}"]) for g in gains]))] for r in costs]
-    assert min(best) <= low <= high <= max(best) and low in gains and high in gains
+    hist = [r for r in rows(quick / "train_best.csv") if r["mp"] != "unstable_everywhere"]
+    best = np.repeat([float(r["mp"]) for r in hist], [int(r["events"]) for r in hist])
+    assert low == np.quantile(best, 0.05, method="lower") and high == np.quantile(best, 0.95, method="higher")
     evals = {0.003: 50.0, 0.004: 1092.0, 0.01: 1092.0, 0.02: 1092.0}  # stable only at the range's bottom
     assert not stable_in_reach(evals, 0.005, 0.015, 1092.0)  # unstable at every gain in reach: unavoidable
     assert stable_in_reach(evals, 0.003, 0.015, 1092.0)
     assert stable_in_reach({0.01: 20.0, 0.02: 30.0}, 0.005, 0.015, 1092.0)
     assert not stable_in_reach({0.003: 20.0, 0.02: 1092.0}, 0.0195, 0.0196, 1092.0)  # judged at the nearest gain
+
+
+def test_the_constants_get_every_tuners_budget_and_carry_their_fits_interval(quick):
+    """The constants are fitted on at least the training events a tuner's search spends; each
+    fit's gain and training score come with a bootstrap interval over training episodes, and
+    the per-episode table re-derives the fitted gain."""
+    from gfm_env.experiments.benchmark import lane_table
+
+    constants = {(r["name"], r["topology"]): r for r in rows(quick / "constants.csv")}
+    tuned = json.loads((quick / "tuned.json").read_text())
+    tc = constants[("tuned_constant", "all")]
+    assert int(tc["n_events"]) >= tuned["events_per_tuner"] and int(tc["n_lanes"]) == QUICK.fit_lists
+    costs = rows(quick / "train_costs.csv")
+    for (name, topology), r in constants.items():
+        if name not in ("tuned_constant", "topology_constant"):
+            continue
+        assert float(r["mp_ci_low"]) <= float(r["mp"]) <= float(r["mp_ci_high"])
+        assert float(r["J_mean_ci_low"]) <= float(r["J_mean"]) <= float(r["J_mean_ci_high"])
+        gains, per_lane, counts = lane_table(costs, topology)
+        at = int(np.flatnonzero(gains == float(r["mp"]))[0])  # the fitted gain was evaluated on every event
+        assert per_lane.sum(axis=0)[at] == pytest.approx(float(r["J_total"]), rel=1e-12)
+        assert float(r["J_total"]) <= per_lane.sum(axis=0).min() * (1 + 0.02)  # and it is (nearly) the lowest seen
+        assert counts.sum() == int(r["n_events"])
+    fits = [r for r in rows(quick / "constants_fit.csv") if r["name"] == "tuned_constant"]
+    assert int(fits[-1]["n_lanes"]) == QUICK.fit_lists
+    assert float(fits[-1]["mp_ci_low"]) == pytest.approx(float(tc["mp_ci_low"]))
+
+
+def test_the_search_is_checked_on_fresh_training_events(quick):
+    check = rows(quick / "search_check.csv")
+    for name in (*QUICK.tuners, *QUICK.algos):
+        mine = sorted((r for r in check if r["tuner"] == name), key=lambda r: int(r["search_rank"]))
+        assert [int(r["search_rank"]) for r in mine] == [1, 2]
+        fresh = [float(r["fresh_score"]) for r in mine]
+        assert all(r["holds"] == str(fresh[0] <= fresh[1]) for r in mine)
+        assert all(float(r["fresh_score"]) == pytest.approx(np.mean([float(r[f"fresh_{k}"])
+                                                                     for k in range(QUICK.search.seeds)]))
+                   for r in mine)
 
 
 def test_a_rerun_reuses_everything_and_a_damaged_file_is_caught(quick):
@@ -198,7 +236,8 @@ def test_the_tracked_results_rebuild_the_readme_block_byte_for_byte(tmp_path):
     for path in TRACKED.iterdir():
         if path.is_file():
             shutil.copy(path, tmp_path / path.name)
-    for name in ("episodes.csv", "case_traces.csv", "constants.csv", "oracle.csv", "tuned.json", "run.json"):
+    for name in ("episodes.csv", "case_traces.csv", "constants.csv", "constants_fit.csv", "oracle.csv", "tuned.json",
+                 "search_check.csv", "training.csv", "run.json"):
         assert status(tmp_path / name) == "ok", name
     write_report(tmp_path)
     (tmp_path / "summary.csv.stamp.json").unlink()  # rebuilt: sealed afresh, as the report step does

@@ -68,8 +68,8 @@ def test_docstrings_comments_and_modules_outside_the_closure_change_nothing(tree
           "    # an added comment\n    keep = (lam.imag > 0.1)")
     (tree / "gfm_env/data/README.md").write_text("an edited data README\n")
     # Outside both closures: the benchmark's report, and a module no job imports.
-    _edit(tree / "gfm_env/experiments/benchmark_report.py", "def _cell(r: dict[str, Any] | None, digits: int = 1)",
-          "def _cell(r: dict[str, Any] | None, digits: int = 2)")
+    _edit(tree / "gfm_env/experiments/benchmark_report.py", "def _cell(r: dict[str, Any] | None, digits: int = 1,",
+          "def _cell(r: dict[str, Any] | None, digits: int = 2,")
     (tree / "gfm_env/unused_module.py").write_text("X = 1\n")
     assert {job: code_hash([job], tree) for job in (WEIGHTS, SPATIAL)} == before
 

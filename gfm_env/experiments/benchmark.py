@@ -9,12 +9,16 @@ stamped and resumable; the v3 env rules, so no progress clock in the observation
    lists are one task); in random mode ``random_lists`` lists seeded from
    :data:`EVAL_SEED0` (>= 30 in the full run). Training (seeds from 0), SB3's own
    evaluation (10,000) and the search's validation (20,000) never see them.
-2. **Constants** (``train_costs.csv``, ``constants.csv``): the training events (the first
-   episodes of ``fit_lists`` training lanes, the stream the SB3 runs train on) at the 21
-   grid gains; the *tuned constant* (the gain with the lowest total J on them, refined by
-   golden section), the *per-topology constant* (the same per topology; the policy sees the
-   topology), and the *reach*: the central 90 % of the training events' own best gains, the
-   gains a causal tuner, which sees an event only after it has chosen, could be led to play.
+2. **Constants** (``train_costs.csv``, ``constants.csv``, ``constants_fit.csv``): fitted on
+   the first episodes of ``fit_lists`` training lanes (the stream the SB3 runs train on), at
+   least as many events as every tuner's search spends. The *tuned constant* (the gain with
+   the lowest total J on them: the grid gains around the minimum, refined by a parabola,
+   :func:`fit_on_grid`), the *per-topology constant* (the same per topology; the policy sees
+   the topology), each with a bootstrap over the training episodes (the interval of the
+   fitted gain and of its mean J) and how many episodes the fit needs to settle; and the
+   *reach*: the central 90 % of the first :data:`REACH_LISTS` episodes' events' own best
+   gains, the gains a causal tuner, which sees an event only after it has chosen, could be
+   led to play.
 3. **Oracle** (``oracle.csv``, ``static_oracle.csv``): every listed event's own best gain
    (:mod:`gfm_env.experiments.oracle`) and each list's best fixed gain in hindsight; each event marked
    ``stable_in_reach`` (stable at some grid gain inside the reach) and ``stable_somewhere``.
@@ -56,6 +60,7 @@ import argparse
 import dataclasses
 import json
 import logging
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
@@ -65,6 +70,7 @@ from gfm_env import executor as executors
 from gfm_env.env import PlannedEvent
 from gfm_env.evaluate import unstable_cost
 from gfm_env.executor import Executor
+from gfm_env.experiments.fits import FIT_REPS, bootstrap_fit, fitted_gain, settling, settling_sizes
 from gfm_env.experiments.flags import check_out, locked, require_positive
 from gfm_env.experiments.oracle import CostTable, event_hash
 from gfm_env.experiments.protocol import (
@@ -72,10 +78,12 @@ from gfm_env.experiments.protocol import (
     BASELINE,
     DEFAULT_JOBS,
     EVAL_SEED0,
-    FIT_GOLDEN_ROUNDS,
+    FIT_MARGIN,
+    FIT_SEED,
     FIT_SEED0,
     FULL,
     QUICK,
+    REACH_LISTS,
     REACH_QUANTILES,
     SCENARIOS,
     TRAIN_ID,
@@ -139,15 +147,21 @@ class Benchmark(Study):
         sizes = {"n_events": b.n_events, "scenarios": list(b.scenarios), "random_lists": b.random_lists}
         return [
             Step("lists", ("lists.csv",), self.write_lists, lambda: {**sizes, "lists": self.lists_hash()}),
-            Step("constants", ("train_costs.csv", "constants.csv"), self.fit_constants,
+            Step("constants", ("train_costs.csv", "train_best.csv", "constants.csv", "constants_fit.csv"),
+                 self.fit_constants,
                  lambda: {"fit_lists": b.fit_lists, "n_events": b.n_events, "scoring": self._scoring(),
-                          "reach_quantiles": list(REACH_QUANTILES), "golden_rounds": FIT_GOLDEN_ROUNDS}),
+                          "reach_quantiles": list(REACH_QUANTILES), "reach_lists": REACH_LISTS,
+                          "fit_margin": FIT_MARGIN, "bootstrap": [FIT_REPS, FIT_SEED]}),
             Step("oracle", ("oracle.csv", "static_oracle.csv"), self.oracle, lambda: {"scoring": self._scoring()},
                  reads=("lists.csv", "constants.csv")),
             Step("search", ("search.csv", "tuned.json", *(f"tuned_{a}.yml" for a in b.algos)), self.search,
                  lambda: {"search": dataclasses.asdict(b.search), "tuners": list(b.tuners), "algos": list(b.algos),
                           "val_lists": b.val_lists, "n_events": b.n_events, "hyperparams": b.hyperparams,
                           "train_id": TRAIN_ID}),
+            Step("search check", ("search_check.csv",), self.check_search,
+                 lambda: {"search": dataclasses.asdict(b.search), "val_lists": b.val_lists, "n_events": b.n_events,
+                          "hyperparams": b.hyperparams, "fresh_validation": FRESH_VALIDATION},
+                 reads=("search.csv",)),
             Step("training", ("training.csv",), self.train,
                  lambda: {"train_events": b.train_events, "train_seeds": b.train_seeds,
                           "checkpoint_every": b.checkpoint_every, "hyperparams": b.hyperparams}, reads=("tuned.json",),
@@ -182,30 +196,48 @@ class Benchmark(Study):
         lists = fit_plans(self.budget)
         events = [e for plan in lists for e in plan]
         grid = table.grid()
-        J = table.cost((e, mp) for e in events for mp in grid).reshape(len(events), len(grid))
-        rows = []
-        for seed, plan in zip(range(FIT_SEED0, FIT_SEED0 + len(lists)), lists):
-            for t, e in enumerate(plan):
-                rows.append({"list_seed": seed, "event": t, "topology": e.topology, "disturbance": e.disturbance.name,
-                             "event_hash": event_hash(e)})
-        for row, costs in zip(rows, J):
-            row.update({f"J@{mp:.6f}": float(j) for mp, j in zip(grid, costs)})
-        self.write_csv("train_costs.csv", rows)
-        tuned = table.best_fixed_gains([events], golden_rounds=FIT_GOLDEN_ROUNDS)[0]
-        by_topology = {t: [e for e in events if e.topology == t] for t in sorted({e.topology for e in events})}
-        per_topology = table.best_fixed_gains(list(by_topology.values()), golden_rounds=FIT_GOLDEN_ROUNDS)
+        # The reach, and where the fits start: the first REACH_LISTS episodes at every grid gain.
+        head = [e for plan in lists[:REACH_LISTS] for e in plan]
+        J = table.cost((e, mp) for e in head for mp in grid).reshape(len(head), len(grid))
         penalty = unstable_cost(cfg.cost.weights)
-        best = np.array([grid[int(np.argmin(row))] for row in J if row.min() < penalty])
+        stable = J.min(axis=1) < penalty
+        best = grid[np.argmin(J[stable], axis=1)]
+        self.write_csv("train_best.csv", [{"mp": float(g), "events": int(np.sum(best == g))} for g in grid]
+                       + [{"mp": "unstable_everywhere", "events": int((~stable).sum())}])
         low, high = (float(np.quantile(best, q, method="lower" if q < 0.5 else "higher")) for q in REACH_QUANTILES)
-        out = [{"name": BASELINE, "topology": "all", "mp": tuned.mp, "J_total": tuned.J, "n_events": len(events),
-                "quantile": ""}]
-        out += [{"name": "topology_constant", "topology": t, "mp": o.mp, "J_total": o.J, "n_events": len(evs),
-                 "quantile": ""} for (t, evs), o in zip(by_topology.items(), per_topology)]
-        out += [{"name": name, "topology": "all", "mp": mp, "J_total": "", "n_events": len(best), "quantile": q}
-                for name, mp, q in (("reach_low", low, REACH_QUANTILES[0]), ("reach_high", high, REACH_QUANTILES[1]))]
+        def start(rows: np.ndarray) -> tuple[int, int]:  # the bracket around the head's own minimum
+            k = int(np.argmin(rows.sum(axis=0))) if len(rows) else len(grid) // 2
+            return max(0, k - FIT_MARGIN), min(len(grid) - 1, k + FIT_MARGIN)
+
+        by_topology = {t: [e for e in events if e.topology == t] for t in sorted({e.topology for e in events})}
+        fits = {"all": fit_on_grid(table, events, grid, start(J))}
+        fits.update({t: fit_on_grid(table, evs, grid, start(J[[e.topology == t for e in head]]))
+                     for t, evs in by_topology.items()})
+        table.save()
+        rows = lane_sums(table, lists)
+        self.write_csv("train_costs.csv", rows)
+        out, fit_rows = [], []
+        for topology, (mp, J_total) in fits.items():
+            name = BASELINE if topology == "all" else "topology_constant"
+            n = len(events) if topology == "all" else len(by_topology[topology])
+            gains, per_lane, counts = lane_table(rows, topology)
+            on_grid = np.isclose(gains[:, None], grid[None, :], rtol=0.0, atol=1e-12).any(axis=1)
+            interval = bootstrap_fit(gains, per_lane, counts, mp, seed=FIT_SEED, fit_on=on_grid)
+            out.append({"name": name, "topology": topology, "mp": mp, **{k: interval[k] for k in
+                        ("mp_ci_low", "mp_ci_high")}, "J_total": J_total, "J_mean": J_total / n,
+                        **{k: interval[k] for k in ("J_mean_ci_low", "J_mean_ci_high")}, "n_events": n,
+                        "n_lanes": len(lists), "quantile": ""})
+            fit_rows += [{"name": name, "topology": topology, **r} for r in
+                         settling(gains, per_lane, counts, mp, settling_sizes(len(lists)), seed=FIT_SEED,
+                                  fit_on=on_grid)]
+        out += [{"name": name, "topology": "all", "mp": mp, "n_events": len(best), "n_lanes": REACH_LISTS,
+                 "quantile": q} for name, mp, q in (("reach_low", low, REACH_QUANTILES[0]),
+                                                    ("reach_high", high, REACH_QUANTILES[1]))]
         self.write_csv("constants.csv", out)
-        logger.info("constants: tuned %.5f, per topology %s, reach [%.5f, %.5f] (%d simulations)", tuned.mp,
-                    {t: round(o.mp, 5) for t, o in zip(by_topology, per_topology)}, low, high, table.n_simulated)
+        self.write_csv("constants_fit.csv", fit_rows)
+        logger.info("constants: tuned %.5f [%.5f, %.5f], per topology %s, reach [%.5f, %.5f] (%d simulations)",
+                    fits["all"][0], out[0]["mp_ci_low"], out[0]["mp_ci_high"],
+                    {t: round(f[0], 5) for t, f in fits.items() if t != "all"}, low, high, table.n_simulated)
 
     # -- 3. oracle -------------------------------------------------------------------------------------
     def oracle(self) -> None:
@@ -242,7 +274,8 @@ class Benchmark(Study):
         for name in b.tuners:
             configs = [as_plain(c) for c in sample_configs(TUNERS[name].space, b.search.trials, b.search.seed)]
             best, trials = successive_halving(configs, b.search, round_task, self.executor, accumulate=True,
-                                              wrap=lambda a, name=name: (a, name, TRAIN_ID, b.n_events, {}))
+                                              wrap=lambda a, name=name: (a, name, TRAIN_ID, b.n_events, {},
+                                                                         self.search_block()))
             rows += [{"tuner": name, **_flat_config(r)} for r in trials]
             tuned[name] = {"config": configs[best], "trial": best, "score": _final_score(trials, best)}
             logger.info("search %s: trial %d %s", name, best, configs[best])
@@ -261,6 +294,62 @@ class Benchmark(Study):
 
     def tuned(self) -> dict[str, Any]:
         return json.loads(self.path("tuned.json").read_text())["tuned"]
+
+    def search_block(self) -> int:
+        """Training episodes a hand-written tuner's replicate is scored on in the search."""
+        return max(1, -(-self.budget.search.events // self.budget.n_events))
+
+    # -- 4b. the search, checked on fresh training events ------------------------------------------------
+    def check_search(self) -> None:
+        """search_check.csv: each tuner's two finalists (the best two of the last round that ranked
+        two or more) scored again on training events the search never used: a hand-written
+        tuner on the next blocks of training episodes, an SB3 configuration trained afresh on
+        other seeds and scored on other validation episodes, with the search's replicates and
+        that round's events. Does the ranking hold?"""
+        from gfm_env.executor import mapper
+        from gfm_env.experiments.tune import VAL_SEED0, rl_round_task
+        from gfm_env.experiments.tuners import training_cost
+
+        b, search = self.budget, self.budget.search
+        trials = read_frame(self.path("search.csv"))
+        tasks, index = [], []
+        for name in (*b.tuners, *b.algos):
+            mine = trials[trials["tuner"] == name]
+            # The last round that ranked two or more (a search of few trials ends with one survivor).
+            ranked = max((r for r, n in mine.groupby("rung").size().items() if n >= 2), default=search.rungs)
+            finalists = mine[mine["rung"] == ranked].sort_values(["rank_score", "trial"], kind="stable").head(2)
+            events = search.rung_events()[ranked - 1]
+            for rank, row in enumerate(finalists.itertuples(index=False), start=1):
+                config = json.loads(row.config)
+                for r in range(search.seeds):
+                    if name in b.tuners:  # the blocks after the search's own
+                        block = self.search_block()
+                        tasks.append((training_cost, (name, config, (search.seeds + r) * block,
+                                                      max(1, -(-events // b.n_events)), TRAIN_ID, b.n_events, {})))
+                    else:
+                        tasks.append((rl_round_task, ((int(row.trial), config, 0, events, r), name, TRAIN_ID,
+                                                      dict(b.hyperparams.get(name, {})),
+                                                      str(self.out / "search_check" / name),
+                                                      search.seed + search.seeds, b.val_lists, 30,
+                                                      VAL_SEED0 + FRESH_VALIDATION)))
+                    index.append((name, int(row.trial), rank, float(row.rank_score), r))
+        scores = mapper(self.executor)(_call, tasks)
+        rows: dict[tuple[str, int], dict[str, Any]] = {}
+        for (name, trial, rank, score, r), fresh in zip(index, scores):
+            row = rows.setdefault((name, trial), {"tuner": name, "trial": trial, "search_rank": rank,
+                                                  "search_score": score})
+            row[f"fresh_{r}"] = float(fresh)
+        out = list(rows.values())
+        for row in out:
+            row["fresh_score"] = float(np.mean([row[f"fresh_{r}"] for r in range(search.seeds)]))
+        for name in {r["tuner"] for r in out}:
+            pair = sorted((r for r in out if r["tuner"] == name), key=lambda r: r["search_rank"])
+            holds = len(pair) < 2 or pair[0]["fresh_score"] <= pair[1]["fresh_score"]
+            for r in pair:
+                r["holds"] = bool(holds)
+        self.write_csv("search_check.csv", out)
+        logger.info("search check: the ranking holds for %s of %d tuners",
+                    sum(r["holds"] for r in out if r["search_rank"] == 1), len({r["tuner"] for r in out}))
 
     # -- 5. training -----------------------------------------------------------------------------------
     def run_dirs(self) -> list[tuple[str, int, Path]]:
@@ -361,6 +450,75 @@ def rebuild_report(out: Path) -> Path:
     for name in step.outputs:
         seal(bench.path(name), stamp)
     return write_markdown(out)
+
+
+#: Offset of the search check's validation episodes from the search's own (tune.VAL_SEED0).
+FRESH_VALIDATION = 1_000
+
+
+def _call(task: tuple) -> Any:
+    """``fn(arg)`` of a ``(fn, arg)`` task (an executor runs one kind of function per map)."""
+    fn, arg = task
+    return fn(arg)
+
+
+def fit_on_grid(table: CostTable, events: Sequence[PlannedEvent], grid: np.ndarray,
+                start: tuple[int, int]) -> tuple[float, float]:
+    """The fixed gain with the lowest total J over ``events``, and that total.
+
+    The grid gains ``grid[start[0]:start[1] + 1]`` are evaluated on every event, and the
+    bracket widens, one grid point at a time, until its lowest total sits
+    :data:`FIT_MARGIN` points inside it (or at an end of the grid). The gain is the vertex
+    of the parabola through the lowest point and its neighbours
+    (:func:`~gfm_env.experiments.fits.fitted_gain`), evaluated on every event for its total.
+    The bootstrap (:func:`~gfm_env.experiments.fits.bootstrap_fit`) re-fits each resample
+    with the same rule on the same grid gains, so its interval is this estimator's.
+    """
+    lo, hi = start
+    while True:
+        gains = grid[lo:hi + 1]
+        totals = table.cost((e, mp) for e in events for mp in gains).reshape(len(events), len(gains)).sum(axis=0)
+        k = lo + int(np.argmin(totals))
+        if k - lo < FIT_MARGIN and lo > 0:
+            lo -= 1
+        elif hi - k < FIT_MARGIN and hi < len(grid) - 1:
+            hi += 1
+        else:
+            break
+    mp = float(fitted_gain(gains, totals))
+    return mp, float(table.cost((e, mp) for e in events).sum())
+
+
+def lane_sums(table: CostTable, lists: list[list[PlannedEvent]]) -> list[dict[str, Any]]:
+    """train_costs.csv's rows: per training episode (lane) and topology, the events' total J
+    at every gain the fits evaluated on all of them (the bracket of grid gains around each fit's
+    minimum and the fitted gains), the unit the fits' bootstrap resamples."""
+    rows = []
+    for seed, plan in zip(range(FIT_SEED0, FIT_SEED0 + len(lists)), lists):
+        for topology in sorted({e.topology for e in plan}):
+            evals = [table.evals[event_hash(e)] for e in plan if e.topology == topology]
+            gains = sorted(set.intersection(*(set(v) for v in evals)))
+            rows.append({"list_seed": seed, "topology": topology, "n_events": len(evals),
+                         **{f"J@{mp!r}": float(sum(v[mp] for v in evals)) for mp in gains}})
+    columns = sorted({k for r in rows for k in r if k.startswith("J@")}, key=lambda k: float(k[2:]))
+    return [{**{k: r[k] for k in ("list_seed", "topology", "n_events")}, **{k: r.get(k, "") for k in columns}}
+            for r in rows]
+
+
+def lane_table(rows: list[dict[str, Any]], topology: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """From train_costs.csv's rows: the gains known for every episode's events of ``topology``
+    (``"all"``: all of them), each episode's total J there (L, G) and its event count (L,)."""
+    seeds = sorted({int(r["list_seed"]) for r in rows})
+    mine = [r for r in rows if topology in ("all", r["topology"])]
+    gains = sorted(float(k[2:]) for k in rows[0] if k.startswith("J@")
+                   and all(r[k] not in ("", None) and r[k] == r[k] for r in mine))
+    index = {s: i for i, s in enumerate(seeds)}
+    per_lane, counts = np.zeros((len(seeds), len(gains))), np.zeros(len(seeds))
+    for r in mine:
+        i = index[int(r["list_seed"])]
+        per_lane[i] += [float(r[f"J@{g!r}"]) for g in gains]
+        counts[i] += int(r["n_events"])
+    return np.array(gains), per_lane, counts
 
 
 def write_zoo_yamls(out: Path, budget: BenchmarkBudget, tuned: dict[str, Any]) -> None:

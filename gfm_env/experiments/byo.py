@@ -34,8 +34,8 @@ from gfm_env.results import read_csv, read_frame, records, write_csv
 logger = logging.getLogger(__name__)
 
 #: The files of a finished benchmark an added tuner is compared with (copied to --out).
-SOURCE_FILES = ("lists.csv", "constants.csv", "oracle.csv", "static_oracle.csv", "tuned.json", "episodes.csv",
-                "case_traces.csv", "run.json", "search.csv", "training.csv")
+SOURCE_FILES = ("lists.csv", "constants.csv", "constants_fit.csv", "oracle.csv", "static_oracle.csv", "tuned.json",
+                "episodes.csv", "case_traces.csv", "run.json", "search.csv", "search_check.csv", "training.csv")
 
 
 def parse_spec(spec: str) -> tuple[str, Any]:

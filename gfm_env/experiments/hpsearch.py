@@ -9,8 +9,12 @@ same training events, with the same budget. This module is that one way:
   ``events / rungs`` training events and scores it, and keeps the best
   ``ceil(n / reduction)`` (synchronous successive halving, Jamieson & Talwalkar 2016;
   ASHA, :mod:`gfm_env.experiments.tune`, is its asynchronous form);
-- a configuration that survives every round has seen ``events`` training events; the
-  best of those is the result (ties: the lower trial number).
+- each configuration runs as ``seeds`` replicates (an SB3 algorithm: that many training
+  seeds; a hand-written tuner: that many disjoint blocks of training episodes), and a
+  round ranks by the mean of their scores, so a configuration that diverges on one seed
+  cannot win on another's lucky validation score;
+- a configuration that survives every round has seen ``events`` training events per
+  replicate; the best of those is the result (ties: the lower trial number).
 
 What "training events" and "score" mean is the tuner's: an SB3 algorithm trains on them
 and is scored on validation episodes (the mean J of its deterministic policy); a
@@ -42,10 +46,12 @@ class SearchBudget:
 
     Attributes:
         trials: Configurations drawn.
-        events: Training events a configuration that survives every round has seen.
+        events: Training events a configuration that survives every round has seen, per replicate.
         rungs: Rounds of successive halving.
         reduction: Each round keeps the best ``ceil(n / reduction)``.
-        seed: Seed of the configuration draws.
+        seed: Seed of the configuration draws (and the first training seed of an SB3 search).
+        seeds: Replicates each configuration is scored on (training seeds, or blocks of
+            training episodes); a round ranks by their mean score.
     """
 
     trials: int
@@ -53,9 +59,10 @@ class SearchBudget:
     rungs: int = 3
     reduction: int = 2
     seed: int = 0
+    seeds: int = 1
 
     def __post_init__(self) -> None:
-        for name, low in (("trials", 1), ("events", 1), ("rungs", 1), ("reduction", 2), ("seed", 0)):
+        for name, low in (("trials", 1), ("events", 1), ("rungs", 1), ("reduction", 2), ("seed", 0), ("seeds", 1)):
             value = getattr(self, name)
             if isinstance(value, bool) or not (isinstance(value, int) and value >= low):
                 raise ValueError(f"search {name} must be an integer >= {low}, got {value!r}")
@@ -67,13 +74,13 @@ class SearchBudget:
         return [round(self.events * (r + 1) / self.rungs) for r in range(self.rungs)]
 
     def total_events(self) -> int:
-        """Training events the whole search spends (every survivor of every round)."""
+        """Training events the whole search spends (every replicate of every survivor of every round)."""
         alive, total, done = self.trials, 0, 0
         for target in self.rung_events():
             total += alive * (target - done)
             done = target
             alive = math.ceil(alive / self.reduction)
-        return total
+        return total * self.seeds
 
 
 def sample_configs(space: Space, n: int, seed: int) -> list[dict[str, Any]]:
@@ -102,9 +109,9 @@ def sample_configs(space: Space, n: int, seed: int) -> list[dict[str, Any]]:
     return out
 
 
-#: A round's task: (trial number, configuration, events seen before, events after) -> score
-#: (lower is better). It must be a module-level function, so that a process pool can run it.
-RoundTask = Callable[[tuple[int, dict[str, Any], int, int]], float]
+#: A round's task: (trial number, configuration, events seen before, events after, replicate)
+#: -> score (lower is better). It must be a module-level function, so that a process pool can run it.
+RoundTask = Callable[[tuple[int, dict[str, Any], int, int, int]], float]
 
 
 def successive_halving(configs: Sequence[dict[str, Any]], budget: SearchBudget, task: RoundTask,
@@ -120,11 +127,12 @@ def successive_halving(configs: Sequence[dict[str, Any]], budget: SearchBudget, 
         accumulate: Rank by the events-weighted mean of a trial's round scores so far (a
             tuner scored on each round's new training episodes) instead of its latest
             score (a model trained further each round and scored on validation episodes).
-        wrap: Turns the (trial, config, before, after) tuple into the task's argument
-            (to add what the task needs besides, say the env id).
+        wrap: Turns the (trial, config, before, after, replicate) tuple into the task's
+            argument (to add what the task needs besides, say the env id).
 
-    Each row: ``trial``, ``rung`` (1-based), ``events`` (seen by then), ``score`` (this
-    round's), ``rank_score`` (what the round ranked by; a non-finite score ranks last) and
+    Each row: ``trial``, ``rung`` (1-based), ``events`` (seen by then, per replicate),
+    ``score`` (this round's, the mean over replicates), ``score_<r>`` (replicate r's),
+    ``rank_score`` (what the round ranked by; a non-finite score ranks last) and
     ``config/<key>`` for every hyperparameter.
     """
     alive = list(range(len(configs)))
@@ -133,14 +141,17 @@ def successive_halving(configs: Sequence[dict[str, Any]], budget: SearchBudget, 
     weighted: dict[int, float] = dict.fromkeys(alive, 0.0)
     rank: dict[int, float] = {}
     for rung, target in enumerate(budget.rung_events(), start=1):
-        args = [(k, dict(configs[k]), done, target) for k in alive]
-        scores = mapper(executor)(task, [wrap(a) if wrap else a for a in args])
-        for k, score in zip(alive, scores):
-            score = float(score) if math.isfinite(float(score)) else math.inf
+        args = [(k, dict(configs[k]), done, target, r) for k in alive for r in range(budget.seeds)]
+        flat = mapper(executor)(task, [wrap(a) if wrap else a for a in args])
+        for i, k in enumerate(alive):
+            each = [float(x) if math.isfinite(float(x)) else math.inf
+                    for x in flat[i * budget.seeds:(i + 1) * budget.seeds]]
+            score = float(np.mean(each))
             weighted[k] += score * (target - done)
             rank[k] = weighted[k] / target if accumulate else score
-            rows.append({"trial": k, "rung": rung, "events": target, "score": score, "rank_score": rank[k],
-                         **{f"config/{key}": value for key, value in configs[k].items()}})
+            rows.append({"trial": k, "rung": rung, "events": target, "score": score,
+                         **({f"score_{r}": x for r, x in enumerate(each)} if budget.seeds > 1 else {}),
+                         "rank_score": rank[k], **{f"config/{key}": value for key, value in configs[k].items()}})
         done = target
         if rung < budget.rungs:
             keep = math.ceil(len(alive) / budget.reduction)

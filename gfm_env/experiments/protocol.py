@@ -46,8 +46,14 @@ BASELINE = "tuned_constant"
 #: before it sees the event, so it plays where most events want it; 1 event in 20 wants a gain
 #: below the reach, 1 in 20 above (docs/benchmark.md gives the counts for a 98 % reach too).
 REACH_QUANTILES = (0.05, 0.95)
-#: Golden-section rounds of the constants' fits (the 21-point grid's bracket to 4e-5 pu).
-FIT_GOLDEN_ROUNDS = 8
+#: Training episodes the reach is taken from, at every one of the 21 grid gains (the fits
+#: themselves use every episode, at the grid gains around their minimum).
+REACH_LISTS = 10
+#: Grid points a fit's minimum keeps on each side, so its parabola and its bootstrap's stay
+#: inside the gains evaluated (the bracket widens until they do).
+FIT_MARGIN = 2
+#: Seed of the constants' bootstrap over training episodes.
+FIT_SEED = 0
 #: Policies per evaluation task (one vector env of policies x lists rows).
 POLICIES_PER_TASK = 8
 #: Parallel processes by default: one per core, at most two (this project's machine).
@@ -64,7 +70,8 @@ class BenchmarkBudget:
         train_seeds: SB3 training seeds per algorithm.
         random_lists: Evaluation lists of the random mode (a bootstrap over lists needs >= 2).
         search: The tuning budget every tuner gets (:class:`~gfm_env.experiments.hpsearch.SearchBudget`).
-        fit_lists: Training episodes the constants and the reach are fitted on.
+        fit_lists: Training episodes the constants and the reach are fitted on: their events
+            must be at least what every other tuner's search spends (equal budgets).
         checkpoint_every: Training events between the learning curve's points.
         n_events: Events per episode.
         val_lists: Validation episodes of the SB3 search (30 events each).
@@ -105,16 +112,21 @@ class BenchmarkBudget:
         check_tuners(self.tuners)
         if not isinstance(self.search, SearchBudget):
             raise TypeError(f"search must be a SearchBudget, got {type(self.search).__name__}")
+        if self.fit_lists * self.n_events < self.search.total_events():
+            need = -(-self.search.total_events() // self.n_events)
+            raise ValueError(f"fit_lists must give the constants at least the training events every tuner's search "
+                             f"spends ({self.search.total_events():,}): fit_lists >= {need} episodes of "
+                             f"{self.n_events} events, got {self.fit_lists}")
 
 
 _SHORT = {"ppo": {"n_envs": 4, "n_steps": 8, "batch_size": 32}, "a2c": {"n_envs": 4, "n_steps": 4},
           "sac": {"n_envs": 4, "learning_starts": 32}, "td3": {"n_envs": 4, "learning_starts": 32},
           "ddpg": {"n_envs": 4, "learning_starts": 32}}
 QUICK = BenchmarkBudget(train_events=96, train_seeds=2, random_lists=2, n_events=12, checkpoint_every=48,
-                        search=SearchBudget(trials=2, events=48, rungs=2), fit_lists=2, val_lists=1,
+                        search=SearchBudget(trials=2, events=48, rungs=2, seeds=2), fit_lists=12, val_lists=1,
                         algos=("ppo", "sac"), hyperparams=_SHORT)
 FULL = BenchmarkBudget(train_events=5_000, train_seeds=5, random_lists=30, checkpoint_every=2_500,
-                       search=SearchBudget(trials=8, events=2_400, rungs=3), fit_lists=10)
+                       search=SearchBudget(trials=8, events=2_400, rungs=3), fit_lists=200, val_lists=10)
 
 
 def scenario_config(scenario: str, n_events: int, **overrides: Any) -> EnvConfig:

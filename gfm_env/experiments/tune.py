@@ -119,53 +119,56 @@ def _tune_space(space: dict[str, tuple]) -> dict[str, Any]:
     return out
 
 
-def validation_cost(model: Any, env_id: str, lists: int, n_events: int, **overrides: Any) -> float:
-    """Mean charged J of ``model``'s deterministic policy on ``lists`` validation episodes of ``env_id``."""
+def validation_cost(model: Any, env_id: str, lists: int, n_events: int, first: int = VAL_SEED0,
+                    **overrides: Any) -> float:
+    """Mean charged J of ``model``'s deterministic policy on ``lists`` validation episodes of
+    ``env_id`` (seeded from ``first``)."""
     from gfm_env.experiments.rollouts import run_policies
 
-    trace = run_policies({"m": model}, env_id, list(range(VAL_SEED0, VAL_SEED0 + lists)), n_events, **overrides)["m"]
+    trace = run_policies({"m": model}, env_id, list(range(first, first + lists)), n_events, **overrides)["m"]
     return float(np.mean(trace.J))
 
 
 def rl_round_task(task: tuple) -> float:
     """One successive-halving round of an SB3 configuration: train it on from where the last
-    round stopped (model, replay buffer and the training lanes' generators kept on disk, so
-    the round continues the same event stream), then score it on the validation episodes.
+    round stopped, then score it on the validation episodes. The model, its replay buffer
+    and its resume state (the lanes and the generators,
+    :func:`gfm_env.experiments.checkpoints.resume_state`) are kept on disk between rounds, so
+    the rounds together train exactly as one uninterrupted run would.
 
-    ``task``: ((trial, configuration, events before, events after), algo, env id, fixed
-    hyperparameters, trial folder, seed, validation lists, validation events).
+    ``task``: ((trial, configuration, events before, events after, replicate), algo, env id,
+    fixed hyperparameters, trial folder, seed, validation lists, validation events[, first
+    validation seed]); replicate r trains with seed ``seed + r``.
     """
-    import json
+    import pickle
 
     from agents.sb3 import BatchedVecEnv
+    from gfm_env.experiments.checkpoints import restore_state, resume_state
     from gfm_env.experiments.rollouts import env_kwargs
     from gfm_env.experiments.training import ALGOS, _model, load_hyperparams
 
-    (trial, config, before, after), algo, env_id, fixed, folder, seed, val_lists, val_events = task
+    (trial, config, before, after, replicate), algo, env_id, fixed, folder, seed, val_lists, val_events, *first = task
+    seed += replicate
     hp = {**load_hyperparams(algo, env_id), **fixed, **config}
     env = BatchedVecEnv(int(hp.get("n_envs", 8)), **env_kwargs(env_id))
-    path = Path(folder) / f"trial_{trial}.zip"
-    lanes, buffer = path.with_suffix(".lanes.json"), path.with_suffix(".buffer.pkl")
+    path = Path(folder) / f"trial_{trial}_s{seed}.zip"
+    state, buffer = path.with_suffix(".state.pkl"), path.with_suffix(".buffer.pkl")
     if before == 0:
         env.seed(seed)
         model = _model(algo, env, hp, seed)
     else:
-        model = ALGOS[algo].load(path, env=env, device="cpu")
-        states = json.loads(lanes.read_text())
-        rngs = [np.random.default_rng() for _ in states]
-        for rng, state in zip(rngs, states):
-            rng.bit_generator.state = state
-        env.venv.set_attr("np_random", rngs)
+        model = ALGOS[algo].load(path, env=env, device="cpu", force_reset=False)
         if buffer.exists():
             model.load_replay_buffer(buffer)
+        restore_state(model, pickle.loads(state.read_bytes()))
     model.learn(max(1, after - model.num_timesteps), reset_num_timesteps=before == 0)
     path.parent.mkdir(parents=True, exist_ok=True)
     model.save(path)
-    lanes.write_text(json.dumps([rng.bit_generator.state for rng in env.venv.get_attr("np_random")]))
+    state.write_bytes(pickle.dumps(resume_state(model)))
     if getattr(model, "replay_buffer", None) is not None:
         model.save_replay_buffer(buffer)
     env.close()
-    return validation_cost(model, env_id, val_lists, val_events)
+    return validation_cost(model, env_id, val_lists, val_events, *first)
 
 
 def search_rl(algo: str, env_id: str, budget: Any, folder: Path, executor: Any = None, val_lists: int = 4,

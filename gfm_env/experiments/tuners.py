@@ -111,18 +111,20 @@ def training_cost(task: tuple[str, dict[str, Any], int, int, str, int, dict[str,
     return float(trace.J.sum(axis=1).mean())
 
 
-def round_task(task: tuple[tuple[int, dict[str, Any], int, int], str, str, int, dict[str, Any]]) -> float:
+def round_task(task: tuple[tuple[int, dict[str, Any], int, int, int], str, str, int, dict[str, Any], int]) -> float:
     """A successive-halving round of a hand-written tuner: its mean ΣJ per episode on the
     round's new training episodes (the search averages the rounds, weighted by events).
 
-    ``task``: ((trial, configuration, events before, events after), tuner name, env id,
-    events per episode, env overrides). The episodes of a round follow the previous rounds'
-    (episode index = events seen / n_events), so a survivor is scored on ever more of the
-    same training stream, never twice on an episode.
+    ``task``: ((trial, configuration, events before, events after, replicate), tuner name,
+    env id, events per episode, env overrides, episodes per replicate). The episodes of a
+    round follow the previous rounds' (episode index = events seen / n_events), so a
+    survivor is scored on ever more of the same training stream, never twice on an episode;
+    replicate r takes the r-th block of ``episodes per replicate`` training episodes, so
+    the replicates are disjoint.
     """
-    (trial, config, before, after), name, env_id, n_events, overrides = task
+    (trial, config, before, after, replicate), name, env_id, n_events, overrides, block = task
     first, last = before // n_events, max(after // n_events, before // n_events + 1)
-    return training_cost((name, config, first, last - first, env_id, n_events, overrides))
+    return training_cost((name, config, replicate * block + first, last - first, env_id, n_events, overrides))
 
 
 def tuned(name: str, config: dict[str, Any]) -> Any:
