@@ -1,4 +1,4 @@
-# rl-baselines3-zoo layout, written by gfm-env benchmark: a2c on gfm_env/DroopTuningRandom-v3, the best of 8 configurations (successive halving to 2,400 training events; validation cost 17.75).
+# rl-baselines3-zoo layout, written by gfm-env benchmark: a2c on gfm_env/DroopTuningRandom-v3, the best of 8 configurations (successive halving to 2,400 training events; validation cost 26.48).
 gfm_env/DroopTuningRandom-v3:
   n_timesteps: 5000
   policy: MlpPolicy

@@ -1,4 +1,4 @@
-# rl-baselines3-zoo layout, written by gfm-env benchmark: ppo on gfm_env/DroopTuningRandom-v3, the best of 8 configurations (successive halving to 2,400 training events; validation cost 17.68).
+# rl-baselines3-zoo layout, written by gfm-env benchmark: ppo on gfm_env/DroopTuningRandom-v3, the best of 8 configurations (successive halving to 2,400 training events; validation cost 26.68).
 gfm_env/DroopTuningRandom-v3:
   n_timesteps: 5000
   policy: MlpPolicy
