@@ -360,8 +360,14 @@ def benchmark_markdown(out: Path) -> str:
                  f"invocation{'s' if len(invocations) != 1 else ''} that made these results, on "
                  f"{'/'.join(str(c) for c in sorted(cpus))} CPUs (" + ", ".join(f"{k} {v / 60:.0f} min"
                                                                                for k, v in split.items())
-                 + f"); commit {invocations[-1]['commit'][:12] if invocations else '?'}{older}.")
+                 + f"); commit {_short(invocations[-1]['commit']) if invocations else '?'}{older}.")
     return "\n".join(lines) + "\n"
+
+
+def _short(commit: str) -> str:
+    """A commit id shortened, keeping its "-dirty" mark (uncommitted changes: the stamps'
+    code hashes, not the commit, say what code made a file)."""
+    return commit[:12] + ("-dirty" if commit.endswith("-dirty") else "")
 
 
 def _n(n: int, noun: str) -> str:
