@@ -1,10 +1,15 @@
-"""The tracked tuned constant against training events it never saw (slow: about 35,000 simulations).
+"""The tracked tuned constant against training events it never saw (slow: about 17,000 simulations).
 
-The v3 headline once measured every tuner against a constant fitted on 600 events: noise,
-beaten by 0.0093 pu by 27 per episode on further training events. This check would have
-caught it: on a fresh block of training episodes, no gain near the tracked constant beats
-it with confidence (a paired comparison per episode, Bonferroni over the gains tried),
-while the old 600-event fit is beaten there.
+The v3 headline once measured every tuner against a constant fitted on 600 events, whose
+bootstrap half-width is ±0.0017 pu. This is the check item 6 of issue 30 asks for: on a fresh
+block of 40 training episodes, no gain within three grid steps of the tracked constant beats
+it with confidence (a paired comparison per episode, Bonferroni over the gains tried). The
+check has teeth: a gain two steps above it, standing in as the fit, is beaten there.
+
+What the block does not show: the old 600-event fit (0.00742) is 2.1 ± 11.9 worse per
+episode than the tracked constant here, too little to tell apart. Training events are flat
+below the optimum (their many trips want low gains) and steep above it; the old fit's
+harm shows on the evaluation lists (+50 per episode, docs/constant_refit.md).
 """
 
 from __future__ import annotations
@@ -27,8 +32,8 @@ TRACKED = Path(__file__).resolve().parents[1] / "benchmarks" / "v3"
 #: Training lanes no step of the benchmark uses (fits 0-199, searches and their check 0-79, lists 1000-1029,
 #: SB3's evaluation 10,000+, validation 20,000+).
 FRESH = range(500_000, 500_040)
-#: The constant v3 was first published with: fitted on the first 600 training events.
-OLD_FIT = 0.007419852050373601
+#: Grid steps tried on each side of the tracked constant.
+FIT_STEPS = 3
 STEP = (MP_RANGE[1] - MP_RANGE[0]) / (GRID_POINTS - 1)
 
 
@@ -44,9 +49,10 @@ def test_no_gain_beats_the_tracked_constant_on_fresh_training_events():
     train_cfg = make_config(**{**env_kwargs(TRAIN_ID), "n_events": 60})
     lanes = [event_plan(train_cfg, seed) for seed in FRESH]
     table = CostTable(scenario_config("random", 60))
-    gains = np.array([mp + k * STEP for k in range(-3, 4)])
-    beaten = beaten_on_fresh_events(gains, _per_episode(table, lanes, gains), mp)
+    gains = np.array([mp + k * STEP for k in range(-FIT_STEPS, FIT_STEPS + 1)])
+    per_episode = _per_episode(table, lanes, gains)
+    beaten = beaten_on_fresh_events(gains, per_episode, mp)
     assert not beaten, f"the tracked constant {mp:.5f} is beaten on fresh events by {beaten}"
-    old = np.array([OLD_FIT + k * STEP for k in range(-3, 4)])
-    assert beaten_on_fresh_events(old, _per_episode(table, lanes, old), OLD_FIT), \
-        "the check has no teeth: the old 600-event fit is not beaten on the fresh block"
+    above = gains[FIT_STEPS + 2]  # two grid steps above: beaten when the check has power
+    assert beaten_on_fresh_events(gains, per_episode, above), \
+        f"the check has no teeth: {above:.5f}, two grid steps above the constant, is not beaten on the fresh block"
