@@ -45,17 +45,6 @@ GAINS = np.round(np.arange(0.005, 0.0131, 0.001), 6)
 REPS = 2_000
 
 
-def vertex(gains: np.ndarray, totals: np.ndarray) -> float:
-    """The fitted gain: the vertex of the parabola through the lowest grid point and its two
-    neighbours (the lowest point itself at an edge of the grid)."""
-    k = int(np.argmin(totals))
-    if k == 0 or k == len(gains) - 1:
-        return float(gains[k])
-    x, y = gains[k - 1:k + 2], totals[k - 1:k + 2]
-    a, b, _ = np.polyfit(x, y, 2)
-    return float(-b / (2 * a)) if a > 0 else float(gains[k])
-
-
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--lanes", type=int, default=200, help="training episodes of 60 events (>= 187: 11,200)")
@@ -65,9 +54,13 @@ def main() -> None:
     if args.lanes < 2:
         parser.error(f"--lanes must be an integer >= 2, got {args.lanes}")
     from gfm_env.executor import LocalExecutor
+    from gfm_env.experiments.fits import fitted_gain
     from gfm_env.experiments.oracle import CostTable
     from gfm_env.experiments.protocol import FULL, evaluation_lists, fit_plans, scenario_config
     from gfm_env.experiments.statistics import replicated_estimates, score_matrix
+
+    def vertex(gains: np.ndarray, totals: np.ndarray) -> float:  # the benchmark's own fit
+        return float(fitted_gain(gains, totals))
 
     args.out.mkdir(parents=True, exist_ok=True)
     budget = dataclasses.replace(FULL, fit_lists=args.lanes)

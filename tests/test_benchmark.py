@@ -247,3 +247,17 @@ def test_the_tracked_results_rebuild_the_readme_block_byte_for_byte(tmp_path):
     readme = (ROOT / "README.md").read_text()
     block = readme.split(README_BEGIN + "\n", 1)[1].split(README_END, 1)[0]
     assert block == (tmp_path / "benchmark.md").read_text() == (TRACKED / "benchmark.md").read_text()
+
+
+def test_the_wall_time_counts_the_invocations_behind_the_results_as_they_stand():
+    """A run every step of which a later one redid is superseded; an interrupted invocation
+    whose finished steps a rerun reused still counts."""
+    from gfm_env.experiments.benchmark_report import standing_invocations, step_times
+
+    old = {"wall_time_s": 60.0, "steps_s": {"lists": 1.0, "search": 50.0}}
+    cut = {"wall_time_s": 20.0, "steps_s": {"lists": 1.0, "search": 15.0}, "interrupted": "search"}
+    rest = {"wall_time_s": 70.0, "steps_s": {"lists": "reused", "search": 60.0}}
+    standing, superseded = standing_invocations([old, cut, rest])
+    assert superseded == [old] and standing == [cut, rest]
+    assert step_times(standing) == {"lists": 1.0, "search": 75.0}
+    assert standing_invocations([old, rest]) == ([old, rest], [])  # lists of the old run still stands

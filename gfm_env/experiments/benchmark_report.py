@@ -342,11 +342,7 @@ def benchmark_markdown(out: Path) -> str:
     lines.append(f"- Unavoidable events (unstable at every gain in reach, {low:.4f}-{high:.4f} pu, the central "
                  f"{share:.0f} % of the training events' own best gains): {counts}.")
     invocations, superseded = standing_invocations(run.get("invocations", []))
-    steps: dict[str, float] = {}
-    for inv in invocations:
-        for name, t in inv["steps_s"].items():
-            if isinstance(t, (int, float)):
-                steps[name] = steps.get(name, 0.0) + t
+    steps = step_times(invocations)
     split = {"tuning": steps.get("search", 0.0) + steps.get("search check", 0.0),
              "training": steps.get("training", 0.0),
              "oracle": steps.get("oracle", 0.0) + steps.get("constants", 0.0),
@@ -374,6 +370,17 @@ def _n(n: int, noun: str) -> str:
     return f"{n} {noun}{'s' if n != 1 else ''}"
 
 
+def step_times(invocations: list[dict[str, Any]]) -> dict[str, float]:
+    """Seconds per step summed over a run record's invocations (a reused step is not timed;
+    the same sum as the run record's ``step_time_s``, over a chosen set of invocations)."""
+    totals: dict[str, float] = {}
+    for inv in invocations:
+        for name, seconds in inv.get("steps_s", {}).items():
+            if isinstance(seconds, (int, float)):
+                totals[name] = totals.get(name, 0.0) + seconds
+    return totals
+
+
 def standing_invocations(invocations: list[dict[str, Any]]) -> tuple[list[dict[str, Any]], list[dict[str, Any]]]:
     """The run record's invocations split into those behind the results as they stand and
     the superseded ones: an invocation is superseded when a later one redid every step it
@@ -382,10 +389,8 @@ def standing_invocations(invocations: list[dict[str, Any]]) -> tuple[list[dict[s
     steps were reused counts with the one that finished the run."""
     standing, superseded = [], []
     for i, inv in enumerate(invocations):
-        ran = {name for name, t in inv.get("steps_s", {}).items() if isinstance(t, (int, float))}
-        redone = {name for later in invocations[i + 1:] for name, t in later.get("steps_s", {}).items()
-                  if isinstance(t, (int, float))}
-        (superseded if ran and ran <= redone else standing).append(inv)
+        ran = set(step_times([inv]))
+        (superseded if ran and ran <= set(step_times(invocations[i + 1:])) else standing).append(inv)
     return standing, superseded
 
 
