@@ -6,6 +6,7 @@ file. A second job on a folder in use refuses, naming the other process, and a l
 a dead job is taken over (:func:`gfm_env.results.folder_lock`).
 """
 
+import multiprocessing.connection
 import os
 import signal
 import subprocess
@@ -112,5 +113,9 @@ def test_an_interrupted_local_executor_stops_its_workers():
     with pytest.raises(KeyboardInterrupt):
         with ex:
             raise KeyboardInterrupt
-    assert ex._pool is None and not any(p.is_alive() for p in workers)
+    # A worker has exited when its sentinel is ready. (is_alive() can still read True for an
+    # instant: the pool's manager thread reaps the same workers, and a worker it reaped first
+    # has its exit code set by that thread, not this one.)
+    exited = multiprocessing.connection.wait([p.sentinel for p in workers], timeout=0)
+    assert ex._pool is None and workers and len(exited) == len(workers)
     assert os.getpid()  # this process is fine
