@@ -1,0 +1,398 @@
+"""A reference integrator for detailed machines: a RAW + DYR case, its machines' DYR models,
+an algebraic network, SciPy's integrator.
+
+The models are :mod:`gfm_env.machines`' compiled equations; this module wires them to a
+network and integrates them to tight tolerances, one case at a time. It is what the golden
+tests (``tests/test_detailed.py``, PSS/E's own traces) and the ANDES cross-checks run; it is
+not the batched engine (:mod:`gfm_env.solver`), which still integrates classical machines.
+
+The network: every machine is a source (its sub-transient EMF, GENCLS's EMF) behind
+R + jX''d (ZSORCE's R, the model's X''d; GENCLS: ZSORCE), every load a constant admittance
+from the power flow (PSS/E's converted loads), so the bus voltages solve one linear system
+per derivative call. The machines' states start at the equilibrium of the power flow, so a
+run without an event stays where it starts (``tests/test_detailed.py`` checks it).
+
+Conventions: machine quantities on the machine base MBASE, the network on the system base;
+the dq frame of a machine has d as the real axis and leads the network frame by
+delta - pi/2 (PSS/E's and PowerSimulationsDynamics'); rotor angles in radians.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+from scipy.integrate import solve_ivp
+from scipy.optimize import fsolve
+
+from gfm_env import machines as m
+from gfm_env.grid import base_power_flow, psse_case
+from gfm_env.network import build_ybus
+from gfm_env.psse import DyrRecord, PsseError, read_dyr, read_raw
+
+logger = logging.getLogger(__name__)
+
+
+@dataclass
+class Unit:
+    """One machine with its controls: models, packed parameters, its slice of the state."""
+
+    bus: int
+    id: str
+    row: int  # the bus's row in the network
+    mbase: float
+    r: float
+    machine: m.Machine
+    p: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    exciter: m.Control | None = None
+    governor: m.Control | None = None
+    stabiliser: m.Control | None = None
+    pe: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    pg: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    ps: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    slices: dict[str, slice] = field(default_factory=dict)
+    efd0: float = 0.0
+    pm0: float = 0.0
+
+    @property
+    def name(self) -> str:
+        return f"{self.machine.MODEL} at bus {self.bus} id {self.id!r}"
+
+
+def _source(unit: Unit, x: np.ndarray) -> tuple[float, float]:
+    model = unit.machine.MODEL
+    if model == "GENROU":
+        return m.genrou_source(x, unit.p)
+    if model == "GENSAL":
+        return m.gensal_source(x, unit.p)
+    return 0.0, unit.p[2]
+
+
+_DERIVATIVES = {"GENROU": m.genrou_derivatives, "GENSAL": m.gensal_derivatives, "GENCLS": m.gencls_derivatives}
+
+
+_EXCITERS = {"ESAC1A": m.esac1a_derivatives, "EXST1": m.exst1_derivatives, "ESST1A": m.esst1a_derivatives}
+
+
+def _field(unit: Unit, x: np.ndarray, id_: float) -> float:
+    model = unit.machine.MODEL
+    if model == "GENROU":
+        return m.genrou_field(x, unit.p, id_)
+    if model == "GENSAL":
+        return m.gensal_field(x, unit.p, id_)
+    return 0.0
+
+
+class DetailedCase:
+    """A RAW + DYR case with its machines' detailed models, ready to integrate.
+
+    Args:
+        raw, dyr: The PSS/E files.
+        strict: A DYR record we do not model is an error (:class:`~gfm_env.psse.PsseError`);
+            without it, one warning per record says it is ignored.
+
+    Raises:
+        PsseError: the reader's errors, a machine without a machine record.
+        ModelError: a record whose numbers its model cannot take (names the record and field).
+    """
+
+    def __init__(self, raw: Path | str, dyr: Path | str, strict: bool = False):
+        self.raw_path, self.dyr_path = Path(raw), Path(dyr)
+        raw_rec = read_raw(raw)
+        records = read_dyr(dyr)
+        self.case, _ = psse_case(raw_rec, records, notices=logging.DEBUG)
+        self.sbase, self.wb = raw_rec.sbase, 2.0 * math.pi * raw_rec.frequency
+        gens = [g for g in raw_rec.generators if g.status]
+        by_unit: dict[tuple[int, str], list[DyrRecord]] = {}
+        for rec in records:
+            by_unit.setdefault((rec.bus, rec.id), []).append(rec)
+        self.units: list[Unit] = []
+        for g in gens:
+            recs = by_unit.pop((g.bus, g.id), [])
+            machine_recs = [r for r in recs if r.model in m.MACHINES]
+            if not machine_recs:
+                raise PsseError(dyr, None, f"generator at bus {g.bus} id {g.id!r} has no machine record "
+                                           f"({' or '.join(m.MACHINES)})")
+            rec = machine_recs[0]
+            cls = m.MACHINES[rec.model]
+            machine = cls.from_dyr(rec.params, rec.where())
+            if isinstance(machine, m.GENCLS):
+                machine = m.GENCLS(machine.values, machine.where, xsource=g.zx)
+            unit = Unit(g.bus, g.id, self.case.bus_index[g.bus], g.mbase, g.zr, machine)
+            for rec in recs:
+                if rec.model in m.MACHINES:
+                    continue
+                ctrl_cls = m.CONTROLS.get(rec.model)
+                if ctrl_cls is None:
+                    self._unmodelled(rec, strict)
+                    continue
+                ctrl = ctrl_cls.from_dyr(rec.params, rec.where())
+                if getattr(unit, ctrl.KIND) is not None:
+                    raise m.ModelError(f"{rec.where()}: a second {ctrl.KIND} for one machine")
+                setattr(unit, ctrl.KIND, ctrl)
+            self.units.append(unit)
+        for recs in by_unit.values():
+            for rec in recs:
+                self._unmodelled(rec, strict, "names no generator in service of the RAW")
+        self.out: tuple[int, ...] = ()
+        self._initialise()
+
+    @staticmethod
+    def _unmodelled(rec: DyrRecord, strict: bool, why: str = "is not modelled") -> None:
+        message = f"{rec.where()}: {rec.model} {why}; ignored (its machine keeps constant field voltage and " \
+                  "mechanical power where it was an exciter or a governor)"
+        if strict:
+            raise PsseError(rec.path, rec.line, f"{rec.model} at bus {rec.bus} id {rec.id!r} {why} (strict)")
+        logger.warning(message)
+
+    # -- the network --------------------------------------------------------------------------------
+    def _y_network(self) -> np.ndarray:
+        """The bus admittance with the loads as admittances and the sources' admittances."""
+        Y = build_ybus(self.case, self.out).copy()
+        Y[np.diag_indices_from(Y)] += self.y_load
+        for u in self.units:
+            Y[u.row, u.row] += self._y_source(u)
+        return Y
+
+    def _y_source(self, u: Unit) -> complex:
+        return (u.mbase / self.sbase) / (u.r + 1j * u.machine.xpp)
+
+    def set_out(self, branches: Sequence[int]) -> None:
+        """Take the branch rows ``branches`` out of service (from now on)."""
+        self.out = tuple(branches)
+        self._lu = np.linalg.inv(self._y_network())
+
+    def branch(self, a: int, b: int, ckt: str = "1") -> int:
+        """The branch row between buses ``a`` and ``b`` with circuit ``ckt``."""
+        c = self.case
+        for k in range(len(c.f_bus)):
+            if {int(c.f_bus[k]), int(c.t_bus[k])} == {a, b} and (c.ckt is None or c.ckt[k].strip() == ckt):
+                return k
+        raise ValueError(f"no branch {a}-{b} circuit {ckt!r} in {self.raw_path}")
+
+    def flow(self, v: np.ndarray, a: int, b: int, ckt: str = "1") -> np.ndarray:
+        """The complex power [MVA] into the branch ``a``-``b`` (circuit ``ckt``) at bus ``a``,
+        for bus voltages ``v`` (shape (..., n_bus), as :meth:`simulate` returns them)."""
+        c, k = self.case, self.branch(a, b, ckt)
+        ia, ib = c.bus_index[a], c.bus_index[b]
+        y, half = 1.0 / (c.r[k] + 1j * c.x[k]), 0.5j * c.b[k]
+        tap = c.tap[k]
+        va, vb = v[..., ia], v[..., ib]
+        if int(c.f_bus[k]) == a:
+            i = (va / tap - vb) * y / tap + half * va / tap**2
+        else:
+            i = (va - vb / tap) * y + half * va
+        return va * np.conj(i) * self.sbase
+
+    def bus_voltages(self, x: np.ndarray) -> np.ndarray:
+        inj = np.zeros(self.case.n_bus, dtype=complex)
+        for u in self.units:
+            inj[u.row] += self._y_source(u) * self._source_ri(u, x)
+        return self._lu @ inj
+
+    def _source_ri(self, u: Unit, x: np.ndarray) -> complex:
+        xs = x[u.slices["machine"]]
+        ed, eq = _source(u, xs)
+        return complex(ed, eq) * np.exp(1j * (xs[0] - math.pi / 2))
+
+    # -- initialisation -----------------------------------------------------------------------------
+    def _initialise(self) -> None:
+        c = self.case
+        V = base_power_flow(c, str(self.raw_path))
+        self.v0 = V
+        Y = build_ybus(c)
+        s_bus = V * np.conj(Y @ V) + (c.p_load + 1j * c.q_load)  # generation per bus
+        self.y_load = np.conj(c.p_load + 1j * c.q_load) / np.abs(V) ** 2
+        pg_bus: dict[int, float] = {}
+        for u, pg in zip(self.units, c.pg):
+            pg_bus[u.row] = pg_bus.get(u.row, 0.0) + pg
+        states: list[np.ndarray] = []
+        n = 0
+        for u, pg in zip(self.units, c.pg):
+            share = pg / pg_bus[u.row] if pg_bus[u.row] else 1.0 / sum(v.row == u.row for v in self.units)
+            s = s_bus[u.row] * share * self.sbase / u.mbase  # machine base
+            vt = V[u.row]
+            i = np.conj(s / vt)
+            xm, efd, pm = self._init_machine(u, vt, i)
+            blocks = [("machine", xm)]
+            u.efd0, u.pm0 = efd, pm
+            if u.exciter is not None:
+                if isinstance(u.exciter, (m.ESAC1A, m.EXST1, m.ESST1A)):
+                    id0 = complex(i * np.exp(-1j * (xm[0] - math.pi / 2))).real
+                    xe, u.pe = u.exciter.init(efd, abs(vt), _field(u, xm, id0))
+                else:
+                    xe, u.pe = u.exciter.init(efd, abs(vt))
+                blocks.append(("exciter", xe))
+            if u.governor is not None:
+                xg, u.pg = u.governor.init(pm)
+                blocks.append(("governor", xg))
+            if u.stabiliser is not None:
+                xs, u.ps = u.stabiliser.init()
+                blocks.append(("stabiliser", xs))
+            for name, xb in blocks:
+                u.slices[name] = slice(n, n + len(xb))
+                n += len(xb)
+                states.append(xb)
+        self.x0 = np.concatenate(states)
+        self.set_out(())
+
+    def _init_machine(self, u: Unit, vt: complex, i: complex) -> tuple[np.ndarray, float, float]:
+        """The machine's states at terminal voltage ``vt`` and current ``i`` (machine base):
+        (states, Efd, Pm)."""
+        mach = u.machine
+        if isinstance(mach, m.GENCLS):
+            e = vt + (u.r + 1j * mach.xpp) * i
+            u.p = mach.pack(abs(e))
+            delta = np.angle(e)
+            return np.array([delta, 1.0]), 0.0, float((e * np.conj(i)).real)
+        u.p = mach.pack(u.r)
+        xq = mach.values["Xq"]
+        delta0 = float(np.angle(vt + (u.r + 1j * xq) * i))
+        deriv = _DERIVATIVES[mach.MODEL]
+        nx = len(mach.STATES)
+
+        def dq(z: complex, delta: float) -> tuple[float, float]:
+            w = z * np.exp(-1j * (delta - math.pi / 2))
+            return w.real, w.imag
+
+        def residual(y: np.ndarray) -> np.ndarray:
+            delta, efd = y[0], y[-1]
+            x = np.concatenate([[delta, 1.0], y[1:-1]])
+            id_, iq = dq(i, delta)
+            vd, vq = dq(vt, delta)
+            ed, eq = _source(u, x)
+            dx = np.zeros(nx)
+            te = deriv(x, u.p, id_, iq, efd, 0.0, self.wb, dx)
+            # the stator: V = E'' - (R + jX'') I, in dq
+            e_res = complex(ed, eq) - complex(vd, vq) - (u.r + 1j * mach.xpp) * complex(id_, iq)
+            del te
+            return np.concatenate([[e_res.real, e_res.imag], dx[2:]])
+
+        # a start from the unsaturated steady state: Eq' from the q-axis EMF, the rest from the fluxes
+        id0, iq0 = dq(i, delta0)
+        vd0, vq0 = dq(vt, delta0)
+        v = mach.values
+        eq_guess = vq0 + u.r * iq0 + v["X'd"] * id0
+        efd_guess = vq0 + u.r * iq0 + v["Xd"] * id0
+        if isinstance(mach, m.GENROU):
+            ed_guess = vd0 + u.r * id0 - v["X'q"] * iq0
+            y0 = np.array([delta0, eq_guess, ed_guess, eq_guess - (v["X'd"] - v["Xl"]) * id0,
+                           ed_guess + (v["X'q"] - v["Xl"]) * iq0, efd_guess])
+        else:
+            y0 = np.array([delta0, eq_guess, eq_guess - (v["X'd"] - v["Xl"]) * id0, -(v["Xq"] - v["X''d"]) * iq0,
+                           efd_guess])
+        y, info, ok, msg = fsolve(residual, y0, full_output=True, xtol=1e-13)
+        if ok != 1 or np.max(np.abs(residual(y))) > 1e-9:
+            raise m.ModelError(f"{mach.where}: no steady state at the power flow's terminal conditions ({msg})")
+        x = np.concatenate([[y[0], 1.0], y[1:-1]])
+        id_, iq = dq(i, y[0])
+        dx = np.zeros(nx)
+        te = deriv(x, u.p, id_, iq, y[-1], 0.0, self.wb, dx)
+        return x, float(y[-1]), float(te)
+
+    # -- dynamics ----------------------------------------------------------------------------------
+    def rhs(self, t: float, x: np.ndarray, out: dict | None = None) -> np.ndarray:
+        V = self.bus_voltages(x)
+        dx = np.zeros_like(x)
+        for u in self.units:
+            sm = u.slices["machine"]
+            xs = x[sm]
+            e = self._source_ri(u, x)
+            i_ri = (e - V[u.row]) / (u.r + 1j * u.machine.xpp)  # machine base
+            rot = np.exp(-1j * (xs[0] - math.pi / 2))
+            i_dq = i_ri * rot
+            vt = abs(V[u.row])
+            vs = 0.0
+            if u.stabiliser is not None:
+                ss = u.slices["stabiliser"]
+                d = np.zeros(ss.stop - ss.start)
+                vs = m.ieeest_derivatives(x[ss], u.ps, xs[1] - 1.0, vt, d)
+                dx[ss] = d
+            efd = u.efd0
+            if u.exciter is not None:
+                se = u.slices["exciter"]
+                d = np.zeros(se.stop - se.start)
+                kind = u.exciter.MODEL
+                if kind == "SEXS":
+                    efd = m.sexs_derivatives(x[se], u.pe, vt, vs, d)
+                else:
+                    ifd = _field(u, xs, i_dq.real)
+                    fn = _EXCITERS[kind]
+                    efd = fn(x[se], u.pe, vt, vs, ifd, d)
+                dx[se] = d
+            pm = u.pm0
+            if u.governor is not None:
+                sg = u.slices["governor"]
+                d = np.zeros(sg.stop - sg.start)
+                fn = m.tgov1_derivatives if u.governor.MODEL == "TGOV1" else m.hygov_derivatives
+                pm = fn(x[sg], u.pg, xs[1], d)
+                dx[sg] = d
+            d = np.zeros(sm.stop - sm.start)
+            _DERIVATIVES[u.machine.MODEL](xs, u.p, i_dq.real, i_dq.imag, efd, pm, self.wb, d)
+            dx[sm] = d
+            if out is not None:
+                out.setdefault("efd", []).append(efd)
+                out.setdefault("pm", []).append(pm)
+        return dx
+
+    def _modified_euler(self, x: np.ndarray, a: float, b: float, dt: float, pts: np.ndarray
+                        ) -> tuple[np.ndarray, np.ndarray]:
+        """Heun's method (PSS/E's modified Euler) with step ``dt`` from ``a`` to ``b``: the
+        states at ``pts`` (which lie on the steps) and at ``b``."""
+        n = int(round((b - a) / dt))
+        out, t = [], a
+        for k in range(n + 1):
+            if len(out) < len(pts) and abs(t - pts[len(out)]) < dt / 2:
+                out.append(x.copy())
+            if k == n:
+                break
+            f0 = self.rhs(t, x)
+            x1 = x + dt * f0
+            x = x + 0.5 * dt * (f0 + self.rhs(t + dt, x1))
+            t = a + (k + 1) * dt
+        return np.array(out), x
+
+    def simulate(self, t_end: float, events: Sequence[tuple[float, Sequence[int]]] = (), dt: float = 0.005,
+                 rtol: float = 1e-9, atol: float = 1e-10, method: str = "DOP853") -> dict[str, np.ndarray]:
+        """Integrate from the equilibrium to ``t_end``; ``events``: (time, branch rows out from then).
+
+        Returns samples every ``dt``: ``t``, per unit ``delta`` [rad] and ``omega`` [pu], per bus
+        ``v`` (complex [pu]), per unit ``efd`` and ``pm`` [pu machine base], and ``x``.
+        """
+        self.set_out(())
+        x = self.x0.copy()
+        t_grid = np.round(np.arange(0.0, t_end + dt / 2, dt), 12)
+        edges = [0.0, *[t for t, _ in events], t_end]
+        outs = [(), *[tuple(o) for _, o in events]]
+        xs = []
+        for k in range(len(edges) - 1):
+            a, b = edges[k], edges[k + 1]
+            self.set_out(outs[k])
+            pts = t_grid[(t_grid >= a) & (t_grid < b)] if k < len(edges) - 2 else t_grid[t_grid >= a]
+            if method == "psse":  # PSS/E's own: modified Euler, fixed step dt, samples at the steps
+                block, x = self._modified_euler(x, a, b, dt, pts)
+                xs.append((outs[k], block))
+                continue
+            sol = solve_ivp(self.rhs, (a, b), x, method=method, rtol=rtol, atol=atol, t_eval=pts, dense_output=True)
+            if not sol.success:
+                raise RuntimeError(f"integration failed at t = {sol.t[-1]:.4f} s: {sol.message}")
+            xs.append((outs[k], sol.y.T))
+            x = sol.sol(b)
+        rows = []
+        for out, block in xs:
+            self.set_out(out)
+            for xk in block:
+                V = self.bus_voltages(xk)
+                extra: dict = {}
+                self.rhs(0.0, xk, extra)
+                rows.append((xk, V, extra["efd"], extra["pm"]))
+        self.set_out(())
+        X = np.array([r[0] for r in rows])
+        return {"t": t_grid, "x": X, "v": np.array([r[1] for r in rows]),
+                "delta": np.array([[xk[u.slices["machine"]][0] for u in self.units] for xk in X]),
+                "omega": np.array([[xk[u.slices["machine"]][1] for u in self.units] for xk in X]),
+                "efd": np.array([r[2] for r in rows]), "pm": np.array([r[3] for r in rows])}

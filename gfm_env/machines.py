@@ -1,0 +1,801 @@
+"""Detailed machines and their controls, from PSS/E's block diagrams and DYR parameter order.
+
+Each model is written once here, as compiled (numba) functions of one unit's state and
+parameter vectors, so the reference integrator of :mod:`gfm_env.detailed` (and, next, the
+batched engine) call the same equations. A model is a class holding its DYR numbers, the
+checks on them (:class:`ModelError` names the record and the field), the derived constants
+and the equilibrium (``init``); the compiled function is its ``derivatives``.
+
+Machines (per unit on the machine base MBASE; currents out of the machine):
+
+- **GENCLS**: a constant EMF behind X'd (the RAW's ZSORCE), the swing equation; H = 0 is
+  PSS/E's infinite bus.
+- **GENROU** (round rotor, PSS/E's quadratic saturation on |psi''|): states E'q, E'd,
+  psi_kd, psi_kq, and the shaft's delta, omega. The stator is a sub-transient source
+  psi''_q + j psi''_d behind R + jX''d (X''q = X''d), so it is one more source of the
+  algebraic network, as GENCLS is.
+- **GENSAL** (salient pole, saturation on E'q): states E'q, psi_kd, psi''q and the shaft.
+  Its saliency is in the transient and q-axis dynamics only: PSS/E's GENSAL also has
+  X''q = X''d, so the stator is the same source behind R + jX''d and fits the network as
+  it is (no dq-frame network interface, no iteration).
+
+The equations are PowerSimulationsDynamics.jl's statement of PSS/E's models (BSD-3;
+``RoundRotorQuadratic``, ``SalientPoleQuadratic``, ``SingleMass``), re-derived here; the
+shaft follows PSS/E: electrical and mechanical torque (power over speed) and damping
+D (omega - 1) on the machine base.
+
+Controls (a machine without a record keeps its initial field voltage or mechanical
+power, as PSS/E does):
+
+- exciters **SEXS** (lead-lag, then K/(1 + sTE) with non-windup limits EMIN..EMAX; TE = 0
+  bypasses the lag, as PSS/E does, with the output clipped);
+- governor **TGOV1** (1/R droop, valve lag T1 with non-windup limits VMIN..VMAX, lead-lag
+  T2/T3, turbine damping Dt);
+- stabiliser **IEEEST** (speed input, the filter (1 + A5 s + A6 s²)/((1 + A1 s + A2 s²)
+  (1 + A3 s + A4 s²)), two lead-lags, washout KS·sT5/(1 + sT6), output limits LSMAX/LSMIN).
+
+Non-windup limits hold a lag's state at its limit while the input drives it further
+out (the state's derivative is set to zero), as in IEEE Std 421.5 and PSS/E.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import ClassVar
+
+import numpy as np
+from numba import njit
+
+#: Synchronous speed [rad/s] for a 60 Hz case (:func:`omega_base` for another frequency).
+OMEGA_B_60 = 2.0 * math.pi * 60.0
+#: Below this a time constant counts as zero: PSS/E bypasses the block (a lag becomes its gain).
+T_ZERO = 1e-9
+
+
+class ModelError(ValueError):
+    """A DYR record whose numbers a model cannot take; the message names the record and the field."""
+
+
+def _check(where: str, model: str, names: tuple[str, ...], params: tuple[float, ...]) -> dict[str, float]:
+    if len(params) < len(names):
+        raise ModelError(f"{where}: {model} needs {len(names)} numbers ({', '.join(names)}), got {len(params)}")
+    values = dict(zip(names, (float(p) for p in params)))
+    for name, v in values.items():
+        if not math.isfinite(v):
+            raise ModelError(f"{where}: {model} field {name} is {v}, not a finite number")
+    return values
+
+
+def _positive(where: str, model: str, values: dict[str, float], *names: str) -> None:
+    for name in names:
+        if not values[name] > 0.0:
+            raise ModelError(f"{where}: {model} field {name} must be > 0, got {values[name]}")
+
+
+def _ordered(where: str, model: str, values: dict[str, float], low: str, high: str) -> None:
+    if values[high] < values[low]:
+        raise ModelError(f"{where}: {model} limits {high} = {values[high]} < {low} = {values[low]}")
+
+
+def quadratic_saturation(s10: float, s12: float, where: str = "", model: str = "GENROU", e1: float = 1.0,
+                         e2: float = 1.2) -> tuple[float, float]:
+    """PSS/E's quadratic saturation Se(x) = B (x - A)² / x through Se(1.0) = S10 and
+    Se(1.2) = S12: the coefficients (A, B); (0, 0) when S10 = 0, PSS/E's "no saturation"
+    (S12 is then ignored, as in the golden GENROU_NO_SAT case: S10 = 0, S12 = 1).
+
+    Raises:
+        ModelError: S10 or S12 negative, or not increasing (0 < S10 < S12 · 1.2 needed).
+    """
+    if s10 == 0.0 and s12 >= 0.0:
+        return 0.0, 0.0
+    if s10 < 0.0 or s12 < 0.0:
+        raise ModelError(f"{where}: {model} saturation S(1.0) = {s10}, S(1.2) = {s12} must not be negative")
+    if not (0.0 < e1 < e2 and 0.0 < s10 and e2 * s12 > e1 * s10):
+        raise ModelError(f"{where}: {model} saturation points are not increasing: S({e1}) = {s10}, S({e2}) = {s12} "
+                         f"(need 0 < S({e1}) and {e2} S({e2}) > {e1} S({e1}))")
+    r = math.sqrt(e2 * s12 / (e1 * s10))
+    a = (e2 - r * e1) / (1.0 - r)
+    b = s10 * e1 / (e1 - a) ** 2
+    return a, b
+
+
+@njit(cache=True)
+def saturation(x: float, a: float, b: float) -> float:
+    """Se(x) = B (x - A)² / x above A, 0 below (PSS/E's quadratic saturation)."""
+    if x <= a or b == 0.0:
+        return 0.0
+    return b * (x - a) * (x - a) / x
+
+
+# -- the shaft -------------------------------------------------------------------------------------
+@njit(cache=True)
+def shaft(omega: float, te: float, pm: float, h: float, d: float, wb: float) -> tuple[float, float]:
+    """d delta/dt, d omega/dt of one mass (omega in pu of synchronous speed): PSS/E's swing
+    equation 2H domega/dt = (Pm - D (omega - 1)) / omega - Te, with Te the air-gap torque,
+    all on the machine base. (Measured on the golden traces: GENROU's delta is 7e-5 rad from
+    PSS/E's with it, 8e-4 with Pm - D dw - Te; GENCLS with Te = Pe / omega 1.4e-4 at PSS/E's step.)"""
+    if h == 0.0:  # PSS/E's infinite bus
+        return 0.0, 0.0
+    dw = omega - 1.0
+    return wb * dw, ((pm - d * dw) / omega - te) / (2.0 * h)
+
+
+# -- GENROU ----------------------------------------------------------------------------------------
+# p: Tdo', Tdo'', Tqo', Tqo'', H, D, Xd, Xq, X'd, X'q, X''d, Xl, S10, S12, then
+#    R, gd1, gq1, gd2, gq2, gqd, A, B (derived by GENROU.pack)
+# x: delta, omega, Eq', Ed', psi_kd, psi_kq
+@njit(cache=True)
+def genrou_source(x: np.ndarray, p: np.ndarray) -> tuple[float, float]:
+    """The sub-transient source ed + j eq in the dq frame (d the real axis): psi''_q + j psi''_d."""
+    gd1, gq1, gd2 = p[15], p[16], p[17]
+    psi_d = gd1 * x[2] + gd2 * (p[8] - p[11]) * x[4]
+    psi_q = gq1 * x[3] + (1.0 - gq1) * x[5]
+    return psi_q, psi_d
+
+
+@njit(cache=True)
+def genrou_field(x: np.ndarray, p: np.ndarray, id_: float) -> float:
+    """Xad·Ifd, the field current in the exciter's per unit (what ESAC1A and EXST1 read)."""
+    xd, xdp, gd1, gd2, sa, sb = p[6], p[8], p[15], p[17], p[20], p[21]
+    psi_q, psi_d = genrou_source(x, p)
+    se = saturation(math.sqrt(psi_d * psi_d + psi_q * psi_q), sa, sb)
+    return x[2] + (xd - xdp) * (gd1 * id_ - gd2 * x[4] + gd2 * x[2]) + se * psi_d
+
+
+@njit(cache=True)
+def genrou_derivatives(x: np.ndarray, p: np.ndarray, id_: float, iq: float, efd: float, pm: float,
+                       wb: float, dx: np.ndarray) -> float:
+    """dx/dt of GENROU given the stator current (id, iq) on the machine base; returns Te."""
+    tdo, tdoo, tqo, tqoo, h, d, xq, xdp, xqp = p[0], p[1], p[2], p[3], p[4], p[5], p[7], p[8], p[9]
+    xl = p[11]
+    gq1, gq2, gqd, sa, sb = p[16], p[18], p[19], p[20], p[21]
+    eqp, edp, psikd, psikq = x[2], x[3], x[4], x[5]
+    psi_q, psi_d = genrou_source(x, p)
+    psi = math.sqrt(psi_d * psi_d + psi_q * psi_q)
+    se = saturation(psi, sa, sb)
+    xad_ifd = genrou_field(x, p, id_)
+    xaq_i1q = edp + (xq - xqp) * (gq2 * edp - gq2 * psikq - gq1 * iq) + se * psi_q * gqd
+    te = psi_q * id_ + psi_d * iq  # the air-gap power Re(E'' conj(I)), E'' = psi''_q + j psi''_d
+    dx[0], dx[1] = shaft(x[1], te, pm, h, d, wb)
+    dx[2] = (efd - xad_ifd) / tdo
+    dx[3] = -xaq_i1q / tqo
+    dx[4] = (-psikd + eqp - (xdp - xl) * id_) / tdoo
+    dx[5] = (-psikq + edp + (xqp - xl) * iq) / tqoo
+    return te
+
+
+# -- GENSAL ----------------------------------------------------------------------------------------
+# p: Tdo', Tdo'', Tqo'', H, D, Xd, Xq, X'd, X''d, Xl, S10, S12, then R, gd1, gq1, gd2, A, B
+# x: delta, omega, Eq', psi_kd, psi''_q
+@njit(cache=True)
+def gensal_source(x: np.ndarray, p: np.ndarray) -> tuple[float, float]:
+    """The sub-transient source ed + j eq in the dq frame: -psi''_q + j psi''_d (GENSAL's psi''_q
+    state has the opposite sign to GENROU's)."""
+    return -x[4], p[13] * x[2] + p[14] * x[3]
+
+
+@njit(cache=True)
+def gensal_field(x: np.ndarray, p: np.ndarray, id_: float) -> float:
+    """Xad·Ifd of GENSAL."""
+    xd, xdp, xl, gd2, sa, sb = p[5], p[7], p[9], p[15], p[16], p[17]
+    eqp = x[2]
+    return eqp + saturation(eqp, sa, sb) * eqp + (xd - xdp) * (id_ + gd2 * (eqp - x[3] - (xdp - xl) * id_))
+
+
+@njit(cache=True)
+def gensal_derivatives(x: np.ndarray, p: np.ndarray, id_: float, iq: float, efd: float, pm: float,
+                       wb: float, dx: np.ndarray) -> float:
+    """dx/dt of GENSAL given the stator current (id, iq) on the machine base; returns Te."""
+    tdo, tdoo, tqoo, h, d, xq, xdp, xdpp, xl = p[0], p[1], p[2], p[3], p[4], p[6], p[7], p[8], p[9]
+    eqp, psikd = x[2], x[3]
+    ed, psi_d = gensal_source(x, p)
+    psi_q = x[4]
+    xad_ifd = gensal_field(x, p, id_)
+    te = ed * id_ + psi_d * iq
+    dx[0], dx[1] = shaft(x[1], te, pm, h, d, wb)
+    dx[2] = (efd - xad_ifd) / tdo
+    dx[3] = (-psikd + eqp - (xdp - xl) * id_) / tdoo
+    dx[4] = (-psi_q - (xq - xdpp) * iq) / tqoo
+    return te
+
+
+# -- GENCLS ----------------------------------------------------------------------------------------
+# p: H, D, then E (the EMF behind X'd, from the power flow)    x: delta, omega
+@njit(cache=True)
+def gencls_derivatives(x: np.ndarray, p: np.ndarray, id_: float, iq: float, efd: float, pm: float,
+                       wb: float, dx: np.ndarray) -> float:
+    """dx/dt of GENCLS; its EMF E sits on the q axis (ed = 0, eq = E). E is a constant voltage,
+    not a flux, so its torque is the air-gap power over speed."""
+    te = p[2] * iq / x[1]
+    dx[0], dx[1] = shaft(x[1], te, pm, p[0], p[1], wb)
+    return te
+
+
+# -- controls --------------------------------------------------------------------------------------
+@njit(cache=True)
+def lag_nonwindup(x: float, u: float, k: float, t: float, lo: float, hi: float) -> float:
+    """d/dt of k/(1 + sT) with its state held within [lo, hi] (non-windup)."""
+    dxdt = (k * u - x) / t
+    if (x >= hi and dxdt > 0.0) or (x <= lo and dxdt < 0.0):
+        return 0.0
+    return dxdt
+
+
+@njit(cache=True)
+def clip(v: float, lo: float, hi: float) -> float:
+    return min(max(v, lo), hi)
+
+
+# SEXS p: TA/TB, TB, K, TE, EMIN, EMAX, then Vref      x: lead-lag state, Efd state
+@njit(cache=True)
+def sexs_derivatives(x: np.ndarray, p: np.ndarray, vt: float, vs: float, dx: np.ndarray) -> float:
+    """dx/dt of SEXS; returns Efd. The lead-lag (1 + sTA)/(1 + sTB) as x' = (u - x)/TB, out
+    = TA/TB u + (1 - TA/TB) x."""
+    ratio, tb, k, te, emin, emax, vref = p[0], p[1], p[2], p[3], p[4], p[5], p[6]
+    u = vref - vt + vs
+    dx[0] = (u - x[0]) / tb
+    y = ratio * u + (1.0 - ratio) * x[0]
+    if te < T_ZERO:
+        dx[1] = 0.0
+        return clip(k * y, emin, emax)
+    dx[1] = lag_nonwindup(x[1], y, k, te, emin, emax)
+    return clip(x[1], emin, emax)
+
+
+# TGOV1 p: R, T1, VMAX, VMIN, T2, T3, Dt, then Pref    x: valve, lead-lag state
+@njit(cache=True)
+def tgov1_derivatives(x: np.ndarray, p: np.ndarray, omega: float, dx: np.ndarray) -> float:
+    """dx/dt of TGOV1; returns Pm. Valve (Pref - dω)/R through 1/(1 + sT1) within VMIN..VMAX
+    (non-windup), then (1 + sT2)/(1 + sT3), minus Dt dω."""
+    r, t1, vmax, vmin, t2, t3, dt, pref = p[0], p[1], p[2], p[3], p[4], p[5], p[6], p[7]
+    dw = omega - 1.0
+    dx[0] = lag_nonwindup(x[0], (pref - dw) / r, 1.0, t1, vmin, vmax)
+    valve = clip(x[0], vmin, vmax)
+    dx[1] = (valve - x[1]) / t3
+    return (t2 / t3) * valve + (1.0 - t2 / t3) * x[1] - dt * dw
+
+
+# IEEEST p: A1..A6, T1..T6, KS, LSMAX, LSMIN, VCU, VCL
+# x: filter (4 states: two second-order sections in controllable form), lead-lag 1, lead-lag 2, washout
+@njit(cache=True)
+def _second_order(x1: float, x2: float, u: float, a: float, b: float, c: float, d: float
+                  ) -> tuple[float, float, float]:
+    """(1 + c s + d s²)/(1 + a s + b s²) with u in: (dx1, dx2, y). b = 0 reduces to
+    (1 + c s)/(1 + a s) on x1 alone (d must then be 0); a = b = 0 passes u through."""
+    if b > T_ZERO:
+        dx1 = x2
+        dx2 = (u - x1 - a * x2) / b
+        return dx1, dx2, (d / b) * u + (1.0 - d / b) * x1 + (c - d * a / b) * x2
+    if a > T_ZERO:
+        return (u - x1) / a, 0.0, (c / a) * u + (1.0 - c / a) * x1
+    return 0.0, 0.0, u
+
+
+@njit(cache=True)
+def _lead_lag(x: float, u: float, tn: float, td: float) -> tuple[float, float]:
+    """(1 + s tn)/(1 + s td): (dx, y); td = 0 passes u through (PSS/E's bypass)."""
+    if td < T_ZERO:
+        return 0.0, u
+    return (u - x) / td, (tn / td) * u + (1.0 - tn / td) * x
+
+
+@njit(cache=True)
+def ieeest_derivatives(x: np.ndarray, p: np.ndarray, u: float, vt: float, dx: np.ndarray) -> float:
+    """dx/dt of IEEEST with input u (the speed deviation); returns Vs."""
+    a1, a2, a3, a4, a5, a6 = p[0], p[1], p[2], p[3], p[4], p[5]
+    t1, t2, t3, t4, t5, t6 = p[6], p[7], p[8], p[9], p[10], p[11]
+    ks, lsmax, lsmin, vcu, vcl = p[12], p[13], p[14], p[15], p[16]
+    # (1 + A5 s + A6 s²) / ((1 + A1 s + A2 s²)(1 + A3 s + A4 s²)): section 1 = (1 + A5 s + A6 s²)/
+    # (1 + A1 s + A2 s²), section 2 = 1/(1 + A3 s + A4 s²)
+    dx[0], dx[1], y1 = _second_order(x[0], x[1], u, a1, a2, a5, a6)
+    dx[2], dx[3], y2 = _second_order(x[2], x[3], y1, a3, a4, 0.0, 0.0)
+    dx[4], y3 = _lead_lag(x[4], y2, t1, t2)
+    dx[5], y4 = _lead_lag(x[5], y3, t3, t4)
+    # washout KS s T5 / (1 + s T6): state x6 follows KS y4 with T6, out = T5/T6 (KS y4 - x6)
+    dx[6] = (ks * y4 - x[6]) / t6
+    y5 = (t5 / t6) * (ks * y4 - x[6])
+    vs = clip(y5, lsmin, lsmax)
+    if (vcu > 0.0 and vt > vcu) or (vcl > 0.0 and vt < vcl):
+        return 0.0
+    return vs
+
+
+@njit(cache=True)
+def _lag(x: float, u: float, k: float, t: float) -> float:
+    """d/dt of k/(1 + sT); T = 0 is bypassed by the caller."""
+    return (k * u - x) / t
+
+
+@njit(cache=True)
+def _high_pass(x: float, u: float, k: float, t: float) -> tuple[float, float]:
+    """k s/(1 + sT): (dx, y) with x' = (u - x)/T, y = k/T (u - x); k = 0 or T = 0: no output."""
+    if t < T_ZERO or k == 0.0:
+        return 0.0, 0.0
+    return (u - x) / t, (k / t) * (u - x)
+
+
+@njit(cache=True)
+def rectifier(i_n: float) -> float:
+    """FEX(IN), the rectifier regulation of the AC exciters (IEEE 421.5)."""
+    if i_n <= 0.0:
+        return 1.0
+    if i_n <= 0.433:
+        return 1.0 - 0.577 * i_n
+    if i_n < 0.75:
+        return math.sqrt(0.75 - i_n * i_n)
+    if i_n <= 1.0:
+        return 1.732 * (1.0 - i_n)
+    return 0.0
+
+
+# ESAC1A p: TR, TB, TC, KA, TA, VAMAX, VAMIN, TE, KF, TF, KC, KD, KE, E1, SE(E1), E2, SE(E2), VRMAX, VRMIN,
+#           then A, B (the exciter's saturation), Vref
+# x: Vm (transducer), lead-lag, VA, VE, rate feedback
+@njit(cache=True)
+def esac1a_derivatives(x: np.ndarray, p: np.ndarray, vt: float, vs: float, ifd: float, dx: np.ndarray) -> float:
+    """dx/dt of ESAC1A (IEEE 421.5 AC1A; no OEL/UEL); returns Efd."""
+    tr, tb, tc, ka, ta, vamax, vamin, te = p[0], p[1], p[2], p[3], p[4], p[5], p[6], p[7]
+    kf, tf, kc, kd, ke, vrmax, vrmin, sa, sb, vref = p[8], p[9], p[10], p[11], p[12], p[17], p[18], p[19], p[20], p[21]
+    ve = max(x[3], 1e-9)
+    vfe = kd * ifd + ke * ve + saturation(ve, sa, sb) * ve
+    efd = ve * rectifier(kc * ifd / ve)
+    vm = vt
+    if tr >= T_ZERO:
+        dx[0] = (vt - x[0]) / tr
+        vm = x[0]
+    else:
+        dx[0] = 0.0
+    dx[4], vf = _high_pass(x[4], vfe, kf, tf)
+    dx[1], y = _lead_lag(x[1], vref + vs - vm - vf, tc, tb)
+    if ta >= T_ZERO:
+        dx[2] = lag_nonwindup(x[2], y, ka, ta, vamin, vamax)
+        va = clip(x[2], vamin, vamax)
+    else:
+        dx[2] = 0.0
+        va = clip(ka * y, vamin, vamax)
+    vr = clip(va, vrmin, vrmax)
+    dx[3] = (vr - vfe) / te
+    if x[3] <= 0.0 and dx[3] < 0.0:  # VE >= 0
+        dx[3] = 0.0
+    return efd
+
+
+# EXST1 p: TR, VIMAX, VIMIN, TC, TB, KA, TA, VRMAX, VRMIN, KC, KF, TF, then Vref
+# x: Vm, lead-lag, VR, rate feedback
+@njit(cache=True)
+def exst1_derivatives(x: np.ndarray, p: np.ndarray, vt: float, vs: float, ifd: float, dx: np.ndarray) -> float:
+    """dx/dt of EXST1 (IEEE ST1; the output limits Vt·VRMAX - KC·Ifd, Vt·VRMIN); returns Efd."""
+    tr, vimax, vimin, tc, tb, ka, ta, vrmax, vrmin, kc, kf, tf, vref = (p[0], p[1], p[2], p[3], p[4], p[5], p[6],
+                                                                        p[7], p[8], p[9], p[10], p[11], p[12])
+    vm = vt
+    if tr >= T_ZERO:
+        dx[0] = (vt - x[0]) / tr
+        vm = x[0]
+    else:
+        dx[0] = 0.0
+    vr = x[2]
+    dx[3], vf = _high_pass(x[3], vr, kf, tf)
+    dx[1], y = _lead_lag(x[1], clip(vref + vs - vm - vf, vimin, vimax), tc, tb)
+    if ta >= T_ZERO:
+        dx[2] = _lag(x[2], y, ka, ta)
+    else:
+        dx[2] = 0.0
+        vr = ka * y
+    return clip(vr, vt * vrmin, vt * vrmax - kc * ifd)
+
+
+# ESST1A p: TR, VIMAX, VIMIN, TC, TB, TC1, TB1, KA, TA, VAMAX, VAMIN, VRMAX, VRMIN, KC, KF, TF, KLR, ILR,
+#           then VOS, Vref
+# x: Vm, lead-lag 1, lead-lag 2, VA, rate feedback
+@njit(cache=True)
+def esst1a_derivatives(x: np.ndarray, p: np.ndarray, vt: float, vs: float, ifd: float, dx: np.ndarray) -> float:
+    """dx/dt of ESST1A (IEEE ST1A, no UEL/OEL; VOS = 1 adds the stabiliser at the voltage
+    reference, 2 after the regulator); returns Efd."""
+    tr, vimax, vimin, tc, tb, tc1, tb1, ka, ta = p[0], p[1], p[2], p[3], p[4], p[5], p[6], p[7], p[8]
+    vamax, vamin, vrmax, vrmin, kc, kf, tf, klr, ilr = p[9], p[10], p[11], p[12], p[13], p[14], p[15], p[16], p[17]
+    vos, vref = p[18], p[19]
+    vm = vt
+    if tr >= T_ZERO:
+        dx[0] = (vt - x[0]) / tr
+        vm = x[0]
+    else:
+        dx[0] = 0.0
+    limiter = max(klr * (ifd - ilr), 0.0)
+    va = clip(x[3], vamin, vamax)
+    va_sum = va - limiter + (vs if vos == 2.0 else 0.0)
+    dx[4], vf = _high_pass(x[4], va_sum, kf, tf)
+    u = clip(vref + (vs if vos == 1.0 else 0.0) - vm - vf, vimin, vimax)
+    dx[1], y1 = _lead_lag(x[1], u, tc, tb)
+    dx[2], y2 = _lead_lag(x[2], y1, tc1, tb1)
+    dx[3] = lag_nonwindup(x[3], y2, ka, ta, vamin, vamax)
+    return clip(va_sum, vt * vrmin, vt * vrmax - kc * ifd)
+
+
+# HYGOV p: R, r, Tr, Tf, Tg, VELM, GMAX, GMIN, TW, At, Dturb, qNL, then Pref
+# x: filter, PI (gate set-point), gate, water flow
+@njit(cache=True)
+def hygov_derivatives(x: np.ndarray, p: np.ndarray, omega: float, dx: np.ndarray) -> float:
+    """dx/dt of HYGOV; returns Pm. The transient droop (1 + sTr)/(r Tr s) as a PI with
+    non-windup limits GMIN..GMAX and its rate within ±VELM, the gate servo 1/(1 + sTg), the
+    penstock and turbine (flow q, head h = (q/g)², Pm = At h (q - qNL) - Dturb dω g)."""
+    rr, r, tr, tf, tg, velm, gmax, gmin, tw, at, dturb, qnl, pref = (p[0], p[1], p[2], p[3], p[4], p[5], p[6],
+                                                                     p[7], p[8], p[9], p[10], p[11], p[12])
+    dw = omega - 1.0
+    kp, ki = 1.0 / r, 1.0 / (r * tr)
+    c = kp * x[0] + x[1]
+    dxi = ki * x[0]
+    if (c >= gmax and dxi > 0.0) or (c <= gmin and dxi < 0.0):
+        dxi = 0.0
+    c = clip(c, gmin, gmax)
+    dx[1] = clip(dxi, -velm, velm)
+    dx[0] = (pref - dw - rr * c - x[0]) / tf
+    dx[2] = (c - x[2]) / tg
+    g = x[2]
+    h = (x[3] / g) ** 2
+    dx[3] = (1.0 - h) / tw
+    return at * h * (x[3] - qnl) - dturb * dw * g
+
+
+# -- the model classes: DYR numbers, checks, packing -------------------------------------------------
+@dataclass(frozen=True)
+class Machine:
+    """A machine model's DYR numbers (machine base) and where they came from."""
+
+    values: dict[str, float]
+    where: str = ""
+
+    NAMES: ClassVar[tuple[str, ...]] = ()
+    MODEL: ClassVar[str] = ""
+    STATES: ClassVar[tuple[str, ...]] = ()
+
+    @classmethod
+    def from_dyr(cls, params: tuple[float, ...], where: str = "") -> Machine:
+        values = _check(where, cls.MODEL, cls.NAMES, params)
+        cls.validate(values, where)
+        return cls(values, where)
+
+    @classmethod
+    def validate(cls, v: dict[str, float], where: str) -> None:
+        pass
+
+    @property
+    def h(self) -> float:
+        return self.values["H"]
+
+    @property
+    def xpp(self) -> float:
+        """The source reactance of the stator (X''d; X'd for GENCLS)."""
+        raise NotImplementedError
+
+
+@dataclass(frozen=True)
+class GENROU(Machine):
+    MODEL: ClassVar[str] = "GENROU"
+    NAMES: ClassVar[tuple[str, ...]] = ("T'do", "T''do", "T'qo", "T''qo", "H", "D", "Xd", "Xq", "X'd", "X'q", "X''d",
+                                        "Xl", "S(1.0)", "S(1.2)")
+    STATES: ClassVar[tuple[str, ...]] = ("delta", "omega", "Eq'", "Ed'", "psi_kd", "psi_kq")
+
+    @classmethod
+    def validate(cls, v: dict[str, float], where: str) -> None:
+        _positive(where, cls.MODEL, v, "T'do", "T''do", "T'qo", "T''qo", "X''d")
+        if v["H"] < 0.0:
+            raise ModelError(f"{where}: GENROU field H must be >= 0, got {v['H']}")
+        if not (v["Xd"] >= v["X'd"] >= v["X''d"] > v["Xl"] >= 0.0 and v["Xq"] >= v["X'q"] >= v["X''d"]):
+            raise ModelError(f"{where}: GENROU reactances must satisfy Xd >= X'd >= X''d > Xl >= 0 and "
+                             f"Xq >= X'q >= X''d; got {', '.join(f'{k} = {v[k]}' for k in cls.NAMES[6:12])}")
+        quadratic_saturation(v["S(1.0)"], v["S(1.2)"], where, cls.MODEL)
+
+    @property
+    def xpp(self) -> float:
+        return self.values["X''d"]
+
+    def pack(self, r: float = 0.0) -> np.ndarray:
+        v = self.values
+        xdp, xqp, xpp, xl = v["X'd"], v["X'q"], v["X''d"], v["Xl"]
+        a, b = quadratic_saturation(v["S(1.0)"], v["S(1.2)"], self.where, self.MODEL)
+        derived = (r, (xpp - xl) / (xdp - xl), (xpp - xl) / (xqp - xl), (xdp - xpp) / (xdp - xl) ** 2,
+                   (xqp - xpp) / (xqp - xl) ** 2, (v["Xq"] - xl) / (v["Xd"] - xl), a, b)
+        return np.array([v[n] for n in self.NAMES] + list(derived))
+
+
+@dataclass(frozen=True)
+class GENSAL(Machine):
+    MODEL: ClassVar[str] = "GENSAL"
+    NAMES: ClassVar[tuple[str, ...]] = ("T'do", "T''do", "T''qo", "H", "D", "Xd", "Xq", "X'd", "X''d", "Xl", "S(1.0)",
+                                        "S(1.2)")
+    STATES: ClassVar[tuple[str, ...]] = ("delta", "omega", "Eq'", "psi_kd", "psi''q")
+
+    @classmethod
+    def validate(cls, v: dict[str, float], where: str) -> None:
+        _positive(where, cls.MODEL, v, "T'do", "T''do", "T''qo", "X''d")
+        if v["H"] < 0.0:
+            raise ModelError(f"{where}: GENSAL field H must be >= 0, got {v['H']}")
+        if not (v["Xd"] >= v["X'd"] >= v["X''d"] > v["Xl"] >= 0.0 and v["Xq"] >= v["X''d"]):
+            raise ModelError(f"{where}: GENSAL reactances must satisfy Xd >= X'd >= X''d > Xl >= 0 and Xq >= X''d; "
+                             f"got {', '.join(f'{k} = {v[k]}' for k in cls.NAMES[5:10])}")
+        quadratic_saturation(v["S(1.0)"], v["S(1.2)"], where, cls.MODEL)
+
+    @property
+    def xpp(self) -> float:
+        return self.values["X''d"]
+
+    def pack(self, r: float = 0.0) -> np.ndarray:
+        v = self.values
+        xdp, xpp, xl = v["X'd"], v["X''d"], v["Xl"]
+        a, b = quadratic_saturation(v["S(1.0)"], v["S(1.2)"], self.where, self.MODEL)
+        derived = (r, (xpp - xl) / (xdp - xl), (xdp - xpp) / (xdp - xl), (xdp - xpp) / (xdp - xl) ** 2, a, b)
+        return np.array([v[n] for n in self.NAMES] + list(derived))
+
+
+@dataclass(frozen=True)
+class GENCLS(Machine):
+    MODEL: ClassVar[str] = "GENCLS"
+    NAMES: ClassVar[tuple[str, ...]] = ("H", "D")
+    STATES: ClassVar[tuple[str, ...]] = ("delta", "omega")
+    xsource: float = 0.0
+
+    @classmethod
+    def validate(cls, v: dict[str, float], where: str) -> None:
+        if v["H"] < 0.0:
+            raise ModelError(f"{where}: GENCLS field H must be >= 0, got {v['H']}")
+
+    @property
+    def xpp(self) -> float:
+        return self.xsource
+
+    def pack(self, e: float) -> np.ndarray:
+        return np.array([self.values["H"], self.values["D"], e])
+
+
+@dataclass(frozen=True)
+class Control:
+    """A control model's DYR numbers."""
+
+    values: dict[str, float]
+    where: str = ""
+
+    NAMES: ClassVar[tuple[str, ...]] = ()
+    MODEL: ClassVar[str] = ""
+    KIND: ClassVar[str] = ""  # "exciter", "governor" or "stabiliser"
+    N_STATES: ClassVar[int] = 0
+    FIRST: ClassVar[int] = 0  # where the numbers start in the record (after ICONs)
+
+    @classmethod
+    def from_dyr(cls, params: tuple[float, ...], where: str = "") -> Control:
+        values = _check(where, cls.MODEL, cls.NAMES, params[cls.FIRST:])
+        cls.validate(values, where)
+        return cls(values, where)
+
+    @classmethod
+    def validate(cls, v: dict[str, float], where: str) -> None:
+        pass
+
+    def vector(self) -> list[float]:
+        return [self.values[n] for n in self.NAMES]
+
+
+@dataclass(frozen=True)
+class SEXS(Control):
+    MODEL: ClassVar[str] = "SEXS"
+    KIND: ClassVar[str] = "exciter"
+    NAMES: ClassVar[tuple[str, ...]] = ("TA/TB", "TB", "K", "TE", "EMIN", "EMAX")
+    N_STATES: ClassVar[int] = 2
+
+    @classmethod
+    def validate(cls, v: dict[str, float], where: str) -> None:
+        _positive(where, cls.MODEL, v, "TB")
+        if v["TE"] < 0.0:
+            raise ModelError(f"{where}: SEXS field TE must be >= 0 (0 bypasses the lag), got {v['TE']}")
+        if v["K"] == 0.0:
+            raise ModelError(f"{where}: SEXS field K must not be 0")
+        _ordered(where, cls.MODEL, v, "EMIN", "EMAX")
+
+    def init(self, efd: float, vt: float) -> tuple[np.ndarray, np.ndarray]:
+        """States and packed parameters (with Vref) holding ``efd`` at terminal voltage ``vt``."""
+        v = self.values
+        if not v["EMIN"] <= efd <= v["EMAX"]:
+            raise ModelError(f"{self.where}: SEXS cannot hold the initial Efd = {efd:.4f} within "
+                             f"EMIN..EMAX = {v['EMIN']}..{v['EMAX']}")
+        u = efd / v["K"]  # the lead-lag's steady output equals its input
+        return np.array([u, efd]), np.array(self.vector() + [vt + u])
+
+
+@dataclass(frozen=True)
+class TGOV1(Control):
+    MODEL: ClassVar[str] = "TGOV1"
+    KIND: ClassVar[str] = "governor"
+    NAMES: ClassVar[tuple[str, ...]] = ("R", "T1", "VMAX", "VMIN", "T2", "T3", "Dt")
+    N_STATES: ClassVar[int] = 2
+
+    @classmethod
+    def validate(cls, v: dict[str, float], where: str) -> None:
+        _positive(where, cls.MODEL, v, "R", "T1", "T3")
+        _ordered(where, cls.MODEL, v, "VMIN", "VMAX")
+
+    def init(self, pm: float) -> tuple[np.ndarray, np.ndarray]:
+        v = self.values
+        if not v["VMIN"] <= pm <= v["VMAX"]:
+            raise ModelError(f"{self.where}: TGOV1 cannot hold the initial Pm = {pm:.4f} within "
+                             f"VMIN..VMAX = {v['VMIN']}..{v['VMAX']}")
+        return np.array([pm, pm]), np.array(self.vector() + [pm * v["R"]])
+
+
+@dataclass(frozen=True)
+class IEEEST(Control):
+    MODEL: ClassVar[str] = "IEEEST"
+    KIND: ClassVar[str] = "stabiliser"
+    NAMES: ClassVar[tuple[str, ...]] = ("A1", "A2", "A3", "A4", "A5", "A6", "T1", "T2", "T3", "T4", "T5", "T6", "KS",
+                                        "LSMAX", "LSMIN", "VCU", "VCL")
+    N_STATES: ClassVar[int] = 7
+    FIRST: ClassVar[int] = 2  # ICS (input code), IB (remote bus)
+
+    @classmethod
+    def from_dyr(cls, params: tuple[float, ...], where: str = "") -> Control:
+        if len(params) >= 2 and int(params[0]) != 1:
+            raise ModelError(f"{where}: IEEEST input code ICS = {int(params[0])} is not modelled (1, rotor speed "
+                             "deviation, is)")
+        return super().from_dyr(params, where)
+
+    @classmethod
+    def validate(cls, v: dict[str, float], where: str) -> None:
+        for name in ("A1", "A2", "A3", "A4", "A5", "A6", "T1", "T2", "T3", "T4", "T5", "T6"):
+            if v[name] < 0.0:
+                raise ModelError(f"{where}: IEEEST field {name} must be >= 0, got {v[name]}")
+        # PSS/E bypasses a block whose denominator time constants are zero; a numerator above
+        # its denominator's order would be a pure derivative, which no record may ask for.
+        if (v["A2"] == 0.0 and v["A6"] != 0.0) or (v["A1"] == 0.0 and v["A2"] == 0.0 and v["A5"] != 0.0):
+            raise ModelError(f"{where}: IEEEST filter numerator (A5 = {v['A5']}, A6 = {v['A6']}) is of higher "
+                             f"order than its denominator (A1 = {v['A1']}, A2 = {v['A2']})")
+        for tn, td in (("T1", "T2"), ("T3", "T4")):
+            if v[td] == 0.0 and v[tn] != 0.0:
+                raise ModelError(f"{where}: IEEEST lead-lag {tn} = {v[tn]} with {td} = 0 is a pure derivative")
+        _positive(where, cls.MODEL, v, "T6")
+        _ordered(where, cls.MODEL, v, "LSMIN", "LSMAX")
+
+    def init(self) -> tuple[np.ndarray, np.ndarray]:
+        return np.zeros(self.N_STATES), np.array(self.vector())
+
+
+@dataclass(frozen=True)
+class ESAC1A(Control):
+    MODEL: ClassVar[str] = "ESAC1A"
+    KIND: ClassVar[str] = "exciter"
+    NAMES: ClassVar[tuple[str, ...]] = ("TR", "TB", "TC", "KA", "TA", "VAMAX", "VAMIN", "TE", "KF", "TF", "KC", "KD",
+                                        "KE", "E1", "SE(E1)", "E2", "SE(E2)", "VRMAX", "VRMIN")
+    N_STATES: ClassVar[int] = 5
+
+    @classmethod
+    def validate(cls, v: dict[str, float], where: str) -> None:
+        _positive(where, cls.MODEL, v, "TE", "KA")
+        for name in ("TR", "TB", "TC", "TA", "TF", "KC", "KD"):
+            if v[name] < 0.0:
+                raise ModelError(f"{where}: ESAC1A field {name} must be >= 0 (0 bypasses its block), got {v[name]}")
+        if v["TB"] == 0.0 and v["TC"] != 0.0:
+            raise ModelError(f"{where}: ESAC1A lead-lag TC = {v['TC']} with TB = 0 is a pure derivative")
+        if v["KF"] != 0.0 and v["TF"] == 0.0:
+            raise ModelError(f"{where}: ESAC1A rate feedback KF = {v['KF']} needs TF > 0")
+        _ordered(where, cls.MODEL, v, "VAMIN", "VAMAX")
+        _ordered(where, cls.MODEL, v, "VRMIN", "VRMAX")
+        cls._sat(v, where)
+
+    @classmethod
+    def _sat(cls, v: dict[str, float], where: str) -> tuple[float, float]:
+        if v["SE(E1)"] == 0.0 or v["E1"] == 0.0:
+            return 0.0, 0.0
+        return quadratic_saturation(v["SE(E1)"], v["SE(E2)"], where, cls.MODEL, v["E1"], v["E2"])
+
+    def init(self, efd: float, vt: float, ifd: float) -> tuple[np.ndarray, np.ndarray]:
+        v = self.values
+        a, b = self._sat(v, self.where)
+        ve = efd
+        for _ in range(100):  # Efd = VE FEX(KC Ifd / VE): a fixed point, FEX in (0, 1]
+            fex = rectifier(v["KC"] * ifd / ve)
+            nxt = efd / fex if fex > 0 else ve
+            if abs(nxt - ve) < 1e-14:
+                break
+            ve = nxt
+        vfe = v["KD"] * ifd + v["KE"] * ve + saturation(ve, a, b) * ve
+        if not (v["VRMIN"] <= vfe <= v["VRMAX"] and v["VAMIN"] <= vfe <= v["VAMAX"]):
+            raise ModelError(f"{self.where}: ESAC1A cannot hold the initial Efd = {efd:.4f} (VR = {vfe:.4f} outside "
+                             "its limits)")
+        u = vfe / v["KA"]
+        return np.array([vt, u, vfe, ve, vfe]), np.array(self.vector() + [a, b, vt + u])
+
+
+@dataclass(frozen=True)
+class EXST1(Control):
+    MODEL: ClassVar[str] = "EXST1"
+    KIND: ClassVar[str] = "exciter"
+    NAMES: ClassVar[tuple[str, ...]] = ("TR", "VIMAX", "VIMIN", "TC", "TB", "KA", "TA", "VRMAX", "VRMIN", "KC", "KF",
+                                        "TF")
+    N_STATES: ClassVar[int] = 4
+
+    @classmethod
+    def validate(cls, v: dict[str, float], where: str) -> None:
+        _positive(where, cls.MODEL, v, "KA")
+        for name in ("TR", "TB", "TC", "TA", "TF", "KC"):
+            if v[name] < 0.0:
+                raise ModelError(f"{where}: EXST1 field {name} must be >= 0 (0 bypasses its block), got {v[name]}")
+        if v["TB"] == 0.0 and v["TC"] != 0.0:
+            raise ModelError(f"{where}: EXST1 lead-lag TC = {v['TC']} with TB = 0 is a pure derivative")
+        if v["KF"] != 0.0 and v["TF"] == 0.0:
+            raise ModelError(f"{where}: EXST1 rate feedback KF = {v['KF']} needs TF > 0")
+        _ordered(where, cls.MODEL, v, "VIMIN", "VIMAX")
+        _ordered(where, cls.MODEL, v, "VRMIN", "VRMAX")
+
+    def init(self, efd: float, vt: float, ifd: float) -> tuple[np.ndarray, np.ndarray]:
+        v = self.values
+        if not vt * v["VRMIN"] <= efd <= vt * v["VRMAX"] - v["KC"] * ifd:
+            raise ModelError(f"{self.where}: EXST1 cannot hold the initial Efd = {efd:.4f} within its output limits")
+        u = efd / v["KA"]
+        return np.array([vt, u, efd, efd]), np.array(self.vector() + [vt + u])
+
+
+@dataclass(frozen=True)
+class ESST1A(Control):
+    MODEL: ClassVar[str] = "ESST1A"
+    KIND: ClassVar[str] = "exciter"
+    NAMES: ClassVar[tuple[str, ...]] = ("TR", "VIMAX", "VIMIN", "TC", "TB", "TC1", "TB1", "KA", "TA", "VAMAX", "VAMIN",
+                                        "VRMAX", "VRMIN", "KC", "KF", "TF", "KLR", "ILR")
+    N_STATES: ClassVar[int] = 5
+    FIRST: ClassVar[int] = 2  # UEL (input location; 1 = no UEL modelled), VOS (stabiliser location)
+
+    @classmethod
+    def from_dyr(cls, params: tuple[float, ...], where: str = "") -> Control:
+        if len(params) >= 2 and (int(params[1]) not in (1, 2) or int(params[0]) != 1):
+            raise ModelError(f"{where}: ESST1A with UEL = {int(params[0])}, VOS = {int(params[1])} is not modelled "
+                             "(UEL = 1, no under-excitation limiter; VOS = 1 or 2)")
+        ctrl = super().from_dyr(params, where)
+        ctrl.values["VOS"] = float(int(params[1]))
+        return ctrl
+
+    @classmethod
+    def validate(cls, v: dict[str, float], where: str) -> None:
+        _positive(where, cls.MODEL, v, "KA", "TA")
+        for name in ("TR", "TB", "TC", "TB1", "TC1", "TF", "KC", "KLR"):
+            if v[name] < 0.0:
+                raise ModelError(f"{where}: ESST1A field {name} must be >= 0 (0 bypasses its block), got {v[name]}")
+        for tn, td in (("TC", "TB"), ("TC1", "TB1")):
+            if v[td] == 0.0 and v[tn] != 0.0:
+                raise ModelError(f"{where}: ESST1A lead-lag {tn} = {v[tn]} with {td} = 0 is a pure derivative")
+        if v["KF"] != 0.0 and v["TF"] == 0.0:
+            raise ModelError(f"{where}: ESST1A rate feedback KF = {v['KF']} needs TF > 0")
+        for lo, hi in (("VIMIN", "VIMAX"), ("VAMIN", "VAMAX"), ("VRMIN", "VRMAX")):
+            _ordered(where, cls.MODEL, v, lo, hi)
+
+    def init(self, efd: float, vt: float, ifd: float) -> tuple[np.ndarray, np.ndarray]:
+        v = self.values
+        va = efd + max(v["KLR"] * (ifd - v["ILR"]), 0.0)
+        if not (v["VAMIN"] <= va <= v["VAMAX"] and vt * v["VRMIN"] <= efd <= vt * v["VRMAX"] - v["KC"] * ifd):
+            raise ModelError(f"{self.where}: ESST1A cannot hold the initial Efd = {efd:.4f} within its limits "
+                             f"(VA = {va:.4f}, VAMIN..VAMAX = {v['VAMIN']}..{v['VAMAX']})")
+        u = va / v["KA"]
+        return np.array([vt, u, u, va, efd]), np.array(self.vector() + [v["VOS"], vt + u])
+
+
+@dataclass(frozen=True)
+class HYGOV(Control):
+    MODEL: ClassVar[str] = "HYGOV"
+    KIND: ClassVar[str] = "governor"
+    NAMES: ClassVar[tuple[str, ...]] = ("R", "r", "Tr", "Tf", "Tg", "VELM", "GMAX", "GMIN", "TW", "At", "Dturb", "qNL")
+    N_STATES: ClassVar[int] = 4
+
+    @classmethod
+    def validate(cls, v: dict[str, float], where: str) -> None:
+        _positive(where, cls.MODEL, v, "r", "Tr", "Tf", "Tg", "VELM", "TW", "At")
+        if v["R"] < 0.0:
+            raise ModelError(f"{where}: HYGOV field R must be >= 0, got {v['R']}")
+        _ordered(where, cls.MODEL, v, "GMIN", "GMAX")
+
+    def init(self, pm: float) -> tuple[np.ndarray, np.ndarray]:
+        v = self.values
+        q = pm / v["At"] + v["qNL"]
+        if not (v["GMIN"] <= q <= v["GMAX"] and q > 0.0):
+            raise ModelError(f"{self.where}: HYGOV cannot hold the initial Pm = {pm:.4f}: its gate {q:.4f} is "
+                             f"outside GMIN..GMAX = {v['GMIN']}..{v['GMAX']}")
+        return np.array([0.0, q, q, q]), np.array(self.vector() + [v["R"] * q])
+
+
+MACHINES: dict[str, type[Machine]] = {m.MODEL: m for m in (GENCLS, GENROU, GENSAL)}
+CONTROLS: dict[str, type[Control]] = {c.MODEL: c for c in (SEXS, ESAC1A, EXST1, ESST1A, TGOV1, HYGOV, IEEEST)}
