@@ -180,7 +180,8 @@ GENROU_OK = "102 'GENROU' 1 8.0 0.03 0.4 0.05 6.175 0.05 1.8 1.7 0.3 0.55 0.25 0
     (GENROU_OK + "\n102 'SEXS' 1 0.4 5.0 20.0 1.0 50.0 -50.0 /", ["EMAX = -50.0 < EMIN = 50.0"]),
     (GENROU_OK + "\n102 'ESAC1A' 1 0.01 0.1 0 200 0.05 7 -7 1.333 0.02 0.8 0 0 1 0 0 0 0 -10 10 /",
      ["ESAC1A limits VRMAX = -10.0 < VRMIN = 10.0"]),
-    (GENROU_OK + "\n102 'IEEEST' 1 1 0 0 0 0 0 0 0 0 0 0 0.02 1.65 0 100 0.1 -0.1 0 0 /", ["IEEEST field T6 must be > 0"]),
+    (GENROU_OK + "\n102 'IEEEST' 1 1 0 0 0 0 0 0 0 0 0 0 0.02 1.65 0 100 0.1 -0.1 0 0 /",
+     ["IEEEST field T6 must be > 0"]),
 ])
 def test_a_bad_record_is_named_with_its_field(record, words, tmp_path):
     dyr = _write(tmp_path, record)
