@@ -319,6 +319,8 @@ class DetailedCase:
                 kind = u.exciter.MODEL
                 if kind == "SEXS":
                     efd = m.sexs_derivatives(x[se], u.pe, vt, vs, d)
+                elif kind == "DC4B":
+                    efd = m.dc4b_derivatives(x[se], u.pe, vt, vs, d)
                 else:
                     ifd = _field(u, xs, i_dq.real)
                     fn = _EXCITERS[kind]

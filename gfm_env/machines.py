@@ -28,9 +28,10 @@ Controls (a machine without a record keeps its initial field voltage or mechanic
 power, as PSS/E does):
 
 - exciters **SEXS** (lead-lag, then K/(1 + sTE) with non-windup limits EMIN..EMAX; TE = 0
-  bypasses the lag, as PSS/E does, with the output clipped);
-- governor **TGOV1** (1/R droop, valve lag T1 with non-windup limits VMIN..VMAX, lead-lag
-  T2/T3, turbine damping Dt);
+  bypasses the lag, as PSS/E does, with the output clipped), **ESAC1A**, **EXST1**,
+  **ESST1A** (no UEL/OEL) and **DC4B** (IEEE 421.5's PID regulator and DC exciter);
+- governors **TGOV1** (1/R droop, valve lag T1 with non-windup limits VMIN..VMAX, lead-lag
+  T2/T3, turbine damping Dt) and **HYGOV** (hydro: transient droop, gate servo, penstock);
 - stabiliser **IEEEST** (speed input, the filter (1 + A5 s + A6 s²)/((1 + A1 s + A2 s²)
   (1 + A3 s + A4 s²)), two lead-lags, washout KS·sT5/(1 + sT6), output limits LSMAX/LSMIN).
 
@@ -412,6 +413,41 @@ def esst1a_derivatives(x: np.ndarray, p: np.ndarray, vt: float, vs: float, ifd: 
     return clip(va_sum, vt * vrmin, vt * vrmax - kc * ifd)
 
 
+# DC4B p: TR, KP, KI, KD, TD, VRMAX, VRMIN, KA, TA, KE, TE, KF, TF, VEMIN, E1, SE(E1), E2, SE(E2),
+#         then A, B (the exciter's saturation), Vref
+# x: Vm, PID integrator, PID derivative filter, VR, EFD, rate feedback
+@njit(cache=True)
+def dc4b_derivatives(x: np.ndarray, p: np.ndarray, vt: float, vs: float, dx: np.ndarray) -> float:
+    """dx/dt of DC4B (IEEE 421.5 DC4B, no OEL/UEL); returns Efd. The PID KP + KI/s +
+    sKD/(1 + sTD) on the error, KA/(1 + sTA) with non-windup limits VRMIN..VRMAX, the DC
+    exciter TE dEFD/dt = VR - (KE + SE(EFD)) EFD with EFD >= VEMIN, rate feedback
+    sKF/(1 + sTF) of EFD."""
+    tr, kp, ki, kd, td, vrmax, vrmin, ka, ta = p[0], p[1], p[2], p[3], p[4], p[5], p[6], p[7], p[8]
+    ke, te, kf, tf, vemin, sa, sb, vref = p[9], p[10], p[11], p[12], p[13], p[18], p[19], p[20]
+    vm = vt
+    if tr >= T_ZERO:
+        dx[0] = (vt - x[0]) / tr
+        vm = x[0]
+    else:
+        dx[0] = 0.0
+    efd = x[4]
+    dx[5], vf = _high_pass(x[5], efd, kf, tf)
+    err = vref + vs - vm - vf
+    dx[1] = ki * err
+    dx[2], yd = _high_pass(x[2], err, kd, td)
+    pid = kp * err + x[1] + yd
+    if ta >= T_ZERO:
+        dx[3] = lag_nonwindup(x[3], pid, ka, ta, vrmin, vrmax)
+        vr = clip(x[3], vrmin, vrmax)
+    else:
+        dx[3] = 0.0
+        vr = clip(ka * pid, vrmin, vrmax)
+    dx[4] = (vr - (ke + saturation(efd, sa, sb)) * efd) / te
+    if efd <= vemin and dx[4] < 0.0:
+        dx[4] = 0.0
+    return efd
+
+
 # HYGOV p: R, r, Tr, Tf, Tg, VELM, GMAX, GMIN, TW, At, Dturb, qNL, then Pref
 # x: filter, PI (gate set-point), gate, water flow
 @njit(cache=True)
@@ -775,6 +811,47 @@ class ESST1A(Control):
 
 
 @dataclass(frozen=True)
+class DC4B(Control):
+    MODEL: ClassVar[str] = "DC4B"
+    KIND: ClassVar[str] = "exciter"
+    NAMES: ClassVar[tuple[str, ...]] = ("TR", "KP", "KI", "KD", "TD", "VRMAX", "VRMIN", "KA", "TA", "KE", "TE", "KF",
+                                        "TF", "VEMIN", "E1", "SE(E1)", "E2", "SE(E2)")
+    N_STATES: ClassVar[int] = 6
+    FIRST: ClassVar[int] = 2  # the OEL and UEL input flags (no limiter is modelled)
+
+    @classmethod
+    def validate(cls, v: dict[str, float], where: str) -> None:
+        _positive(where, cls.MODEL, v, "TE", "KA")
+        for name in ("TR", "TD", "TA", "TF", "KI", "KD", "KF"):
+            if v[name] < 0.0:
+                raise ModelError(f"{where}: DC4B field {name} must be >= 0 (0 bypasses its block), got {v[name]}")
+        if v["KD"] != 0.0 and v["TD"] == 0.0:
+            raise ModelError(f"{where}: DC4B derivative gain KD = {v['KD']} needs TD > 0")
+        if v["KF"] != 0.0 and v["TF"] == 0.0:
+            raise ModelError(f"{where}: DC4B rate feedback KF = {v['KF']} needs TF > 0")
+        _ordered(where, cls.MODEL, v, "VRMIN", "VRMAX")
+        cls._sat(v, where)
+
+    @classmethod
+    def _sat(cls, v: dict[str, float], where: str) -> tuple[float, float]:
+        if v["SE(E1)"] == 0.0 or v["E1"] == 0.0:
+            return 0.0, 0.0
+        return quadratic_saturation(v["SE(E1)"], v["SE(E2)"], where, cls.MODEL, v["E1"], v["E2"])
+
+    def init(self, efd: float, vt: float) -> tuple[np.ndarray, np.ndarray]:
+        v = self.values
+        a, b = self._sat(v, self.where)
+        vr = (v["KE"] + saturation(efd, a, b)) * efd
+        if not (v["VRMIN"] <= vr <= v["VRMAX"] and efd >= v["VEMIN"]):
+            raise ModelError(f"{self.where}: DC4B cannot hold the initial Efd = {efd:.4f} (VR = {vr:.4f}, "
+                             f"VRMIN..VRMAX = {v['VRMIN']}..{v['VRMAX']})")
+        if v["KI"] == 0.0 and vr != 0.0:
+            raise ModelError(f"{self.where}: DC4B without an integrator (KI = 0) holds no steady Efd = {efd:.4f} "
+                             "at zero error")
+        return np.array([vt, vr / v["KA"], 0.0, vr, efd, efd]), np.array(self.vector() + [a, b, vt])
+
+
+@dataclass(frozen=True)
 class HYGOV(Control):
     MODEL: ClassVar[str] = "HYGOV"
     KIND: ClassVar[str] = "governor"
@@ -798,4 +875,4 @@ class HYGOV(Control):
 
 
 MACHINES: dict[str, type[Machine]] = {m.MODEL: m for m in (GENCLS, GENROU, GENSAL)}
-CONTROLS: dict[str, type[Control]] = {c.MODEL: c for c in (SEXS, ESAC1A, EXST1, ESST1A, TGOV1, HYGOV, IEEEST)}
+CONTROLS: dict[str, type[Control]] = {c.MODEL: c for c in (SEXS, ESAC1A, EXST1, ESST1A, DC4B, TGOV1, HYGOV, IEEEST)}

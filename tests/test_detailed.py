@@ -205,3 +205,63 @@ def test_quadratic_saturation_goes_through_both_points():
     assert math.isclose(m.saturation(1.2, a, b), 0.8, rel_tol=1e-12)
     assert m.saturation(a * 0.99, a, b) == 0.0
     assert m.quadratic_saturation(0.0, 1.0) == (0.0, 0.0)  # S(1.0) = 0: PSS/E's "no saturation"
+
+
+# DC4B as the Task-Force 68-bus DYR sets it (after its two flags)
+DC4B_68 = (1, 1, 0.01, 200, 50, 50, 0.01, 10, -10, 1, 0.02, 1, 0.785, 0.03, 1, -10, 3.9267, 0.07, 5.2356, 0.91)
+
+
+def test_dc4b_follows_its_block_diagram_with_its_limits_acting():
+    """DC4B is not in ANDES and has no golden trace: driven by a terminal-voltage dip deep
+    enough to put its regulator on both limits, it must follow an independent SciPy
+    integration of IEEE 421.5's DC4B diagram written here from the standard (Radau, its own
+    states), not from :mod:`gfm_env.machines`."""
+    from scipy.integrate import solve_ivp
+
+    dc = m.DC4B.from_dyr(DC4B_68, "test")
+    x0, p = dc.init(2.0, 1.0)
+
+    def vt(t):
+        return 1.0 - 0.3 * (0.5 <= t < 2.0) + 0.1 * (t >= 2.0)
+
+    def ours(t, x):
+        dx = np.zeros(6)
+        m.dc4b_derivatives(x, p, vt(t), 0.0, dx)
+        return dx
+
+    v = dc.values
+    a, b = m.quadratic_saturation(v["SE(E1)"], v["SE(E2)"], "", "DC4B", v["E1"], v["E2"])
+
+    def standard(t, y):  # y: transducer, integral, derivative lag, regulator, field voltage, feedback lag
+        vm, integral, dlag, vr, efd, flag = y
+        feedback = v["KF"] / v["TF"] * (efd - flag)
+        e = vt(0) - vm - feedback  # the reference holds the initial voltage
+        derivative = v["KD"] / v["TD"] * (e - dlag)
+        u = v["KP"] * e + integral + derivative
+        dvr = (v["KA"] * u - vr) / v["TA"]
+        if (vr >= v["VRMAX"] and dvr > 0) or (vr <= v["VRMIN"] and dvr < 0):
+            dvr = 0.0
+        se = b * (efd - a) ** 2 / efd if efd > a else 0.0
+        return [(vt(t) - vm) / v["TR"], v["KI"] * e, (e - dlag) / v["TD"], dvr,
+                (min(max(vr, v["VRMIN"]), v["VRMAX"]) - (v["KE"] + se) * efd) / v["TE"], (efd - flag) / v["TF"]]
+
+    t = np.linspace(0.0, 4.0, 801)
+    kw = dict(t_eval=t, rtol=1e-10, atol=1e-12, max_step=0.002)
+    got = solve_ivp(ours, (0.0, 4.0), x0, method="DOP853", **kw)
+    want = solve_ivp(standard, (0.0, 4.0), x0, method="Radau", **kw)
+    assert want.y[3].max() >= v["VRMAX"] - 1e-9 and want.y[3].min() <= v["VRMIN"] + 1e-9  # both limits act
+    assert np.max(np.abs(got.y[4] - want.y[4])) < 1e-5  # the field voltage
+    assert np.max(np.abs(got.y[0] - x0[0] - (want.y[0] - x0[0]))) < 1e-8
+
+
+def test_the_task_force_68_bus_runs_with_its_own_dyr():
+    """GENROU x16, DC4B x11, SEXS, IEEEST x12, from the DYR PNNL distributes: at rest from its
+    power flow, and a line trip runs."""
+    root = Path(__file__).resolve().parents[1] / "gfm_env" / "grids" / "ieee68_tf"
+    case = DetailedCase(root / "ieee68_tf.raw", root / "ieee68_tf.dyr")
+    kinds = [(u.machine.MODEL, u.exciter and u.exciter.MODEL, u.stabiliser and u.stabiliser.MODEL)
+             for u in case.units]
+    assert len(kinds) == 16 and sum(k[1] == "DC4B" for k in kinds) == 11 and sum(k[2] == "IEEEST" for k in kinds) == 12
+    assert np.max(np.abs(case.rhs(0.0, case.x0))) < 1e-11
+    run = case.simulate(3.0, [(0.5, [case.branch(26, 28)])], rtol=1e-7, atol=1e-9)  # S1
+    assert np.all(np.isfinite(run["x"])) and np.max(np.abs(run["omega"] - 1.0)) < 0.01
