@@ -51,9 +51,9 @@ class Unit:
     exciter: m.Control | None = None
     governor: m.Control | None = None
     stabiliser: m.Control | None = None
-    pe: np.ndarray = field(default_factory=lambda: np.zeros(0))
-    pg: np.ndarray = field(default_factory=lambda: np.zeros(0))
-    ps: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    p_exciter: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    p_governor: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    p_stabiliser: np.ndarray = field(default_factory=lambda: np.zeros(0))
     slices: dict[str, slice] = field(default_factory=dict)
     efd0: float = 0.0
     pm0: float = 0.0
@@ -223,15 +223,15 @@ class DetailedCase:
             if u.exciter is not None:
                 if isinstance(u.exciter, (m.ESAC1A, m.EXST1, m.ESST1A)):
                     id0 = complex(i * np.exp(-1j * (xm[0] - math.pi / 2))).real
-                    xe, u.pe = u.exciter.init(efd, abs(vt), _field(u, xm, id0))
+                    xe, u.p_exciter = u.exciter.init(efd, abs(vt), _field(u, xm, id0))
                 else:
-                    xe, u.pe = u.exciter.init(efd, abs(vt))
+                    xe, u.p_exciter = u.exciter.init(efd, abs(vt))
                 blocks.append(("exciter", xe))
             if u.governor is not None:
-                xg, u.pg = u.governor.init(pm)
+                xg, u.p_governor = u.governor.init(pm)
                 blocks.append(("governor", xg))
             if u.stabiliser is not None:
-                xs, u.ps = u.stabiliser.init()
+                xs, u.p_stabiliser = u.stabiliser.init()
                 blocks.append(("stabiliser", xs))
             for name, xb in blocks:
                 u.slices[name] = slice(n, n + len(xb))
@@ -266,10 +266,9 @@ class DetailedCase:
             vd, vq = dq(vt, delta)
             ed, eq = _source(u, x)
             dx = np.zeros(nx)
-            te = deriv(x, u.p, id_, iq, efd, 0.0, self.wb, dx)
+            deriv(x, u.p, id_, iq, efd, 0.0, self.wb, dx)
             # the stator: V = E'' - (R + jX'') I, in dq
             e_res = complex(ed, eq) - complex(vd, vq) - (u.r + 1j * mach.xpp) * complex(id_, iq)
-            del te
             return np.concatenate([[e_res.real, e_res.imag], dx[2:]])
 
         # a start from the unsaturated steady state: Eq' from the q-axis EMF, the rest from the fluxes
@@ -310,7 +309,7 @@ class DetailedCase:
             if u.stabiliser is not None:
                 ss = u.slices["stabiliser"]
                 d = np.zeros(ss.stop - ss.start)
-                vs = m.ieeest_derivatives(x[ss], u.ps, xs[1] - 1.0, vt, d)
+                vs = m.ieeest_derivatives(x[ss], u.p_stabiliser, xs[1] - 1.0, vt, d)
                 dx[ss] = d
             efd = u.efd0
             if u.exciter is not None:
@@ -318,20 +317,20 @@ class DetailedCase:
                 d = np.zeros(se.stop - se.start)
                 kind = u.exciter.MODEL
                 if kind == "SEXS":
-                    efd = m.sexs_derivatives(x[se], u.pe, vt, vs, d)
+                    efd = m.sexs_derivatives(x[se], u.p_exciter, vt, vs, d)
                 elif kind == "DC4B":
-                    efd = m.dc4b_derivatives(x[se], u.pe, vt, vs, d)
+                    efd = m.dc4b_derivatives(x[se], u.p_exciter, vt, vs, d)
                 else:
                     ifd = _field(u, xs, i_dq.real)
                     fn = _EXCITERS[kind]
-                    efd = fn(x[se], u.pe, vt, vs, ifd, d)
+                    efd = fn(x[se], u.p_exciter, vt, vs, ifd, d)
                 dx[se] = d
             pm = u.pm0
             if u.governor is not None:
                 sg = u.slices["governor"]
                 d = np.zeros(sg.stop - sg.start)
                 fn = m.tgov1_derivatives if u.governor.MODEL == "TGOV1" else m.hygov_derivatives
-                pm = fn(x[sg], u.pg, xs[1], d)
+                pm = fn(x[sg], u.p_governor, xs[1], d)
                 dx[sg] = d
             d = np.zeros(sm.stop - sm.start)
             _DERIVATIVES[u.machine.MODEL](xs, u.p, i_dq.real, i_dq.imag, efd, pm, self.wb, d)

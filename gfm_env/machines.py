@@ -782,9 +782,9 @@ class ESST1A(Control):
         if len(params) >= 2 and (int(params[1]) not in (1, 2) or int(params[0]) != 1):
             raise ModelError(f"{where}: ESST1A with UEL = {int(params[0])}, VOS = {int(params[1])} is not modelled "
                              "(UEL = 1, no under-excitation limiter; VOS = 1 or 2)")
-        ctrl = super().from_dyr(params, where)
-        ctrl.values["VOS"] = float(int(params[1]))
-        return ctrl
+        values = _check(where, cls.MODEL, cls.NAMES, params[cls.FIRST:])
+        cls.validate(values, where)
+        return cls({**values, "VOS": float(int(params[1]))}, where)
 
     @classmethod
     def validate(cls, v: dict[str, float], where: str) -> None:
