@@ -10,7 +10,8 @@ turns them into an :class:`EnvConfig` or raises at construction:
 
 ``model`` accepts a :class:`~gfm_env.devices.ModelConfig`, a preset name
 (:data:`gfm_env.devices.PRESETS`) or a dict of its fields (nested dicts for ``gfm`` and
-``sizing``); ``cost`` a :class:`~gfm_env.metrics.CostSpec` or a dict; ``sampler`` a
+``sizing``), and ``machines="detailed"`` is a shortcut for its ``machines`` field (the
+grid's DYR models, :mod:`gfm_env.machines`); ``cost`` a :class:`~gfm_env.metrics.CostSpec` or a dict; ``sampler`` a
 :class:`~gfm_env.scenarios.DisturbanceSampler` or a dict. Lists stand for tuples. This is
 what makes an ``EnvSpec`` JSON round trip (``gym.make(EnvSpec.from_json(spec.to_json()))``)
 rebuild the same environment: JSON turns the dataclasses into dicts and tuples into lists.
@@ -144,6 +145,9 @@ class EnvConfig:
         except ValueError as err:
             raise ValueError(str(err)) from None
         g.check_topology(self.topology)
+        if self.model.machines == "detailed" and not g.dyr:
+            raise ValueError(f"machines='detailed' needs the grid's DYR models; grid {g.name!r} has none (a PSS/E grid "
+                             "has them: grid='ieee68_tf', 'ieee39', 'kundur', or Grid.from_psse)")
         if self.case not in g.cases and (self.schedule == "case" or g.cases):
             raise ValueError(f"case must be one of {sorted(g.cases)} (grid {g.name}), got {self.case!r}")
         if self.n_events <= 0:
@@ -230,11 +234,16 @@ def make_config(**kwargs: Any) -> EnvConfig:
         TypeError: A value of the wrong type.
     """
     known = set(EnvConfig.__dataclass_fields__)
+    machines = kwargs.pop("machines", None)
     unknown = sorted(set(kwargs) - known)
     if unknown:
-        raise ValueError(f"unknown argument(s) {unknown}; DroopTuningEnv takes {sorted(known)}")
+        raise ValueError(f"unknown argument(s) {unknown}; DroopTuningEnv takes {sorted(known | {'machines'})}")
     if "model" in kwargs:
         kwargs["model"] = as_model_config(kwargs["model"])
+    if machines is not None:  # the shortcut for model.machines
+        if not isinstance(machines, str):
+            raise TypeError(f"machines must be a str, got {type(machines).__name__}")
+        kwargs["model"] = kwargs.get("model", ModelConfig()).replace(machines=machines)
     if "cost" in kwargs:
         kwargs["cost"] = from_mapping(CostSpec, kwargs["cost"], "cost")
     if "sampler" in kwargs:

@@ -35,6 +35,7 @@ import numpy as np
 from numba import njit
 
 from gfm_env.case68 import OMEGA_B
+from gfm_env.machines import detailed_derivatives, detailed_emfs
 from gfm_env.parameters import PRESETS, GFMSizing, ModelConfig, REGFMA1Params, preset
 
 __all__ = ["ClassicalGenerator", "REGFMA1", "GFM_STATES", "SG_STATES", "REGFMA1Params", "GFMSizing", "ModelConfig",
@@ -53,7 +54,7 @@ if os.environ.get("GFM_ENV_FASTMATH", "1") == "0":
 #: Modules whose compiled functions call each other. numba keys each cached function on
 #: its own file only, so an edit here would leave callers in the other files running
 #: the old callee from the cache.
-COMPILED_MODULES = ("devices.py", "modes.py", "interface.py", "model.py", "solver.py")
+COMPILED_MODULES = ("devices.py", "modes.py", "interface.py", "model.py", "solver.py", "machines.py")
 
 
 def drop_stale_compile_cache(folder: Path = Path(__file__).parent) -> bool:
@@ -119,6 +120,7 @@ PMD, PMT = _indices(SCALARS, "pmd", "pmt")
 #: Rows of the per-unit parameter arrays, each an attribute of its device class.
 SG_ROWS = ("M", "D", "E", "Pm")
 SG_M, SG_D, SG_E, SG_PM = _indices(SG_ROWS, *SG_ROWS)
+N_SG_ROWS = len(SG_ROWS)
 GFM_ROWS = ("S", "Pset", "Qset", "Vset", "Zr", "Zx", "Imax_sys")
 G_S, G_PSET, G_QSET, G_VSET, G_ZR, G_ZX, G_IMAX = _indices(GFM_ROWS, *GFM_ROWS)
 
@@ -137,6 +139,7 @@ class StateLayout:
 
     n_sg: int
     n_gfm: int
+    n_extra: int = 0  # detailed machines: their further states, after the GFM blocks
 
     @property
     def devices(self) -> dict[str, tuple[int, int, tuple[str, ...]]]:
@@ -144,8 +147,13 @@ class StateLayout:
         return {"sg": (0, self.n_sg, SG_STATES), "gfm": (N_SG_STATES * self.n_sg, self.n_gfm, GFM_STATES)}
 
     @property
-    def n_states(self) -> int:
+    def extra_offset(self) -> int:
+        """Where the detailed machines' further states start."""
         return N_SG_STATES * self.n_sg + len(GFM_STATES) * self.n_gfm
+
+    @property
+    def n_states(self) -> int:
+        return self.extra_offset + self.n_extra
 
     def block(self, device: str, name: str) -> slice:
         """The slice of block ``name`` of device type ``device`` ("sg" or "gfm")."""
@@ -160,7 +168,7 @@ class StateLayout:
     def names(self) -> list[str]:
         """A name for every state, ``"gfm.Pf[3]"`` say, in state order."""
         return [f"{device}.{name}[{i}]" for device, (_, count, names) in self.devices.items() for name in names
-                for i in range(count)]
+                for i in range(count)] + [f"sg.extra[{i}]" for i in range(self.n_extra)]
 
 
 @dataclass(frozen=True, eq=False)
@@ -343,7 +351,12 @@ def gfm_state(x: np.ndarray, k: int, j: int, ns: int, ng: int) -> float:
 
 @njit(cache=True, fastmath=FASTMATH, inline="always")
 def sg_emfs(x: np.ndarray, sgp: np.ndarray, Er: np.ndarray, Ei: np.ndarray) -> None:
-    """Internal voltages E'∠δ of every SG into ``Er[:ns]``, ``Ei[:ns]`` [pu]."""
+    """Internal voltages E'∠δ of every SG into ``Er[:ns]``, ``Ei[:ns]`` [pu] (detailed machines,
+    whose packed parameters have more rows than :data:`SG_ROWS`: their sub-transient sources,
+    :func:`gfm_env.machines.detailed_emfs`)."""
+    if sgp.shape[0] > N_SG_ROWS:
+        detailed_emfs(x, sgp, Er, Ei)
+        return
     for i in range(sgp.shape[1]):
         Er[i] = sgp[SG_E, i] * math.cos(x[i])
         Ei[i] = sgp[SG_E, i] * math.sin(x[i])
@@ -352,7 +365,11 @@ def sg_emfs(x: np.ndarray, sgp: np.ndarray, Er: np.ndarray, Ei: np.ndarray) -> N
 @njit(cache=True, fastmath=FASTMATH, inline="always")
 def sg_derivatives(x: np.ndarray, sgp: np.ndarray, Er: np.ndarray, Ei: np.ndarray, Ir: np.ndarray, Ii: np.ndarray,
                    dx: np.ndarray) -> None:
-    """Swing equations of every SG given the source voltages and currents [pu, system base]."""
+    """Swing equations of every SG given the source voltages and currents [pu, system base]
+    (detailed machines: :func:`gfm_env.machines.detailed_derivatives`)."""
+    if sgp.shape[0] > N_SG_ROWS:
+        detailed_derivatives(x, sgp, Er, Ei, Ir, Ii, OMEGA_B, dx)
+        return
     ns = sgp.shape[1]
     for i in range(ns):
         Pe = Er[i] * Ir[i] + Ei[i] * Ii[i]

@@ -41,6 +41,7 @@ out (the state's derivative is set to zero), as in IEEE Std 421.5 and PSS/E.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 from typing import ClassVar
@@ -876,3 +877,351 @@ class HYGOV(Control):
 
 MACHINES: dict[str, type[Machine]] = {m.MODEL: m for m in (GENCLS, GENROU, GENSAL)}
 CONTROLS: dict[str, type[Control]] = {c.MODEL: c for c in (SEXS, ESAC1A, EXST1, ESST1A, DC4B, TGOV1, HYGOV, IEEEST)}
+
+
+# -- one unit's equilibrium ------------------------------------------------------------------------
+def _dq(z: complex, delta: float) -> tuple[float, float]:
+    """A network-frame phasor in the machine's dq frame (d the real axis, delta - pi/2 behind)."""
+    w = z * np.exp(-1j * (delta - math.pi / 2))
+    return float(w.real), float(w.imag)
+
+
+_SOURCES = {"GENROU": genrou_source, "GENSAL": gensal_source}
+_MACHINE_DERIVATIVES = {"GENROU": genrou_derivatives, "GENSAL": gensal_derivatives}
+_FIELDS = {"GENROU": genrou_field, "GENSAL": gensal_field}
+
+
+def init_machine(machine: Machine, r: float, vt: complex, i: complex, wb: float
+                 ) -> tuple[np.ndarray, np.ndarray, float, float]:
+    """A machine's equilibrium at terminal voltage ``vt`` and current ``i`` (machine base):
+    (states [delta, omega, ...], packed parameters, Efd, Pm).
+
+    Raises:
+        ModelError: no steady state at these terminal conditions.
+    """
+    from scipy.optimize import fsolve
+
+    if isinstance(machine, GENCLS):
+        e = vt + (r + 1j * machine.xpp) * i
+        return (np.array([float(np.angle(e)), 1.0]), machine.pack(abs(e)), 0.0,
+                float((e * np.conj(i)).real))
+    p = machine.pack(r)
+    v = machine.values
+    source, deriv = _SOURCES[machine.MODEL], _MACHINE_DERIVATIVES[machine.MODEL]
+    nx = len(machine.STATES)
+
+    def residual(y: np.ndarray) -> np.ndarray:
+        delta, efd = y[0], y[-1]
+        x = np.concatenate([[delta, 1.0], y[1:-1]])
+        id_, iq = _dq(i, delta)
+        vd, vq = _dq(vt, delta)
+        ed, eq = source(x, p)
+        dx = np.zeros(nx)
+        deriv(x, p, id_, iq, efd, 0.0, wb, dx)
+        stator = complex(ed, eq) - complex(vd, vq) - (r + 1j * machine.xpp) * complex(id_, iq)  # V = E'' - Z I
+        return np.concatenate([[stator.real, stator.imag], dx[2:]])
+
+    # the start: the unsaturated steady state (E'q from the d-axis current, the fluxes from it)
+    delta0 = float(np.angle(vt + (r + 1j * v["Xq"]) * i))
+    id0, iq0 = _dq(i, delta0)
+    vd0, vq0 = _dq(vt, delta0)
+    eq0 = vq0 + r * iq0 + v["X'd"] * id0
+    efd0 = vq0 + r * iq0 + v["Xd"] * id0
+    if isinstance(machine, GENROU):
+        ed0 = vd0 + r * id0 - v["X'q"] * iq0
+        y0 = np.array([delta0, eq0, ed0, eq0 - (v["X'd"] - v["Xl"]) * id0, ed0 + (v["X'q"] - v["Xl"]) * iq0, efd0])
+    else:
+        y0 = np.array([delta0, eq0, eq0 - (v["X'd"] - v["Xl"]) * id0, -(v["Xq"] - v["X''d"]) * iq0, efd0])
+    y, _, ok, msg = fsolve(residual, y0, full_output=True, xtol=1e-13)
+    if ok != 1 or np.max(np.abs(residual(y))) > 1e-9:
+        raise ModelError(f"{machine.where}: no steady state at the power flow's terminal conditions ({msg})")
+    x = np.concatenate([[y[0], 1.0], y[1:-1]])
+    id_, iq = _dq(i, y[0])
+    dx = np.zeros(nx)
+    te = deriv(x, p, id_, iq, y[-1], 0.0, wb, dx)
+    return x, p, float(y[-1]), float(te)
+
+
+def field_current(machine: Machine, x: np.ndarray, p: np.ndarray, i: complex) -> float:
+    """Xad·Ifd at states ``x`` and current ``i`` (machine base); 0 for GENCLS."""
+    if isinstance(machine, GENCLS):
+        return 0.0
+    return float(_FIELDS[machine.MODEL](x, p, _dq(i, x[0])[0]))
+
+
+def init_controls(machine: Machine, x: np.ndarray, p: np.ndarray, i: complex, vt: float, efd: float, pm: float,
+                  exciter: Control | None, governor: Control | None, stabiliser: Control | None
+                  ) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+    """Each control's (states, packed parameters) holding ``efd`` and ``pm`` at ``vt``."""
+    out = {}
+    if exciter is not None:
+        if isinstance(exciter, (ESAC1A, EXST1, ESST1A)):
+            out["exciter"] = exciter.init(efd, vt, field_current(machine, x, p, i))
+        else:
+            out["exciter"] = exciter.init(efd, vt)
+    if governor is not None:
+        out["governor"] = governor.init(pm)
+    if stabiliser is not None:
+        out["stabiliser"] = stabiliser.init()
+    return out
+
+
+# -- the batched engine's detailed machines ---------------------------------------------------------
+#: Model codes in the packed parameters (0: none; a machine's 0 is GENCLS).
+MACHINE_CODES = {"GENCLS": 0, "GENROU": 1, "GENSAL": 2}
+EXCITER_CODES = {"SEXS": 1, "ESAC1A": 2, "EXST1": 3, "ESST1A": 4, "DC4B": 5}
+GOVERNOR_CODES = {"TGOV1": 1, "HYGOV": 2}
+STABILISER_CODES = {"IEEEST": 1}
+#: The engine's packed SG parameters with detailed machines: the classical rows (M, D, E, Pm:
+#: :data:`gfm_env.devices.SG_ROWS`), then these rows, then each model's vector at its offset.
+(D_OFFSET, D_MACHINE, D_EXCITER, D_GOVERNOR, D_STABILISER, D_RATIO, D_R, D_X, D_EFD0, D_PM0) = range(4, 14)
+P_MACHINE, N_P_MACHINE = 14, 22
+P_EXCITER, N_P_EXCITER = P_MACHINE + N_P_MACHINE, 22
+P_GOVERNOR, N_P_GOVERNOR = P_EXCITER + N_P_EXCITER, 13
+P_STABILISER, N_P_STABILISER = P_GOVERNOR + N_P_GOVERNOR, 17
+N_DETAILED_ROWS = P_STABILISER + N_P_STABILISER
+#: The extra states of one machine (after the engine's delta and speed deviation): the
+#: machine's, its exciter's, its governor's and its stabiliser's, each block at its maximum size.
+X_MACHINE, N_X_MACHINE = 0, 4
+X_EXCITER, N_X_EXCITER = 4, 6
+X_GOVERNOR, N_X_GOVERNOR = 10, 4
+X_STABILISER, N_X_STABILISER = 14, 7
+N_EXTRA = 21
+
+
+@njit(cache=True)
+def _unit_state(x: np.ndarray, sgp: np.ndarray, i: int, ns: int, xm: np.ndarray) -> int:
+    """Gather machine ``i``'s [delta, omega, machine states] into ``xm``; returns its block's offset."""
+    off = int(sgp[D_OFFSET, i])
+    xm[0] = x[i]
+    xm[1] = 1.0 + x[ns + i]
+    for k in range(N_X_MACHINE):
+        xm[2 + k] = x[off + X_MACHINE + k]
+    return off
+
+
+@njit(cache=True)
+def _unit_source(xm: np.ndarray, sgp: np.ndarray, i: int) -> tuple[float, float]:
+    code = sgp[D_MACHINE, i]
+    p = sgp[P_MACHINE:P_MACHINE + N_P_MACHINE, i]
+    if code == 1.0:
+        return genrou_source(xm, p)
+    if code == 2.0:
+        return gensal_source(xm, p)
+    return 0.0, p[2]
+
+
+@njit(cache=True)
+def detailed_emfs(x: np.ndarray, sgp: np.ndarray, Er: np.ndarray, Ei: np.ndarray) -> None:
+    """Each machine's source (its sub-transient EMF; GENCLS's EMF) in the network frame into
+    ``Er[:ns]``, ``Ei[:ns]`` [pu]."""
+    ns = sgp.shape[1]
+    xm = np.empty(2 + N_X_MACHINE)
+    for i in range(ns):
+        _unit_state(x, sgp, i, ns, xm)
+        ed, eq = _unit_source(xm, sgp, i)
+        c, s = math.cos(xm[0] - 0.5 * math.pi), math.sin(xm[0] - 0.5 * math.pi)
+        Er[i] = c * ed - s * eq
+        Ei[i] = s * ed + c * eq
+
+
+@njit(cache=True)
+def detailed_derivatives(x: np.ndarray, sgp: np.ndarray, Er: np.ndarray, Ei: np.ndarray, Ir: np.ndarray,
+                         Ii: np.ndarray, wb: float, dx: np.ndarray) -> None:
+    """dx/dt of every machine and its controls given the sources' voltages and currents
+    [pu, system base]: the machine's delta and speed deviation into ``dx[i]``, ``dx[ns + i]``,
+    the rest into its block."""
+    ns = sgp.shape[1]
+    xm = np.empty(2 + N_X_MACHINE)
+    dxm = np.zeros(2 + N_X_MACHINE)
+    for i in range(ns):
+        off = _unit_state(x, sgp, i, ns, xm)
+        ratio, r, xs = sgp[D_RATIO, i], sgp[D_R, i], sgp[D_X, i]
+        ir, ii = Ir[i] / ratio, Ii[i] / ratio  # machine base
+        c, s = math.cos(xm[0] - 0.5 * math.pi), math.sin(xm[0] - 0.5 * math.pi)
+        id_, iq = c * ir + s * ii, -s * ir + c * ii
+        vr, vi = Er[i] - (r * ir - xs * ii), Ei[i] - (r * ii + xs * ir)  # V = E - (R + jX) I
+        vt = math.sqrt(vr * vr + vi * vi)
+        pm_code, ex_code, gov_code, st_code = sgp[D_MACHINE, i], sgp[D_EXCITER, i], sgp[D_GOVERNOR, i], \
+            sgp[D_STABILISER, i]
+        pmach = sgp[P_MACHINE:P_MACHINE + N_P_MACHINE, i]
+        vs = 0.0
+        if st_code == 1.0:
+            vs = ieeest_derivatives(x[off + X_STABILISER:off + X_STABILISER + N_X_STABILISER],
+                                    sgp[P_STABILISER:P_STABILISER + N_P_STABILISER, i], xm[1] - 1.0, vt,
+                                    dx[off + X_STABILISER:off + X_STABILISER + N_X_STABILISER])
+        else:
+            for k in range(N_X_STABILISER):
+                dx[off + X_STABILISER + k] = 0.0
+        efd = sgp[D_EFD0, i]
+        xe = x[off + X_EXCITER:off + X_EXCITER + N_X_EXCITER]
+        dxe = dx[off + X_EXCITER:off + X_EXCITER + N_X_EXCITER]
+        for k in range(N_X_EXCITER):
+            dxe[k] = 0.0
+        pe = sgp[P_EXCITER:P_EXCITER + N_P_EXCITER, i]
+        if ex_code == 1.0:
+            efd = sexs_derivatives(xe, pe, vt, vs, dxe)
+        elif ex_code == 5.0:
+            efd = dc4b_derivatives(xe, pe, vt, vs, dxe)
+        elif ex_code > 0.0:
+            ifd = 0.0
+            if pm_code == 1.0:
+                ifd = genrou_field(xm, pmach, id_)
+            elif pm_code == 2.0:
+                ifd = gensal_field(xm, pmach, id_)
+            if ex_code == 2.0:
+                efd = esac1a_derivatives(xe, pe, vt, vs, ifd, dxe)
+            elif ex_code == 3.0:
+                efd = exst1_derivatives(xe, pe, vt, vs, ifd, dxe)
+            else:
+                efd = esst1a_derivatives(xe, pe, vt, vs, ifd, dxe)
+        pm = sgp[D_PM0, i]
+        xg = x[off + X_GOVERNOR:off + X_GOVERNOR + N_X_GOVERNOR]
+        dxg = dx[off + X_GOVERNOR:off + X_GOVERNOR + N_X_GOVERNOR]
+        for k in range(N_X_GOVERNOR):
+            dxg[k] = 0.0
+        pg = sgp[P_GOVERNOR:P_GOVERNOR + N_P_GOVERNOR, i]
+        if gov_code == 1.0:
+            pm = tgov1_derivatives(xg, pg, xm[1], dxg)
+        elif gov_code == 2.0:
+            pm = hygov_derivatives(xg, pg, xm[1], dxg)
+        for k in range(2 + N_X_MACHINE):
+            dxm[k] = 0.0
+        if pm_code == 1.0:
+            genrou_derivatives(xm, pmach, id_, iq, efd, pm, wb, dxm)
+        elif pm_code == 2.0:
+            gensal_derivatives(xm, pmach, id_, iq, efd, pm, wb, dxm)
+        else:
+            gencls_derivatives(xm, pmach, id_, iq, efd, pm, wb, dxm)
+        dx[i] = dxm[0]
+        dx[ns + i] = dxm[1]
+        for k in range(N_X_MACHINE):
+            dx[off + X_MACHINE + k] = dxm[2 + k]
+
+
+@dataclass(frozen=True, eq=False)
+class DetailedGenerators:
+    """The grid's machines with their DYR models, for the batched engine: packed parameters
+    (:data:`N_DETAILED_ROWS` rows, the classical SG rows first) and the extra states
+    (:data:`N_EXTRA` per machine, appended after the GFM blocks at ``offset``).
+
+    Attributes:
+        units: (machine, exciter, governor, stabiliser) per machine, in the case's order.
+        sgp: Packed parameters (N_DETAILED_ROWS, ns).
+        x_sg: The engine's SG states at equilibrium (2, ns): delta, speed deviation.
+        x_extra: The extra states (ns * N_EXTRA,).
+        M, D: 2H and D on the system base (the engine's divergence test and COI read them).
+    """
+
+    units: tuple[tuple[Machine, Control | None, Control | None, Control | None], ...]
+    sgp: np.ndarray
+    x_sg: np.ndarray
+    x_extra: np.ndarray
+
+    @property
+    def n(self) -> int:
+        return len(self.units)
+
+    @property
+    def M(self) -> np.ndarray:
+        return self.sgp[0]
+
+    @classmethod
+    def from_records(cls, records, gen_bus: np.ndarray, gen_id: tuple[str, ...] | None, gen_mva: np.ndarray,
+                     xd_p: np.ndarray, sbase: float | None, V: np.ndarray, S: np.ndarray, offset: int, wb: float,
+                     inertia_scale: float = 1.0, damping_scale: float = 1.0, strict: bool = False
+                     ) -> DetailedGenerators:
+        """The machines at buses ``gen_bus`` (ids ``gen_id``) from their DYR ``records``, at
+        equilibrium with terminal voltages ``V`` and injections ``S`` [pu, system base];
+        ``xd_p`` (system base) gives GENCLS its source reactance (the RAW's ZSORCE); ``sbase``
+        None infers the system base from a GENROU or GENSAL record's X'd and ``xd_p``; every
+        record's H and D are scaled by ``inertia_scale`` and ``damping_scale``.
+
+        Raises:
+            ModelError: a machine without a machine record, a record we cannot take, or one
+                we do not model under ``strict``.
+        """
+        by_unit: dict[tuple[int, str], list] = {}
+        for rec in records:
+            by_unit.setdefault((rec.bus, rec.id), []).append(rec)
+        ns = len(gen_bus)
+        if sbase is None:  # the case keeps X'd on the system base: X'd(record) SBASE / MBASE
+            sbase = next((gen_mva[k] * xd_p[k] / MACHINES[r.model].from_dyr(r.params).values["X'd"]
+                          for k in range(ns) for r in by_unit.get((int(gen_bus[k]), gen_id[k] if gen_id else "1"), [])
+                          if r.model in ("GENROU", "GENSAL")), 100.0)
+        sgp = np.zeros((N_DETAILED_ROWS, ns))
+        x_sg = np.zeros((2, ns))
+        x_extra = np.zeros(ns * N_EXTRA)
+        units = []
+        for k in range(ns):
+            key = (int(gen_bus[k]), gen_id[k] if gen_id is not None else "1")
+            recs = by_unit.get(key, [])
+            mrec = next((r for r in recs if r.model in MACHINES), None)
+            if mrec is None:
+                raise ModelError(f"generator at bus {key[0]} id {key[1]!r} has no machine record "
+                                 f"({' or '.join(MACHINES)}) in the DYR")
+            machine = MACHINES[mrec.model].from_dyr(mrec.params, mrec.where())
+            if inertia_scale != 1.0 or damping_scale != 1.0:
+                scaled = {"H": machine.values["H"] * inertia_scale, "D": machine.values["D"] * damping_scale}
+                machine = dataclasses.replace(machine, values={**machine.values, **scaled})
+            ratio = gen_mva[k] / sbase
+            if isinstance(machine, GENCLS):
+                machine = GENCLS(machine.values, machine.where, xsource=float(xd_p[k] * ratio))
+            controls: dict[str, Control] = {}
+            for rec in recs:
+                if rec is mrec:
+                    continue
+                ctrl_cls = CONTROLS.get(rec.model)
+                if ctrl_cls is None:
+                    if strict:
+                        raise ModelError(f"{rec.where()}: {rec.model} is not modelled (strict)")
+                    continue  # the reader has said so once already (gfm_env.grid.psse_case)
+                ctrl = ctrl_cls.from_dyr(rec.params, rec.where())
+                if ctrl.KIND in controls:
+                    raise ModelError(f"{rec.where()}: a second {ctrl.KIND} for one machine")
+                controls[ctrl.KIND] = ctrl
+            vt = complex(V[k])
+            i = complex(np.conj(S[k] / vt)) / ratio  # machine base
+            xm, pm_vec, efd, pm = init_machine(machine, 0.0, vt, i, wb)
+            ctl = init_controls(machine, xm, pm_vec, i, abs(vt), efd, pm, controls.get("exciter"),
+                                controls.get("governor"), controls.get("stabiliser"))
+            h = machine.values["H"]
+            sgp[0, k] = 2.0 * h * ratio
+            sgp[1, k] = machine.values["D"] * ratio
+            sgp[2, k] = abs(complex(*_unit_source_py(machine, xm, pm_vec)))
+            sgp[3, k] = pm * ratio
+            sgp[D_OFFSET, k] = offset + k * N_EXTRA
+            sgp[D_MACHINE, k] = MACHINE_CODES[machine.MODEL]
+            sgp[D_RATIO, k] = ratio
+            sgp[D_R, k] = 0.0
+            sgp[D_X, k] = machine.xpp
+            sgp[D_EFD0, k] = efd
+            sgp[D_PM0, k] = pm
+            sgp[P_MACHINE:P_MACHINE + len(pm_vec), k] = pm_vec
+            x_sg[:, k] = xm[0], xm[1] - 1.0
+            base = k * N_EXTRA
+            x_extra[base + X_MACHINE:base + X_MACHINE + len(xm) - 2] = xm[2:]
+            for kind, codes, prow, xrow in (("exciter", EXCITER_CODES, P_EXCITER, X_EXCITER),
+                                            ("governor", GOVERNOR_CODES, P_GOVERNOR, X_GOVERNOR),
+                                            ("stabiliser", STABILISER_CODES, P_STABILISER, X_STABILISER)):
+                if kind in ctl:
+                    xs, ps = ctl[kind]
+                    sgp[{"exciter": D_EXCITER, "governor": D_GOVERNOR, "stabiliser": D_STABILISER}[kind], k] = \
+                        codes[controls[kind].MODEL]
+                    sgp[prow:prow + len(ps), k] = ps
+                    x_extra[base + xrow:base + xrow + len(xs)] = xs
+            units.append((machine, controls.get("exciter"), controls.get("governor"), controls.get("stabiliser")))
+        return cls(tuple(units), np.ascontiguousarray(sgp), x_sg, x_extra)
+
+    def source_reactance(self) -> np.ndarray:
+        """Each machine's source impedance R + jX''d on the system base [pu]."""
+        return (self.sgp[D_R] + 1j * self.sgp[D_X]) / self.sgp[D_RATIO]
+
+    def pack(self) -> np.ndarray:
+        return self.sgp
+
+
+def _unit_source_py(machine: Machine, xm: np.ndarray, p: np.ndarray) -> tuple[float, float]:
+    if isinstance(machine, GENCLS):
+        return 0.0, float(p[2])
+    return _SOURCES[machine.MODEL](xm, p)

@@ -42,7 +42,7 @@ from typing import NamedTuple
 import numpy as np
 from numba import njit
 
-from gfm_env.devices import DELTA, FASTMATH, N_MODES, OMEGA_STATES, PMT, SG_M, gfm_index, gfm_omega
+from gfm_env.devices import DELTA, FASTMATH, N_MODES, N_SG_ROWS, OMEGA_STATES, PMT, SG_M, gfm_index, gfm_omega
 from gfm_env.interface import N_NET, over_limit_after_rhs, rhs, update_limit_set
 from gfm_env.modes import project, update_modes
 from gfm_env.modes import switch_fraction as _mode_switch_fraction
@@ -154,8 +154,8 @@ def workspace(model: Model, n: int) -> Workspace:
 def error_size(model: Model, n: int) -> int:
     """The states the error norm averages over: without a P-measurement delay the last GFM
     block (xpm) is constant and left out, so such a model steps exactly as before the block
-    existed."""
-    return n if model.sc[PMT] > 0.0 else n - model.gp.shape[1]
+    existed. With detailed machines (their states follow the GFM blocks) every state counts."""
+    return n if model.sc[PMT] > 0.0 or model.sgp.shape[0] > N_SG_ROWS else n - model.gp.shape[1]
 
 
 @njit(cache=True, inline="always")

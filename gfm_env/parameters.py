@@ -166,6 +166,10 @@ class GFMSizing:
         _check_positive("dispatch", self.dispatch, allow_zero=True)
 
 
+#: The machine models :attr:`ModelConfig.machines` chooses from.
+MACHINE_KINDS = ("classical", "detailed")
+
+
 @dataclass(frozen=True)
 class ModelConfig:
     """Everything that defines the dynamic model apart from topology and disturbance.
@@ -175,19 +179,36 @@ class ModelConfig:
         sizing: GFM rating and dispatch.
         inertia_scale: Factor on every SG's H (the paper lowers the inertia) [-].
         damping_scale: Factor on the tabled SG damping D [-].
+        machines: ``"classical"`` (the default: E' behind X'd, the swing equation) or
+            ``"detailed"`` (the grid's DYR models: GENROU, GENSAL with their exciters,
+            stabilisers and governors, :mod:`gfm_env.machines`; a PSS/E grid only). Their H
+            and D (from the records) are scaled by ``inertia_scale`` and ``damping_scale``
+            as the classical machines' are.
     """
 
     gfm: REGFMA1Params = field(default_factory=REGFMA1Params)
     sizing: GFMSizing = field(default_factory=GFMSizing)
     inertia_scale: float = 0.37
     damping_scale: float = 1.0
+    machines: str = "classical"
 
     def __post_init__(self) -> None:
         _check_positive("inertia_scale", self.inertia_scale)
         _check_positive("damping_scale", self.damping_scale, allow_zero=True)
+        if self.machines not in MACHINE_KINDS:
+            raise ValueError(f"machines must be one of {', '.join(map(repr, MACHINE_KINDS))}, got {self.machines!r}")
         if self.gfm.p_limiter and not self.sizing.dispatch < self.gfm.Pmax:
             raise ValueError(f"sizing.dispatch={self.sizing.dispatch} must be below gfm.Pmax={self.gfm.Pmax} (the "
                              "set-point is a fraction of the rating, as Pmax is)")
+
+    def _canonical_fields(self) -> dict[str, object]:
+        """The fields as :func:`gfm_env.provenance.content_hash` sees them: the default
+        ``machines="classical"`` left out, so every configuration made before the field
+        hashes as it did."""
+        out = {f.name: getattr(self, f.name) for f in fields(self)}
+        if self.machines == "classical":
+            del out["machines"]
+        return out
 
     def replace(self, **changes: object) -> ModelConfig:
         """A copy with top-level fields or REGFM_A1 fields (by name) changed."""

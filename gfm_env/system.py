@@ -16,9 +16,11 @@ from typing import Generic, TypeVar
 
 import numpy as np
 
+from gfm_env.case68 import OMEGA_B
 from gfm_env.devices import GFM_STATES, REGFMA1, SG_STATES, ClassicalGenerator, StateLayout
 from gfm_env.grid import Grid, as_grid
 from gfm_env.interface import N_NET, NET_E, NET_LIMITED, NET_P, NET_Q, NET_V, omega_rows, rhs_rows
+from gfm_env.machines import DetailedGenerators
 from gfm_env.model import ANGLE_LIMIT, OMEGA_LIMIT, diverged_rows
 from gfm_env.network import PowerFlow, build_ybus, is_connected, kron_reduce, newton_power_flow
 from gfm_env.parameters import ModelConfig
@@ -96,15 +98,29 @@ class System:
         self.pf = self._power_flow(p_gfm)
         V = self.pf.V
         self.Y_load = (c.p_load - 1j * c.q_load) / np.abs(V) ** 2
-        self.sg, x_sg = ClassicalGenerator.init(
-            H=cfg.inertia_scale * c.H, D=cfg.damping_scale * c.D, xd_p=c.xd_p,
-            V=V[self.gen_rows], S=self._machine_power(p_gfm),
-        )
         self.gfm, x_gfm = REGFMA1.init(cfg.gfm, rating, V[self.gfm_rows], p_gfm + 0j)
+        extra = np.zeros(0)
+        if cfg.machines == "detailed":
+            if not self.grid.dyr:
+                raise ValueError(f"machines='detailed' needs the grid's DYR models; grid {self.grid.name!r} has none "
+                                 "(a PSS/E grid has them: ieee68_tf, ieee39, kundur, or Grid.from_psse)")
+            offset = len(SG_STATES) * len(c.gen_bus) + len(GFM_STATES) * len(self.gfm_buses)
+            self.sg = DetailedGenerators.from_records(self.grid.dyr, c.gen_bus, c.gen_id, c.gen_mva, c.xd_p, None,
+                                                      V[self.gen_rows], self._machine_power(p_gfm), offset, OMEGA_B,
+                                                      cfg.inertia_scale, cfg.damping_scale)
+            x_sg, extra = self.sg.x_sg, self.sg.x_extra
+            #: Each machine's source impedance [pu, system base]: R + jX''d (GENCLS: its X'd).
+            self.z_sg = self.sg.source_reactance()
+        else:
+            self.sg, x_sg = ClassicalGenerator.init(
+                H=cfg.inertia_scale * c.H, D=cfg.damping_scale * c.D, xd_p=c.xd_p,
+                V=V[self.gen_rows], S=self._machine_power(p_gfm),
+            )
+            self.z_sg = 1j * c.xd_p
         self.mp_default = np.broadcast_to(np.asarray(cfg.gfm.mp, float), (self.n_gfm,)).copy()
-        self.x0 = np.concatenate([x_sg.ravel(), x_gfm.ravel()])
+        self.x0 = np.concatenate([x_sg.ravel(), x_gfm.ravel(), extra])
         #: Where each device type's state blocks sit in a row state.
-        self.layout = StateLayout(self.sg.n, self.gfm.n)
+        self.layout = StateLayout(self.sg.n, self.gfm.n, len(extra))
         self.params = (self.sg.pack(), *self.gfm.pack())  # what the compiled equations read
         self._yred_cache: LRUCache[tuple, np.ndarray] = LRUCache(YRED_CACHE_SIZE)
         self._validated: LRUCache[Disturbance, bool] = LRUCache(VALIDATED_CACHE_SIZE)
@@ -127,7 +143,7 @@ class System:
         B = x.shape[0]
         k = self.layout.block("gfm", GFM_STATES[0]).start
         return (x[:, :k].reshape(B, len(SG_STATES), self.n_sg),
-                x[:, k:].reshape(B, len(GFM_STATES), self.n_gfm))
+                x[:, k:self.layout.extra_offset].reshape(B, len(GFM_STATES), self.n_gfm))
 
     # -- power flow and network --------------------------------------------------------
     def _power_flow(self, p_gfm: np.ndarray) -> PowerFlow:
@@ -225,7 +241,7 @@ class System:
         n_b, n_s = c.n_bus, self.n_sg + self.n_gfm
         Y = np.zeros((n_b + n_s, n_b + n_s), dtype=complex)
         Y[:n_b, :n_b] = Ybus + np.diag(self.Y_load + dY)
-        y_src = np.concatenate([1.0 / (1j * c.xd_p), 1.0 / self.gfm.Z])
+        y_src = np.concatenate([1.0 / self.z_sg, 1.0 / self.gfm.Z])
         term = np.concatenate([self.gen_rows, self.gfm_rows])
         internal = n_b + np.arange(n_s)
         np.add.at(Y, (term, term), y_src)
@@ -247,7 +263,7 @@ class System:
         trips, dY = self._configuration(disturbance, t)
         c = self.case
         Ybus = build_ybus(c, self.out_branches + trips) + np.diag(self.Y_load + dY)
-        y_src = np.concatenate([1.0 / (1j * c.xd_p), 1.0 / self.gfm.Z])
+        y_src = np.concatenate([1.0 / self.z_sg, 1.0 / self.gfm.Z])
         term = np.concatenate([self.gen_rows, self.gfm_rows])
         A = Ybus.copy()
         np.add.at(A, (term, term), y_src)
