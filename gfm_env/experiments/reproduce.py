@@ -26,9 +26,10 @@ from gfm_env.experiments.benchmark import QUICK as BENCH_QUICK
 from gfm_env.experiments.benchmark import SCENARIOS, Benchmark, BenchmarkBudget
 from gfm_env.experiments.fig5 import FIG5_DAMPED_PP_HZ, FIG5_OSCILLATING_PP_HZ
 from gfm_env.experiments.study import Step, Study
-from gfm_env.experiments.sweep import QUICK_STEP, STEP, grid_field
+from gfm_env.experiments.sweep import QUICK_STEP, STEP, grid_field, machines_field
 from gfm_env.grid import DEFAULT_GRID, GRIDS, Grid, as_grid, is_default
 from gfm_env.paper import COST_LEVELS, ESC_BANDS, FIG5_DAMPED_MP, FIG5_LATE, FIG5_T_END, MP_RANGE, OPTIMA, REFERENCE_MP
+from gfm_env.parameters import MACHINE_KINDS
 from gfm_env.results import read_frame, write_csv
 
 logger = logging.getLogger(__name__)
@@ -52,14 +53,15 @@ FULL = Budget(sweep_step=STEP, benchmark=BENCH_FULL)
 
 
 # -- simulation steps (each writes CSV) --------------------------------------------------
-def run_sweep(out: Path, step: float, executor: Executor | None = None, grid: str | Grid = DEFAULT_GRID) -> None:
+def run_sweep(out: Path, step: float, executor: Executor | None = None, grid: str | Grid = DEFAULT_GRID,
+              machines: str = "classical") -> None:
     """Fig. 3 data: J and its terms vs mp in the grid's topologies, S1-S4 (``sweep.csv``)."""
     from gfm_env.experiments.sweep import run_sweep as sweep
 
-    sweep(out, step, executor=executor, grid=grid)
+    sweep(out, step, executor=executor, grid=grid, machines=machines)
 
 
-def run_esc_tracking(out: Path, grid: str | Grid = DEFAULT_GRID) -> None:
+def run_esc_tracking(out: Path, grid: str | Grid = DEFAULT_GRID, machines: str = "classical") -> None:
     """Fig. 4 data: relay ESC gain and cost per iteration in the grid's Switching cases, the
     paper's 1-3 (``esc_tracking.csv``)."""
     from agents import Oracle, RelayESC
@@ -70,7 +72,7 @@ def run_esc_tracking(out: Path, grid: str | Grid = DEFAULT_GRID) -> None:
 
     best = _optima(out)
     rows = []
-    on = {} if is_default(grid) else {"grid": grid}
+    on = ({} if is_default(grid) else {"grid": grid}) | ({} if machines == "classical" else {"machines": machines})
     for case in sorted(as_grid(grid).cases):
         env_id, extra = SCENARIOS["case1"][0], {"case": case}
         layout = layout_of(make_config(**env_kwargs(env_id, **extra, **on, observe_topology=True)))
@@ -92,14 +94,16 @@ def fig5_gains(out: Path) -> tuple[float, ...]:
     return tuple(dict.fromkeys((mp_esc, FIG5_DAMPED_MP, REFERENCE_MP)))
 
 
-def run_fig5(out: Path, grid: str | Grid = DEFAULT_GRID) -> None:
+def run_fig5(out: Path, grid: str | Grid = DEFAULT_GRID, machines: str = "classical") -> None:
     """Fig. 5 data: frequencies after tripping 26-28 (the grid's first line out in S2) with
     +20 % load (sustained) over 20 s, at :func:`fig5_gains` (``fig5.csv``)."""
+    from gfm_env.devices import ModelConfig
     from gfm_env.experiments.fig5 import fig5_response
     from gfm_env.simulator import get_system
 
     gains = fig5_gains(out)
-    traj, _ = fig5_response(get_system("S1", grid=grid), gains)
+    config = None if machines == "classical" else ModelConfig(machines=machines)
+    traj, _ = fig5_response(get_system("S1", config, grid=grid), gains)
     rows = []
     for k, t in enumerate(traj.t):
         for b, mp in enumerate(gains):
@@ -116,19 +120,21 @@ def _optima(out: Path) -> dict[str, float]:
 
 
 # -- figures and report (read results only) ----------------------------------------------
-def draw(out: Path, grid: str | Grid = DEFAULT_GRID) -> None:
+def draw(out: Path, grid: str | Grid = DEFAULT_GRID, machines: str = "classical") -> None:
     """All figures and ``report.md`` from the result files."""
     from gfm_env.figures import plot_esc_tracking, plot_fig5, plot_sweep
 
     name = as_grid(grid).name
-    plot_sweep(out / "sweep.csv", out / "fig3_cost_vs_droop.png", paper=name.startswith("ieee68"),
-               title="" if is_default(grid) else f"grid {name}")
+    title = "" if is_default(grid) else f"grid {name}"
+    if machines != "classical":
+        title += f", {machines} machines"
+    plot_sweep(out / "sweep.csv", out / "fig3_cost_vs_droop.png", paper=name.startswith("ieee68"), title=title)
     plot_esc_tracking(out / "esc_tracking.csv", out / "fig4_esc_tracking.png")
     plot_fig5(out / "fig5.csv", out / "fig5_frequency_response.png")
     if is_default(grid):
         write_report(out)
     else:
-        write_grid_report(out, as_grid(grid))
+        write_grid_report(out, as_grid(grid), machines)
 
 
 def write_report(out: Path) -> None:
@@ -188,7 +194,7 @@ def write_report(out: Path) -> None:
     tmp.replace(out / "report.md")
 
 
-def write_grid_report(out: Path, grid: Grid) -> None:
+def write_grid_report(out: Path, grid: Grid, machines: str = "classical") -> None:
     """``report.md`` of the study on another grid: per topology the optimum, the cost's range,
     its shape (convex on the grid of gains? an interior optimum?) and the critical gain; the
     relay ESC's band after each switch; Fig. 5's oscillation. The paper's numbers are the
@@ -199,7 +205,9 @@ def write_grid_report(out: Path, grid: Grid) -> None:
     sweep = read_frame(out / "sweep.csv")
     paper = grid.name.startswith("ieee68")
     lines = [f"# gfm_env reproduction report: grid {grid.name}", "",
-             f"{grid!r}; {grid.source}. Model: `ModelConfig()` defaults; event: +10 % load pulse 0-5 s, 10-s "
+             f"{grid!r}; {grid.source}. Model: `ModelConfig()` defaults"
+             + ("" if machines == "classical" else f" with `machines={machines!r}` (the DYR's models)")
+             + "; event: +10 % load pulse 0-5 s, 10-s "
              f"window; cost on the SG centre-of-inertia frequency, references at mp = {REFERENCE_MP}. Topologies: "
              + "; ".join(f"{t} ({', '.join(o) + ' out' if o else 'all in service'})"
                          for t, o in grid.topologies.items()) + ".", "", "![Fig. 3](fig3_cost_vs_droop.png)", "",
@@ -258,22 +266,24 @@ class Reproduction(Study):
     as stamped steps (:class:`~gfm_env.experiments.study.Study`)."""
 
     def __init__(self, out: Path, budget: Budget, force: bool = False, executor: Executor | None = None,
-                 jobs: int = 1, grid: str | Grid = DEFAULT_GRID):
+                 jobs: int = 1, grid: str | Grid = DEFAULT_GRID, machines: str = "classical"):
         super().__init__(Path(out), force=force, executor=executor, jobs=jobs)
         self.kind = "reproduce"
         self.record_name = "reproduce_run.json"
-        self.budget, self.grid = budget, grid
+        self.budget, self.grid, self.machines = budget, grid, machines
 
     def record_fields(self) -> dict:
         return {"sweep_step": self.budget.sweep_step}
 
     def steps(self) -> list[Step]:
-        out, step, grid, on = self.out, self.budget.sweep_step, self.grid, grid_field(self.grid)
-        return [Step("sweep", ("sweep.csv",), lambda: run_sweep(out, step, self.executor, grid),
+        out, step, grid, machines = self.out, self.budget.sweep_step, self.grid, self.machines
+        on = grid_field(grid) | machines_field(machines)
+        return [Step("sweep", ("sweep.csv",), lambda: run_sweep(out, step, self.executor, grid, machines),
                      lambda: {"sweep_step": step, **on}),
-                Step("esc tracking", ("esc_tracking.csv",), lambda: run_esc_tracking(out, grid), lambda: on,
-                     reads=("sweep.csv",)),
-                Step("fig5", ("fig5.csv",), lambda: run_fig5(out, grid), lambda: on, reads=("esc_tracking.csv",))]
+                Step("esc tracking", ("esc_tracking.csv",), lambda: run_esc_tracking(out, grid, machines),
+                     lambda: on, reads=("sweep.csv",)),
+                Step("fig5", ("fig5.csv",), lambda: run_fig5(out, grid, machines), lambda: on,
+                     reads=("esc_tracking.csv",))]
 
 
 def _weights_section(out: Path) -> list[str]:
@@ -289,7 +299,7 @@ def _weights_section(out: Path) -> list[str]:
 
 
 def reproduce(out: Path = Path("results"), quick: bool = False, force: bool = False,
-              executor: Executor | None = None, grid: str | Grid = DEFAULT_GRID) -> Path:
+              executor: Executor | None = None, grid: str | Grid = DEFAULT_GRID, machines: str = "classical") -> Path:
     """Run every step whose results are missing or were made with another budget, version or
     code, then the benchmark (the paper's grid only), then draw the figures and the report;
     returns report.md.
@@ -302,10 +312,11 @@ def reproduce(out: Path = Path("results"), quick: bool = False, force: bool = Fa
 
     budget = QUICK if quick else FULL
     with folder_lock(out):
-        Reproduction(out, budget, force=force, executor=executor, jobs=DEFAULT_JOBS, grid=grid).run()
+        Reproduction(out, budget, force=force, executor=executor, jobs=DEFAULT_JOBS, grid=grid,
+                     machines=machines).run()
         if is_default(grid):
             Benchmark(out / "benchmark", budget.benchmark, force=force, executor=executor).run()
-        draw(out, grid)
+        draw(out, grid, machines)
     return out / "report.md"
 
 
@@ -322,11 +333,19 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--force", action="store_true", help="redo steps whose results exist")
     parser.add_argument("--out", type=Path, default=Path("results"))
     parser.add_argument("--grid", default=DEFAULT_GRID, help=f"the grid, among {sorted(GRIDS)}")
+    parser.add_argument("--machines", default="classical", help="classical (the default) or detailed (the grid's DYR "
+                        "models: a PSS/E grid, docs/detailed.md)")
     executors.add_arguments(parser, jobs=DEFAULT_JOBS)
     args = parser.parse_args(argv)
     check_out(parser, args.out)
     if args.grid not in GRIDS:
         parser.error(f"--grid must be one of {sorted(GRIDS)}, got {args.grid!r}")
+    if args.machines not in MACHINE_KINDS:
+        parser.error(f"--machines must be one of {', '.join(MACHINE_KINDS)}, got {args.machines!r}")
+    if args.machines == "detailed" and not as_grid(args.grid).dyr:
+        parser.error(f"--machines detailed needs a grid with DYR models (ieee68_tf, ieee39, kundur), got --grid "
+                     f"{args.grid}")
     with locked(parser, args.out), executors.from_args(parser, args) as executor:
-        report = reproduce(args.out, quick=args.quick, force=args.force, executor=executor, grid=args.grid)
+        report = reproduce(args.out, quick=args.quick, force=args.force, executor=executor, grid=args.grid,
+                           machines=args.machines)
     print(f"report -> {report}")

@@ -88,12 +88,14 @@ def topology_rows(task: tuple) -> list[dict[str, object]]:
 
 
 def run_sweep(out: Path, step: float = STEP, config: str = "default", executor: Executor | None = None,
-              grid: str | Grid = DEFAULT_GRID) -> Path:
-    """J and its terms vs mp in the grid's topologies under preset ``config``; writes and returns ``sweep.csv``."""
+              grid: str | Grid = DEFAULT_GRID, machines: str = "classical") -> Path:
+    """J and its terms vs mp in the grid's topologies under preset ``config`` with ``machines``
+    (``ModelConfig.machines``); writes and returns ``sweep.csv``."""
     from gfm_env.devices import preset
     from gfm_env.results import write_csv
 
-    rows = sweep_rows(sweep_gains(step), preset(config), executor=executor, grid=grid)
+    model = preset(config) if machines == "classical" else preset(config).replace(machines=machines)
+    rows = sweep_rows(sweep_gains(step), model, executor=executor, grid=grid)
     path = Path(out) / "sweep.csv"
     write_csv(path, rows)
     return path
@@ -113,6 +115,11 @@ class Sweep(Study):
         return [Step("sweep", ("sweep.csv",),
                      lambda: run_sweep(self.out, self.step, self.config, self.executor, self.grid),
                      lambda: {"sweep_step": self.step, "config": self.config, **grid_field(self.grid)})]
+
+
+def machines_field(machines: str) -> dict[str, object]:
+    """A stamp's machines field: nothing for the classical default (its stamps stay as they were)."""
+    return {} if machines == "classical" else {"machines": machines}
 
 
 def grid_field(grid: str | Grid) -> dict[str, object]:
