@@ -143,21 +143,24 @@ def random_batch_rate(B: int, seed: int = 0) -> tuple[float, int]:
     return B / (time.perf_counter() - t0), unstable
 
 
-def grid_speed(grid: object, repeats: int = 10, seed: int = 0) -> dict[str, object]:
+def grid_speed(grid: object, repeats: int = 10, seed: int = 0, machines: str = "classical") -> dict[str, object]:
     """One grid's engine figures, on the numba threads the process has: the time to build its
     S1 system (power flow, initialisation, Kron reduction), one 10-s paper pulse at mp 0.011
     (median and best [ms], derivative calls), 64 of them batched over the gain range and 64
-    random-mode events (its sampler, topologies and trips) [events/s]."""
+    random-mode events (its sampler, topologies and trips) [events/s]; with ``machines``
+    (``ModelConfig.machines``)."""
     from gfm_env.config import make_config
     from gfm_env.env import event_plan
     from gfm_env.experiments.rollouts import env_kwargs
     from gfm_env.grid import as_grid
+    from gfm_env.parameters import ModelConfig
     from gfm_env.scenarios import default_disturbance
     from gfm_env.simulator import System, get_system, simulate
 
     g = as_grid(grid)
+    config = None if machines == "classical" else ModelConfig(machines=machines)
     t0 = time.perf_counter()
-    system = System("S1", None, g)
+    system = System("S1", config, g)
     system.network_at(default_disturbance(), 0.1)
     build_s = time.perf_counter() - t0
     event = default_disturbance()
@@ -170,28 +173,29 @@ def grid_speed(grid: object, repeats: int = 10, seed: int = 0) -> dict[str, obje
     plan = event_plan(cfg, seed)
     gains = np.random.default_rng(seed).uniform(*MP_RANGE, size=len(plan))
     for t in {e.topology for e in plan}:
-        get_system(t, grid=g)
+        get_system(t, config, grid=g)
 
     def random_batch() -> None:
         for t in dict.fromkeys(e.topology for e in plan):
             rows = [i for i, e in enumerate(plan) if e.topology == t]
-            simulate(get_system(t, grid=g), [plan[i].disturbance for i in rows], gains[rows])
+            simulate(get_system(t, config, grid=g), [plan[i].disturbance for i in rows], gains[rows])
 
     random_s, _ = _timed(random_batch, 2)
-    return {"grid": g.name, "buses": g.case.n_bus, "machines": g.case.n_gen, "gfms": g.n_gfm,
+    return {"grid": g.name, "model": machines, "buses": g.case.n_bus, "machines": g.case.n_gen, "gfms": g.n_gfm,
             "states": system.n_states, "build_s1_s": build_s, "single_event_ms": single_s * 1e3,
             "single_event_best_ms": best_s * 1e3, "derivative_calls": int(traj.stats.n_fev),
             "us_per_derivative_call": single_s / traj.stats.n_fev * 1e6,
             "batched_64_events_per_s": 64 / batch_s, "random_64_events_per_s": len(plan) / random_s}
 
 
-def main_grids(names: list[str], repeats: int, out: Path) -> None:
-    """``gfm-env bench --grid ...``: :func:`grid_speed` of each grid, printed and saved."""
+def main_grids(names: list[str], repeats: int, out: Path, machines: tuple[str, ...] = ("classical",)) -> None:
+    """``gfm-env bench --grid ... [--machines ...]``: :func:`grid_speed` of each grid with each
+    machine model, printed and saved."""
     import numba
 
     import gfm_env
 
-    rows = [grid_speed(name, repeats) for name in names]
+    rows = [grid_speed(name, repeats, machines=kind) for name in names for kind in machines]
     result = {"grids": rows, "conditions": {"threads": numba.get_num_threads(),
                                             "OPENBLAS_NUM_THREADS": os.environ.get("OPENBLAS_NUM_THREADS"),
                                             "machine": f"{platform.processor() or platform.machine()}, "
@@ -200,10 +204,11 @@ def main_grids(names: list[str], repeats: int, out: Path) -> None:
     tmp = out.with_suffix(".tmp")
     tmp.write_text(json.dumps(result, indent=2))
     tmp.replace(out)
-    print(f"{'grid':10} {'buses':>5} {'SGs':>4} {'GFMs':>4} {'build S1':>9} {'one event':>10} {'best':>7} "
-          f"{'calls':>6} {'batched 64':>11} {'random 64':>10}")
+    print(f"{'grid':10} {'machines':9} {'buses':>5} {'SGs':>4} {'GFMs':>4} {'build S1':>9} {'one event':>10} "
+          f"{'best':>7} {'calls':>6} {'batched 64':>11} {'random 64':>10}")
     for r in rows:
-        print(f"{r['grid']:10} {r['buses']:5d} {r['machines']:4d} {r['gfms']:4d} {r['build_s1_s'] * 1e3:7.1f} ms "
+        print(f"{r['grid']:10} {r['model']:9} {r['buses']:5d} {r['machines']:4d} {r['gfms']:4d} "
+              f"{r['build_s1_s'] * 1e3:7.1f} ms "
               f"{r['single_event_ms']:7.1f} ms {r['single_event_best_ms']:5.1f} ms {r['derivative_calls']:6d} "
               f"{r['batched_64_events_per_s']:7.0f} ev/s {r['random_64_events_per_s']:6.0f} ev/s")
     print(f"wrote {out} ({numba.get_num_threads()} numba threads)")
@@ -217,19 +222,28 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--out", type=Path, default=None, help="results/bench_sim.json (results/bench_grids.json "
                         "with --grid)")
     parser.add_argument("--grid", nargs="+", metavar="GRID", help="per-grid engine figures of these grids only")
+    parser.add_argument("--machines", nargs="+", default=["classical"], metavar="KIND",
+                        help="with --grid: the machine models to time (classical, detailed)")
     args = parser.parse_args(argv)
     if args.repeats < 1:
         parser.error(f"--repeats must be an integer >= 1, got {args.repeats}")
     if args.grid:
         from gfm_env.experiments.flags import check_out
-        from gfm_env.grid import GRIDS
+        from gfm_env.grid import GRIDS, get_grid
 
         unknown = sorted(set(args.grid) - set(GRIDS))
         if unknown:
             parser.error(f"--grid takes names among {sorted(GRIDS)}, got {unknown}")
+        from gfm_env.parameters import MACHINE_KINDS
+
+        bad = sorted(set(args.machines) - set(MACHINE_KINDS))
+        if bad:
+            parser.error(f"--machines takes kinds among {list(MACHINE_KINDS)}, got {bad}")
+        if "detailed" in args.machines and any(not get_grid(name).dyr for name in args.grid):
+            parser.error("--machines detailed needs grids with DYR models (ieee68_tf, ieee39, kundur)")
         out = args.out or Path("results/bench_grids.json")
         check_out(parser, out, folder=False)
-        main_grids(args.grid, args.repeats, out)
+        main_grids(args.grid, args.repeats, out, tuple(args.machines))
         return
     args.out = args.out or Path("results/bench_sim.json")
     if args.memory_steps < 0:
