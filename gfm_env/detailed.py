@@ -27,7 +27,6 @@ from pathlib import Path
 
 import numpy as np
 from scipy.integrate import solve_ivp
-from scipy.optimize import fsolve
 
 from gfm_env import machines as m
 from gfm_env.grid import base_power_flow, psse_case
@@ -63,28 +62,10 @@ class Unit:
         return f"{self.machine.MODEL} at bus {self.bus} id {self.id!r}"
 
 
-def _source(unit: Unit, x: np.ndarray) -> tuple[float, float]:
-    model = unit.machine.MODEL
-    if model == "GENROU":
-        return m.genrou_source(x, unit.p)
-    if model == "GENSAL":
-        return m.gensal_source(x, unit.p)
-    return 0.0, unit.p[2]
-
-
 _DERIVATIVES = {"GENROU": m.genrou_derivatives, "GENSAL": m.gensal_derivatives, "GENCLS": m.gencls_derivatives}
 
 
 _EXCITERS = {"ESAC1A": m.esac1a_derivatives, "EXST1": m.exst1_derivatives, "ESST1A": m.esst1a_derivatives}
-
-
-def _field(unit: Unit, x: np.ndarray, id_: float) -> float:
-    model = unit.machine.MODEL
-    if model == "GENROU":
-        return m.genrou_field(x, unit.p, id_)
-    if model == "GENSAL":
-        return m.gensal_field(x, unit.p, id_)
-    return 0.0
 
 
 class DetailedCase:
@@ -94,13 +75,18 @@ class DetailedCase:
         raw, dyr: The PSS/E files.
         strict: A DYR record we do not model is an error (:class:`~gfm_env.psse.PsseError`);
             without it, one warning per record says it is ignored.
+        swing: ``"psse"`` (PSS/E's swing equation, power over speed: the golden traces') or
+            ``"andes"`` (ANDES's, torque taken as power: its cross-checks), :func:`gfm_env.machines.shaft`.
 
     Raises:
         PsseError: the reader's errors, a machine without a machine record.
         ModelError: a record whose numbers its model cannot take (names the record and field).
     """
 
-    def __init__(self, raw: Path | str, dyr: Path | str, strict: bool = False):
+    def __init__(self, raw: Path | str, dyr: Path | str, strict: bool = False, swing: str = "psse"):
+        if swing not in m.SWINGS:
+            raise ValueError(f"swing must be one of {', '.join(map(repr, m.SWINGS))}, got {swing!r}")
+        self.swing = m.SWINGS[swing]
         self.raw_path, self.dyr_path = Path(raw), Path(dyr)
         raw_rec = read_raw(raw)
         records = read_dyr(dyr)
@@ -196,7 +182,7 @@ class DetailedCase:
 
     def _source_ri(self, u: Unit, x: np.ndarray) -> complex:
         xs = x[u.slices["machine"]]
-        ed, eq = _source(u, xs)
+        ed, eq = m.source_of(u.machine, xs, u.p)
         return complex(ed, eq) * np.exp(1j * (xs[0] - math.pi / 2))
 
     # -- initialisation -----------------------------------------------------------------------------
@@ -217,81 +203,19 @@ class DetailedCase:
             s = s_bus[u.row] * share * self.sbase / u.mbase  # machine base
             vt = V[u.row]
             i = np.conj(s / vt)
-            xm, efd, pm = self._init_machine(u, vt, i)
-            blocks = [("machine", xm)]
+            xm, u.p, efd, pm = m.init_machine(u.machine, u.r, vt, i, self.wb)
             u.efd0, u.pm0 = efd, pm
-            if u.exciter is not None:
-                if isinstance(u.exciter, (m.ESAC1A, m.EXST1, m.ESST1A)):
-                    id0 = complex(i * np.exp(-1j * (xm[0] - math.pi / 2))).real
-                    xe, u.p_exciter = u.exciter.init(efd, abs(vt), _field(u, xm, id0))
-                else:
-                    xe, u.p_exciter = u.exciter.init(efd, abs(vt))
-                blocks.append(("exciter", xe))
-            if u.governor is not None:
-                xg, u.p_governor = u.governor.init(pm)
-                blocks.append(("governor", xg))
-            if u.stabiliser is not None:
-                xs, u.p_stabiliser = u.stabiliser.init()
-                blocks.append(("stabiliser", xs))
+            controls = m.init_controls(u.machine, xm, u.p, i, abs(vt), efd, pm, u.exciter, u.governor, u.stabiliser)
+            blocks = [("machine", xm)]
+            for kind, (xb, pb) in controls.items():
+                setattr(u, f"p_{kind}", pb)
+                blocks.append((kind, xb))
             for name, xb in blocks:
                 u.slices[name] = slice(n, n + len(xb))
                 n += len(xb)
                 states.append(xb)
         self.x0 = np.concatenate(states)
         self.set_out(())
-
-    def _init_machine(self, u: Unit, vt: complex, i: complex) -> tuple[np.ndarray, float, float]:
-        """The machine's states at terminal voltage ``vt`` and current ``i`` (machine base):
-        (states, Efd, Pm)."""
-        mach = u.machine
-        if isinstance(mach, m.GENCLS):
-            e = vt + (u.r + 1j * mach.xpp) * i
-            u.p = mach.pack(abs(e))
-            delta = np.angle(e)
-            return np.array([delta, 1.0]), 0.0, float((e * np.conj(i)).real)
-        u.p = mach.pack(u.r)
-        xq = mach.values["Xq"]
-        delta0 = float(np.angle(vt + (u.r + 1j * xq) * i))
-        deriv = _DERIVATIVES[mach.MODEL]
-        nx = len(mach.STATES)
-
-        def dq(z: complex, delta: float) -> tuple[float, float]:
-            w = z * np.exp(-1j * (delta - math.pi / 2))
-            return w.real, w.imag
-
-        def residual(y: np.ndarray) -> np.ndarray:
-            delta, efd = y[0], y[-1]
-            x = np.concatenate([[delta, 1.0], y[1:-1]])
-            id_, iq = dq(i, delta)
-            vd, vq = dq(vt, delta)
-            ed, eq = _source(u, x)
-            dx = np.zeros(nx)
-            deriv(x, u.p, id_, iq, efd, 0.0, self.wb, dx)
-            # the stator: V = E'' - (R + jX'') I, in dq
-            e_res = complex(ed, eq) - complex(vd, vq) - (u.r + 1j * mach.xpp) * complex(id_, iq)
-            return np.concatenate([[e_res.real, e_res.imag], dx[2:]])
-
-        # a start from the unsaturated steady state: Eq' from the q-axis EMF, the rest from the fluxes
-        id0, iq0 = dq(i, delta0)
-        vd0, vq0 = dq(vt, delta0)
-        v = mach.values
-        eq_guess = vq0 + u.r * iq0 + v["X'd"] * id0
-        efd_guess = vq0 + u.r * iq0 + v["Xd"] * id0
-        if isinstance(mach, m.GENROU):
-            ed_guess = vd0 + u.r * id0 - v["X'q"] * iq0
-            y0 = np.array([delta0, eq_guess, ed_guess, eq_guess - (v["X'd"] - v["Xl"]) * id0,
-                           ed_guess + (v["X'q"] - v["Xl"]) * iq0, efd_guess])
-        else:
-            y0 = np.array([delta0, eq_guess, eq_guess - (v["X'd"] - v["Xl"]) * id0, -(v["Xq"] - v["X''d"]) * iq0,
-                           efd_guess])
-        y, info, ok, msg = fsolve(residual, y0, full_output=True, xtol=1e-13)
-        if ok != 1 or np.max(np.abs(residual(y))) > 1e-9:
-            raise m.ModelError(f"{mach.where}: no steady state at the power flow's terminal conditions ({msg})")
-        x = np.concatenate([[y[0], 1.0], y[1:-1]])
-        id_, iq = dq(i, y[0])
-        dx = np.zeros(nx)
-        te = deriv(x, u.p, id_, iq, y[-1], 0.0, self.wb, dx)
-        return x, float(y[-1]), float(te)
 
     # -- dynamics ----------------------------------------------------------------------------------
     def rhs(self, t: float, x: np.ndarray, out: dict | None = None) -> np.ndarray:
@@ -321,7 +245,7 @@ class DetailedCase:
                 elif kind == "DC4B":
                     efd = m.dc4b_derivatives(x[se], u.p_exciter, vt, vs, d)
                 else:
-                    ifd = _field(u, xs, i_dq.real)
+                    ifd = m.field_of(u.machine, xs, u.p, i_dq.real)
                     fn = _EXCITERS[kind]
                     efd = fn(x[se], u.p_exciter, vt, vs, ifd, d)
                 dx[se] = d
@@ -333,7 +257,7 @@ class DetailedCase:
                 pm = fn(x[sg], u.p_governor, xs[1], d)
                 dx[sg] = d
             d = np.zeros(sm.stop - sm.start)
-            _DERIVATIVES[u.machine.MODEL](xs, u.p, i_dq.real, i_dq.imag, efd, pm, self.wb, d)
+            _DERIVATIVES[u.machine.MODEL](xs, u.p, i_dq.real, i_dq.imag, efd, pm, self.wb, self.swing, d)
             dx[sm] = d
             if out is not None:
                 out.setdefault("efd", []).append(efd)

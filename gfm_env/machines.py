@@ -51,6 +51,9 @@ from numba import njit
 
 #: Synchronous speed [rad/s] for a 60 Hz case (:func:`omega_base` for another frequency).
 OMEGA_B_60 = 2.0 * math.pi * 60.0
+#: The swing equation: PSS/E's (power over speed, the default) or ANDES's (torque as power).
+SWING_PSSE, SWING_TORQUE = 1.0, 0.0
+SWINGS = {"psse": SWING_PSSE, "andes": SWING_TORQUE}
 #: Below this a time constant counts as zero: PSS/E bypasses the block (a lag becomes its gain).
 T_ZERO = 1e-9
 
@@ -112,14 +115,17 @@ def saturation(x: float, a: float, b: float) -> float:
 
 # -- the shaft -------------------------------------------------------------------------------------
 @njit(cache=True)
-def shaft(omega: float, te: float, pm: float, h: float, d: float, wb: float) -> tuple[float, float]:
+def shaft(omega: float, te: float, pm: float, h: float, d: float, wb: float, swing: float) -> tuple[float, float]:
     """d delta/dt, d omega/dt of one mass (omega in pu of synchronous speed): PSS/E's swing
     equation 2H domega/dt = (Pm - D (omega - 1)) / omega - Te, with Te the air-gap torque,
     all on the machine base. (Measured on the golden traces: GENROU's delta is 7e-5 rad from
-    PSS/E's with it, 8e-4 with Pm - D dw - Te; GENCLS with Te = Pe / omega 1.4e-4 at PSS/E's step.)"""
+    PSS/E's with it, 8e-4 with Pm - D dw - Te; GENCLS with Te = Pe / omega 1.4e-4 at PSS/E's step.)
+    ``swing`` = :data:`SWING_TORQUE` is ANDES's convention instead (the ANDES cross-checks)."""
     if h == 0.0:  # PSS/E's infinite bus
         return 0.0, 0.0
     dw = omega - 1.0
+    if swing == SWING_TORQUE:  # ANDES's: torque taken as power, 2H domega/dt = Pm - Te - D (omega - 1)
+        return wb * dw, (pm - te - d * dw) / (2.0 * h)
     return wb * dw, ((pm - d * dw) / omega - te) / (2.0 * h)
 
 
@@ -147,7 +153,7 @@ def genrou_field(x: np.ndarray, p: np.ndarray, id_: float) -> float:
 
 @njit(cache=True)
 def genrou_derivatives(x: np.ndarray, p: np.ndarray, id_: float, iq: float, efd: float, pm: float,
-                       wb: float, dx: np.ndarray) -> float:
+                       wb: float, swing: float, dx: np.ndarray) -> float:
     """dx/dt of GENROU given the stator current (id, iq) on the machine base; returns Te."""
     tdo, tdoo, tqo, tqoo, h, d, xq, xdp, xqp = p[0], p[1], p[2], p[3], p[4], p[5], p[7], p[8], p[9]
     xl = p[11]
@@ -159,7 +165,7 @@ def genrou_derivatives(x: np.ndarray, p: np.ndarray, id_: float, iq: float, efd:
     xad_ifd = genrou_field(x, p, id_)
     xaq_i1q = edp + (xq - xqp) * (gq2 * edp - gq2 * psikq - gq1 * iq) + se * psi_q * gqd
     te = psi_q * id_ + psi_d * iq  # the air-gap power Re(E'' conj(I)), E'' = psi''_q + j psi''_d
-    dx[0], dx[1] = shaft(x[1], te, pm, h, d, wb)
+    dx[0], dx[1] = shaft(x[1], te, pm, h, d, wb, swing)
     dx[2] = (efd - xad_ifd) / tdo
     dx[3] = -xaq_i1q / tqo
     dx[4] = (-psikd + eqp - (xdp - xl) * id_) / tdoo
@@ -187,7 +193,7 @@ def gensal_field(x: np.ndarray, p: np.ndarray, id_: float) -> float:
 
 @njit(cache=True)
 def gensal_derivatives(x: np.ndarray, p: np.ndarray, id_: float, iq: float, efd: float, pm: float,
-                       wb: float, dx: np.ndarray) -> float:
+                       wb: float, swing: float, dx: np.ndarray) -> float:
     """dx/dt of GENSAL given the stator current (id, iq) on the machine base; returns Te."""
     tdo, tdoo, tqoo, h, d, xq, xdp, xdpp, xl = p[0], p[1], p[2], p[3], p[4], p[6], p[7], p[8], p[9]
     eqp, psikd = x[2], x[3]
@@ -195,7 +201,7 @@ def gensal_derivatives(x: np.ndarray, p: np.ndarray, id_: float, iq: float, efd:
     psi_q = x[4]
     xad_ifd = gensal_field(x, p, id_)
     te = ed * id_ + psi_d * iq
-    dx[0], dx[1] = shaft(x[1], te, pm, h, d, wb)
+    dx[0], dx[1] = shaft(x[1], te, pm, h, d, wb, swing)
     dx[2] = (efd - xad_ifd) / tdo
     dx[3] = (-psikd + eqp - (xdp - xl) * id_) / tdoo
     dx[4] = (-psi_q - (xq - xdpp) * iq) / tqoo
@@ -206,11 +212,11 @@ def gensal_derivatives(x: np.ndarray, p: np.ndarray, id_: float, iq: float, efd:
 # p: H, D, then E (the EMF behind X'd, from the power flow)    x: delta, omega
 @njit(cache=True)
 def gencls_derivatives(x: np.ndarray, p: np.ndarray, id_: float, iq: float, efd: float, pm: float,
-                       wb: float, dx: np.ndarray) -> float:
+                       wb: float, swing: float, dx: np.ndarray) -> float:
     """dx/dt of GENCLS; its EMF E sits on the q axis (ed = 0, eq = E). E is a constant voltage,
     not a flux, so its torque is the air-gap power over speed."""
-    te = p[2] * iq / x[1]
-    dx[0], dx[1] = shaft(x[1], te, pm, p[0], p[1], wb)
+    te = p[2] * iq / x[1] if swing == SWING_PSSE else p[2] * iq
+    dx[0], dx[1] = shaft(x[1], te, pm, p[0], p[1], wb, swing)
     return te
 
 
@@ -917,7 +923,7 @@ def init_machine(machine: Machine, r: float, vt: complex, i: complex, wb: float
         vd, vq = _dq(vt, delta)
         ed, eq = source(x, p)
         dx = np.zeros(nx)
-        deriv(x, p, id_, iq, efd, 0.0, wb, dx)
+        deriv(x, p, id_, iq, efd, 0.0, wb, SWING_PSSE, dx)
         stator = complex(ed, eq) - complex(vd, vq) - (r + 1j * machine.xpp) * complex(id_, iq)  # V = E'' - Z I
         return np.concatenate([[stator.real, stator.imag], dx[2:]])
 
@@ -938,15 +944,27 @@ def init_machine(machine: Machine, r: float, vt: complex, i: complex, wb: float
     x = np.concatenate([[y[0], 1.0], y[1:-1]])
     id_, iq = _dq(i, y[0])
     dx = np.zeros(nx)
-    te = deriv(x, p, id_, iq, y[-1], 0.0, wb, dx)
+    te = deriv(x, p, id_, iq, y[-1], 0.0, wb, SWING_PSSE, dx)
     return x, p, float(y[-1]), float(te)
 
 
-def field_current(machine: Machine, x: np.ndarray, p: np.ndarray, i: complex) -> float:
-    """Xad·Ifd at states ``x`` and current ``i`` (machine base); 0 for GENCLS."""
+def field_of(machine: Machine, x: np.ndarray, p: np.ndarray, id_: float) -> float:
+    """Xad·Ifd at states ``x`` and d-axis current ``id_`` (machine base); 0 for GENCLS."""
     if isinstance(machine, GENCLS):
         return 0.0
-    return float(_FIELDS[machine.MODEL](x, p, _dq(i, x[0])[0]))
+    return float(_FIELDS[machine.MODEL](x, p, id_))
+
+
+def source_of(machine: Machine, x: np.ndarray, p: np.ndarray) -> tuple[float, float]:
+    """The machine's source ed + j eq in its dq frame at states ``x``."""
+    if isinstance(machine, GENCLS):
+        return 0.0, float(p[2])
+    return _SOURCES[machine.MODEL](x, p)
+
+
+def field_current(machine: Machine, x: np.ndarray, p: np.ndarray, i: complex) -> float:
+    """Xad·Ifd at states ``x`` and current ``i`` (machine base, network frame); 0 for GENCLS."""
+    return field_of(machine, x, p, _dq(i, x[0])[0])
 
 
 def init_controls(machine: Machine, x: np.ndarray, p: np.ndarray, i: complex, vt: float, efd: float, pm: float,
@@ -1088,11 +1106,11 @@ def detailed_derivatives(x: np.ndarray, sgp: np.ndarray, Er: np.ndarray, Ei: np.
         for k in range(2 + N_X_MACHINE):
             dxm[k] = 0.0
         if pm_code == 1.0:
-            genrou_derivatives(xm, pmach, id_, iq, efd, pm, wb, dxm)
+            genrou_derivatives(xm, pmach, id_, iq, efd, pm, wb, SWING_PSSE, dxm)
         elif pm_code == 2.0:
-            gensal_derivatives(xm, pmach, id_, iq, efd, pm, wb, dxm)
+            gensal_derivatives(xm, pmach, id_, iq, efd, pm, wb, SWING_PSSE, dxm)
         else:
-            gencls_derivatives(xm, pmach, id_, iq, efd, pm, wb, dxm)
+            gencls_derivatives(xm, pmach, id_, iq, efd, pm, wb, SWING_PSSE, dxm)
         dx[i] = dxm[0]
         dx[ns + i] = dxm[1]
         for k in range(N_X_MACHINE):
@@ -1188,7 +1206,7 @@ class DetailedGenerators:
             h = machine.values["H"]
             sgp[0, k] = 2.0 * h * ratio
             sgp[1, k] = machine.values["D"] * ratio
-            sgp[2, k] = abs(complex(*_unit_source_py(machine, xm, pm_vec)))
+            sgp[2, k] = abs(complex(*source_of(machine, xm, pm_vec)))
             sgp[3, k] = pm * ratio
             sgp[D_OFFSET, k] = offset + k * N_EXTRA
             sgp[D_MACHINE, k] = MACHINE_CODES[machine.MODEL]
@@ -1219,9 +1237,3 @@ class DetailedGenerators:
 
     def pack(self) -> np.ndarray:
         return self.sgp
-
-
-def _unit_source_py(machine: Machine, xm: np.ndarray, p: np.ndarray) -> tuple[float, float]:
-    if isinstance(machine, GENCLS):
-        return 0.0, float(p[2])
-    return _SOURCES[machine.MODEL](xm, p)

@@ -11,6 +11,8 @@ power flows differ by 2e-6 in angle on the 68-bus, ANDES's offset over the lines
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -63,3 +65,53 @@ def test_power_flow_and_coi_speed_agree_with_andes(name, tmp_path):
         print(f"{name} {key}: power flow {pf:.1e}, COI speed {err:.1e} pu against ANDES")
         assert err <= COI_TOL, f"{name} {key}: COI speed differs from ANDES by {err:.2e} pu"
         assert np.max(np.abs(tr.dw_coi[0])) > 100 * COI_TOL  # the event moves the COI: the check has teeth
+
+
+#: The detailed machines' targets against ANDES (issue "Detailed machines"): COI speed and
+#: terminal voltages [pu], the samples at the switching instant aside.
+DETAILED_COI_TOL, DETAILED_V_TOL = 1e-4, 1e-3
+
+
+@pytest.mark.slow
+def test_detailed_machines_agree_with_andes_on_kundur():
+    """Kundur's GENROU + SEXS + TGOV1 x4 (all four models in ANDES), the trip of one 7-8
+    circuit at 1 s: our reference integrator (the engine's equations) in ANDES's swing
+    convention against ANDES's Richardson-combined trapezoid (h = 1/240, 1/480). Measured:
+    COI speed 3.1e-7 pu (ANDES's own step error 3.0e-7), |V| 1.1e-5 pu; in PSS/E's convention
+    (our default) the COI differs by 4.4e-4 pu: the conventions, not the models, differ."""
+    pytest.importorskip("andes")
+    from andes_oracle import load
+
+    from gfm_env.detailed import DetailedCase
+
+    folder = Path(__file__).resolve().parents[1] / "gfm_env" / "grids" / "kundur"
+    raw, dyr = folder / "kundur.raw", folder / "kundur.dyr"
+    runs = []
+    for h in (STEP, STEP / 2):
+        ss = load(raw, dyr, setup=False, **{"TDS.tstep": h, "TDS.fixt": 1, "TDS.shrinkt": 0, "TDS.tf": 10.0,
+                                           "TDS.no_tqdm": 1, "TDS.criteria": 0, "TDS.tol": 1e-12, "PFlow.tol": 1e-13})
+        line = next(i for i, a, b in zip(ss.Line.idx.v, ss.Line.bus1.v, ss.Line.bus2.v) if {a, b} == {7, 8})
+        ss.add("Toggle", {"model": "Line", "dev": line, "t": 1.0})
+        ss.setup()
+        ss.PFlow.run()
+        ss.TDS.run()
+        M = ss.GENROU.M.v
+        runs.append((np.array(ss.dae.ts.t), np.array(ss.dae.ts.x[:, ss.GENROU.omega.a]) @ M / M.sum() - 1.0,
+                     np.array(ss.dae.ts.y[:, ss.Bus.v.a])))
+    (t1, c1, v1), (t2, c2, v2) = runs
+    coi_andes = (4 * np.interp(t1, t2, c2) - c1) / 3
+    v_andes = (4 * np.stack([np.interp(t1, t2, v2[:, j]) for j in range(v2.shape[1])], axis=1) - v1) / 3
+    keep = np.abs(t1 - 1.0) > STEP + 1e-9  # the switching instant: two values on either grid, one sample
+    for swing, expect_close in (("andes", True), ("psse", False)):
+        case = DetailedCase(raw, dyr, swing=swing)
+        run = case.simulate(10.0, [(1.0, [case.branch(7, 8, "1")])], dt=STEP, rtol=1e-10, atol=1e-12)
+        weight = np.array([u.machine.values["H"] * u.mbase for u in case.units])
+        coi = np.interp(t1, run["t"], run["omega"] @ weight / weight.sum() - 1.0)
+        v = np.stack([np.interp(t1, run["t"], np.abs(run["v"][:, j])) for j in range(v_andes.shape[1])], axis=1)
+        err_coi, err_v = np.max(np.abs(coi - coi_andes)[keep]), np.max(np.abs(v - v_andes)[keep])
+        print(f"kundur detailed, swing {swing}: COI speed {err_coi:.1e}, |V| {err_v:.1e} pu against ANDES")
+        if expect_close:
+            assert err_coi <= DETAILED_COI_TOL and err_v <= DETAILED_V_TOL, (err_coi, err_v)
+            assert np.max(np.abs(coi_andes)) > 10 * DETAILED_COI_TOL  # the trip moves the COI (5.5e-3 pu)
+        else:
+            assert err_coi > DETAILED_COI_TOL  # PSS/E's convention is measurably another model
