@@ -244,6 +244,8 @@ class DetailedCase:
                     efd = m.sexs_derivatives(x[se], u.p_exciter, vt, vs, d)
                 elif kind == "DC4B":
                     efd = m.dc4b_derivatives(x[se], u.p_exciter, vt, vs, d)
+                elif kind == "IEEET1":
+                    efd = m.ieeet1_derivatives(x[se], u.p_exciter, vt, vs, d)
                 else:
                     ifd = m.field_of(u.machine, xs, u.p, i_dq.real)
                     fn = _EXCITERS[kind]

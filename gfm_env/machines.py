@@ -29,7 +29,8 @@ power, as PSS/E does):
 
 - exciters **SEXS** (lead-lag, then K/(1 + sTE) with non-windup limits EMIN..EMAX; TE = 0
   bypasses the lag, as PSS/E does, with the output clipped), **ESAC1A**, **EXST1**,
-  **ESST1A** (no UEL/OEL) and **DC4B** (IEEE 421.5's PID regulator and DC exciter);
+  **ESST1A** (no UEL/OEL), **DC4B** (IEEE 421.5's PID regulator and DC exciter) and
+  **IEEET1** (IEEE Type 1; KE = 0, PSS/E's "compute KE", is refused);
 - governors **TGOV1** (1/R droop, valve lag T1 with non-windup limits VMIN..VMAX, lead-lag
   T2/T3, turbine damping Dt) and **HYGOV** (hydro: transient droop, gate servo, penstock);
 - stabiliser **IEEEST** (speed input, the filter (1 + A5 s + A6 s²)/((1 + A1 s + A2 s²)
@@ -455,6 +456,33 @@ def dc4b_derivatives(x: np.ndarray, p: np.ndarray, vt: float, vs: float, dx: np.
     return efd
 
 
+# IEEET1 p: TR, KA, TA, VRMAX, VRMIN, KE, TE, KF, TF, SWITCH, E1, SE(E1), E2, SE(E2), then A, B, Vref
+# x: Vm, VR, EFD, rate feedback
+@njit(cache=True)
+def ieeet1_derivatives(x: np.ndarray, p: np.ndarray, vt: float, vs: float, dx: np.ndarray) -> float:
+    """dx/dt of IEEET1 (IEEE Type 1: KA/(1 + sTA) with non-windup limits VRMIN..VRMAX, the
+    exciter TE dEFD/dt = VR - (KE + SE(EFD)) EFD, rate feedback sKF/(1 + sTF)); returns Efd."""
+    tr, ka, ta, vrmax, vrmin, ke, te, kf, tf = p[0], p[1], p[2], p[3], p[4], p[5], p[6], p[7], p[8]
+    sa, sb, vref = p[14], p[15], p[16]
+    vm = vt
+    if tr >= T_ZERO:
+        dx[0] = (vt - x[0]) / tr
+        vm = x[0]
+    else:
+        dx[0] = 0.0
+    efd = x[2]
+    dx[3], vf = _high_pass(x[3], efd, kf, tf)
+    u = vref + vs - vm - vf
+    if ta >= T_ZERO:
+        dx[1] = lag_nonwindup(x[1], u, ka, ta, vrmin, vrmax)
+        vr = clip(x[1], vrmin, vrmax)
+    else:
+        dx[1] = 0.0
+        vr = clip(ka * u, vrmin, vrmax)
+    dx[2] = (vr - (ke + saturation(efd, sa, sb)) * efd) / te
+    return efd
+
+
 # HYGOV p: R, r, Tr, Tf, Tg, VELM, GMAX, GMIN, TW, At, Dturb, qNL, then Pref
 # x: filter, PI (gate set-point), gate, water flow
 @njit(cache=True)
@@ -859,6 +887,44 @@ class DC4B(Control):
 
 
 @dataclass(frozen=True)
+class IEEET1(Control):
+    MODEL: ClassVar[str] = "IEEET1"
+    KIND: ClassVar[str] = "exciter"
+    NAMES: ClassVar[tuple[str, ...]] = ("TR", "KA", "TA", "VRMAX", "VRMIN", "KE", "TE", "KF", "TF", "SWITCH", "E1",
+                                        "SE(E1)", "E2", "SE(E2)")
+    N_STATES: ClassVar[int] = 4
+
+    @classmethod
+    def validate(cls, v: dict[str, float], where: str) -> None:
+        _positive(where, cls.MODEL, v, "KA", "TE")
+        for name in ("TR", "TA", "TF", "KF"):
+            if v[name] < 0.0:
+                raise ModelError(f"{where}: IEEET1 field {name} must be >= 0 (0 bypasses its block), got {v[name]}")
+        if v["KF"] != 0.0 and v["TF"] == 0.0:
+            raise ModelError(f"{where}: IEEET1 rate feedback KF = {v['KF']} needs TF > 0")
+        if v["KE"] == 0.0:
+            raise ModelError(f"{where}: IEEET1 field KE = 0 asks PSS/E to compute KE at initialisation, which is not "
+                             "modelled: give KE")
+        _ordered(where, cls.MODEL, v, "VRMIN", "VRMAX")
+        cls._sat(v, where)
+
+    @classmethod
+    def _sat(cls, v: dict[str, float], where: str) -> tuple[float, float]:
+        if v["SE(E1)"] == 0.0 or v["E1"] == 0.0:
+            return 0.0, 0.0
+        return quadratic_saturation(v["SE(E1)"], v["SE(E2)"], where, cls.MODEL, v["E1"], v["E2"])
+
+    def init(self, efd: float, vt: float) -> tuple[np.ndarray, np.ndarray]:
+        v = self.values
+        a, b = self._sat(v, self.where)
+        vr = (v["KE"] + saturation(efd, a, b)) * efd
+        if not v["VRMIN"] <= vr <= v["VRMAX"]:
+            raise ModelError(f"{self.where}: IEEET1 cannot hold the initial Efd = {efd:.4f} (VR = {vr:.4f}, "
+                             f"VRMIN..VRMAX = {v['VRMIN']}..{v['VRMAX']})")
+        return np.array([vt, vr, efd, efd]), np.array(self.vector() + [a, b, vt + vr / v["KA"]])
+
+
+@dataclass(frozen=True)
 class HYGOV(Control):
     MODEL: ClassVar[str] = "HYGOV"
     KIND: ClassVar[str] = "governor"
@@ -882,7 +948,8 @@ class HYGOV(Control):
 
 
 MACHINES: dict[str, type[Machine]] = {m.MODEL: m for m in (GENCLS, GENROU, GENSAL)}
-CONTROLS: dict[str, type[Control]] = {c.MODEL: c for c in (SEXS, ESAC1A, EXST1, ESST1A, DC4B, TGOV1, HYGOV, IEEEST)}
+CONTROLS: dict[str, type[Control]] = {c.MODEL: c for c in (SEXS, ESAC1A, EXST1, ESST1A, DC4B, IEEET1, TGOV1, HYGOV,
+                                                            IEEEST)}
 
 
 # -- one unit's equilibrium ------------------------------------------------------------------------
@@ -987,7 +1054,7 @@ def init_controls(machine: Machine, x: np.ndarray, p: np.ndarray, i: complex, vt
 # -- the batched engine's detailed machines ---------------------------------------------------------
 #: Model codes in the packed parameters (0: none; a machine's 0 is GENCLS).
 MACHINE_CODES = {"GENCLS": 0, "GENROU": 1, "GENSAL": 2}
-EXCITER_CODES = {"SEXS": 1, "ESAC1A": 2, "EXST1": 3, "ESST1A": 4, "DC4B": 5}
+EXCITER_CODES = {"SEXS": 1, "ESAC1A": 2, "EXST1": 3, "ESST1A": 4, "DC4B": 5, "IEEET1": 6}
 GOVERNOR_CODES = {"TGOV1": 1, "HYGOV": 2}
 STABILISER_CODES = {"IEEEST": 1}
 #: The engine's packed SG parameters with detailed machines: the classical rows (M, D, E, Pm:
@@ -1081,6 +1148,8 @@ def detailed_derivatives(x: np.ndarray, sgp: np.ndarray, Er: np.ndarray, Ei: np.
             efd = sexs_derivatives(xe, pe, vt, vs, dxe)
         elif ex_code == 5.0:
             efd = dc4b_derivatives(xe, pe, vt, vs, dxe)
+        elif ex_code == 6.0:
+            efd = ieeet1_derivatives(xe, pe, vt, vs, dxe)
         elif ex_code > 0.0:
             ifd = 0.0
             if pm_code == 1.0:

@@ -72,20 +72,31 @@ def test_power_flow_and_coi_speed_agree_with_andes(name, tmp_path):
 DETAILED_COI_TOL, DETAILED_V_TOL = 1e-4, 1e-3
 
 
+ROOT = Path(__file__).resolve().parents[1]
+KUNDUR_DETAILED = {"GENROU + SEXS + TGOV1": (ROOT / "gfm_env" / "grids" / "kundur" / "kundur.raw",
+                                             ROOT / "gfm_env" / "grids" / "kundur" / "kundur.dyr"),
+                   "GENROU + IEEET1 + TGOV1": (ROOT / "tests" / "data" / "psse" / "kundur_rlgc_v30.raw",
+                                               ROOT / "tests" / "data" / "psse" / "kundur_rlgc_full_tgov1.dyr")}
+
+
 @pytest.mark.slow
-def test_detailed_machines_agree_with_andes_on_kundur():
-    """Kundur's GENROU + SEXS + TGOV1 x4 (all four models in ANDES), the trip of one 7-8
-    circuit at 1 s: our reference integrator (the engine's equations) in ANDES's swing
-    convention against ANDES's Richardson-combined trapezoid (h = 1/240, 1/480). Measured:
-    COI speed 3.1e-7 pu (ANDES's own step error 3.0e-7), |V| 1.1e-5 pu; in PSS/E's convention
-    (our default) the COI differs by 4.4e-4 pu: the conventions, not the models, differ."""
+@pytest.mark.parametrize("models", sorted(KUNDUR_DETAILED))
+def test_detailed_machines_agree_with_andes_on_kundur(models, tmp_path):
+    """Kundur with GENROU + SEXS + TGOV1 (the shipped grid) or GENROU + IEEET1 + TGOV1 (RLGC's
+    full DYR) on all four machines, every model in ANDES too; the trip of one 7-8 circuit at
+    1 s: our reference integrator (the engine's equations) in ANDES's swing convention against
+    ANDES's Richardson-combined trapezoid (h = 1/240, 1/480). Measured (SEXS): COI speed 3.1e-7
+    pu (ANDES's own step error 3.0e-7), |V| 1.1e-5 pu; in PSS/E's convention (our default) the
+    COI differs by 4.4e-4 pu: the conventions, not the models, differ (docs/detailed.md)."""
     pytest.importorskip("andes")
     from andes_oracle import load
 
     from gfm_env.detailed import DetailedCase
+    from gfm_env.psse import read_raw, write_raw
 
-    folder = Path(__file__).resolve().parents[1] / "gfm_env" / "grids" / "kundur"
-    raw, dyr = folder / "kundur.raw", folder / "kundur.dyr"
+    raw, dyr = KUNDUR_DETAILED[models]
+    if read_raw(raw).version < 33:  # ANDES 2.0.0 misreads the v30 generator records: both read our v33 copy
+        raw = write_raw(read_raw(raw), tmp_path / "kundur.raw")
     runs = []
     for h in (STEP, STEP / 2):
         ss = load(raw, dyr, setup=False, **{"TDS.tstep": h, "TDS.fixt": 1, "TDS.shrinkt": 0, "TDS.tf": 10.0,
@@ -109,7 +120,7 @@ def test_detailed_machines_agree_with_andes_on_kundur():
         coi = np.interp(t1, run["t"], run["omega"] @ weight / weight.sum() - 1.0)
         v = np.stack([np.interp(t1, run["t"], np.abs(run["v"][:, j])) for j in range(v_andes.shape[1])], axis=1)
         err_coi, err_v = np.max(np.abs(coi - coi_andes)[keep]), np.max(np.abs(v - v_andes)[keep])
-        print(f"kundur detailed, swing {swing}: COI speed {err_coi:.1e}, |V| {err_v:.1e} pu against ANDES")
+        print(f"kundur {models}, swing {swing}: COI speed {err_coi:.1e}, |V| {err_v:.1e} pu against ANDES")
         if expect_close:
             assert err_coi <= DETAILED_COI_TOL and err_v <= DETAILED_V_TOL, (err_coi, err_v)
             assert np.max(np.abs(coi_andes)) > 10 * DETAILED_COI_TOL  # the trip moves the COI (5.5e-3 pu)

@@ -142,6 +142,14 @@ def test_the_initial_state_is_stationary(name, tmp_path):
         assert np.max(np.abs(run[key] - run[key][0])) < 1e-8, key
 
 
+def test_kundurs_full_dyr_with_ieeet1_is_at_rest():
+    """RLGC's Kundur DYR: GENROU + IEEET1 (saturated exciters) + TGOV1 on all four machines."""
+    data = Path(__file__).parent / "data" / "psse"
+    case = DetailedCase(data / "kundur_rlgc_v30.raw", data / "kundur_rlgc_full_tgov1.dyr")
+    assert [u.exciter.MODEL for u in case.units] == ["IEEET1"] * 4
+    assert np.max(np.abs(case.rhs(0.0, case.x0))) < 1e-12
+
+
 def test_the_result_converges_as_the_tolerance_tightens(tmp_path):
     case, (a, b) = load("TGOV1 (with ESAC1A)", tmp_path)
     event = [(T_EVENT, [case.branch(a, b)])]
@@ -182,6 +190,8 @@ GENROU_OK = "102 'GENROU' 1 8.0 0.03 0.4 0.05 6.175 0.05 1.8 1.7 0.3 0.55 0.25 0
      ["ESAC1A limits VRMAX = -10.0 < VRMIN = 10.0"]),
     (GENROU_OK + "\n102 'IEEEST' 1 1 0 0 0 0 0 0 0 0 0 0 0.02 1.65 0 100 0.1 -0.1 0 0 /",
      ["IEEEST field T6 must be > 0"]),
+    (GENROU_OK + "\n102 'IEEET1' 1 0 5 0.02 5.2 -4.16 0 0.83 0.0754 1.246 0 2.8 0.041 3.8 0.368 /",
+     ["IEEET1 field KE = 0", "give KE"]),
 ])
 def test_a_bad_record_is_named_with_its_field(record, words, tmp_path):
     dyr = _write(tmp_path, record)
@@ -191,11 +201,11 @@ def test_a_bad_record_is_named_with_its_field(record, words, tmp_path):
 
 
 def test_an_unmodelled_record_is_named_and_strict_refuses_it(tmp_path, caplog):
-    dyr = _write(tmp_path, GENROU_OK + "\n102 'IEEET1' 1 0 400 0.04 7.3 -7.3 1 0.8 0 0.03 1 0 0 0 0 /")
+    dyr = _write(tmp_path, GENROU_OK + "\n102 'IEEEG1' 1 0 0 20 0 0.1 0.2 0.1 -0.1 1 0 0 0.3 0 0.25 0 7 0 0.4 0 0 0 /")
     with caplog.at_level(logging.WARNING, logger="gfm_env.detailed"):
         case = DetailedCase(GOLDEN / "GENROU" / "ThreeBusMulti.raw", dyr)
-    assert case.units[1].exciter is None and "line 3: IEEET1" in caplog.text and "ignored" in caplog.text
-    with pytest.raises(PsseError, match="IEEET1 at bus 102"):
+    assert case.units[1].governor is None and "line 3: IEEEG1" in caplog.text and "ignored" in caplog.text
+    with pytest.raises(PsseError, match="IEEEG1 at bus 102"):
         DetailedCase(GOLDEN / "GENROU" / "ThreeBusMulti.raw", dyr, strict=True)
 
 
