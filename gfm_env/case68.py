@@ -47,6 +47,8 @@ class Case:
         ckt: Branch circuit ids (None: one circuit per bus pair, as in the tables).
         transformer: Which branches are transformers (None: those with a tap or no charging).
         gen_id: Generator ids (PSS/E's machine id; None: one machine per bus).
+        gen_ra: Armature resistance of each machine on its own base [pu] (PSS/E's ZSORCE R:
+            the detailed machines' stator resistance; None: 0). Classical machines ignore it.
     """
 
     bus: np.ndarray
@@ -71,6 +73,7 @@ class Case:
     ckt: tuple[str, ...] | None = None
     transformer: np.ndarray | None = None
     gen_id: tuple[str, ...] | None = None
+    gen_ra: np.ndarray | None = None
 
     @property
     def n_bus(self) -> int:

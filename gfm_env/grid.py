@@ -119,7 +119,10 @@ class Grid:
         read back hashes as it did."""
         c, h = self.case, hashlib.sha256()
         zero = np.zeros(c.n_bus)
-        arrays = {f.name: getattr(c, f.name) for f in dataclasses.fields(c) if f.name not in ("ckt", "gen_id")}
+        labels = ("ckt", "gen_id", "gen_ra")
+        arrays = {f.name: getattr(c, f.name) for f in dataclasses.fields(c) if f.name not in labels}
+        if c.gen_ra is not None and np.any(c.gen_ra):  # hashed where it holds something: zeros as before it existed
+            arrays["gen_ra"] = c.gen_ra
         arrays["gs"] = zero if c.gs is None else c.gs
         arrays["bs"] = zero if c.bs is None else c.bs
         arrays["transformer"] = transformer_flags(c)
@@ -410,7 +413,7 @@ def psse_case(raw: Raw, dyr: Sequence[DyrRecord] = (), strict: bool = False, not
     for rec in dyr:
         records.setdefault((rec.bus, rec.id), []).append(rec)
     gens = [g for g in raw.generators if g.status]
-    machines_rows: list[tuple[int, float, float, float, float, float, str]] = []  # bus, MVA, H, D, x'd, P, id
+    machines_rows: list[tuple[int, float, float, float, float, float, str, float]] = []  # bus, MVA, H, D, x'd, P, id, R
     used: list[DyrRecord] = []
     for g in gens:
         bus_of(g.bus, g.line, "generator")
@@ -421,7 +424,7 @@ def psse_case(raw: Raw, dyr: Sequence[DyrRecord] = (), strict: bool = False, not
                                               f"({' or '.join(MODELED)}) in the DYR")
         h, d, xdp = _classical(machine, g)
         machines_rows.append((g.bus, g.mbase, h * (g.mbase / sbase), d * (g.mbase / sbase), xdp * (sbase / g.mbase),
-                              g.pg / sbase, g.id))
+                              g.pg / sbase, g.id, g.zr))
         used += mine
     machines = {(g.bus, g.id) for g in gens}
     for rec in dyr:
@@ -439,13 +442,13 @@ def psse_case(raw: Raw, dyr: Sequence[DyrRecord] = (), strict: bool = False, not
     if not np.any(bus_type == SLACK):
         raise PsseError(raw.path, None, "the RAW has no swing bus (type 3)")
     f_bus, t_bus, r, x, b, tap, ckt, transformer = zip(*rows)
-    gen_bus, gen_mva, H, D, xd_p, pg, gen_id = zip(*machines_rows)
+    gen_bus, gen_mva, H, D, xd_p, pg, gen_id, gen_ra = zip(*machines_rows)
     case = Case(bus=np.array([bu.number for bu in buses]), bus_type=bus_type, v_set=v_set, p_load=p_load,
                 q_load=q_load, f_bus=np.array(f_bus, dtype=int), t_bus=np.array(t_bus, dtype=int), r=np.array(r),
                 x=np.array(x), b=np.array(b), tap=np.array(tap), gen_bus=np.array(gen_bus, dtype=int),
                 gen_mva=np.array(gen_mva), H=np.array(H), D=np.array(D), xd_p=np.array(xd_p), pg=np.array(pg),
                 gs=gs if gs.any() else None, bs=bs if bs.any() else None, ckt=tuple(ckt),
-                transformer=np.array(transformer), gen_id=tuple(gen_id))
+                transformer=np.array(transformer), gen_id=tuple(gen_id), gen_ra=np.array(gen_ra, dtype=float))
     for value in vars(case).values():
         if isinstance(value, np.ndarray):
             value.flags.writeable = False
@@ -687,7 +690,8 @@ def write_psse(grid: Grid, raw: Path | str, dyr: Path | str, config: Any = None,
             zx = _exact(float(xdp), float(xdp) * mva / sb, lambda v, m=mva: v * (sb / m))
         else:  # ZSORCE is X''d (GENROU's 11th, GENSAL's 9th parameter)
             zx = own.params[10 if own.model == "GENROU" else 8]
-        gens.append(Generator(int(n), gid, mw(pg), 0.0, 9999.0, -9999.0, vs, 0, mva, 0.0, zx, 0.0, 0.0, 1.0, 1))
+        zr = float(c.gen_ra[k]) if c.gen_ra is not None and not classical else 0.0  # a classical machine has no R
+        gens.append(Generator(int(n), gid, mw(pg), 0.0, 9999.0, -9999.0, vs, 0, mva, zr, zx, 0.0, 0.0, 1.0, 1))
         if own is None:  # H and D on the machine base (the rule: H MBASE / SBASE)
             on_machine = tuple(_exact(float(v), float(v) * sb / mva, lambda x, m=mva: x * (m / sb)) for v in (H, D))
             own = DyrRecord(int(n), "GENCLS", gid, on_machine)

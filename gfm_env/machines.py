@@ -1216,13 +1216,14 @@ class DetailedGenerators:
     @classmethod
     def from_records(cls, records, gen_bus: np.ndarray, gen_id: tuple[str, ...] | None, gen_mva: np.ndarray,
                      xd_p: np.ndarray, sbase: float | None, V: np.ndarray, S: np.ndarray, offset: int, wb: float,
-                     inertia_scale: float = 1.0, damping_scale: float = 1.0, strict: bool = False
-                     ) -> DetailedGenerators:
+                     inertia_scale: float = 1.0, damping_scale: float = 1.0, strict: bool = False,
+                     ra: np.ndarray | None = None) -> DetailedGenerators:
         """The machines at buses ``gen_bus`` (ids ``gen_id``) from their DYR ``records``, at
         equilibrium with terminal voltages ``V`` and injections ``S`` [pu, system base];
         ``xd_p`` (system base) gives GENCLS its source reactance (the RAW's ZSORCE); ``sbase``
         None infers the system base from a GENROU or GENSAL record's X'd and ``xd_p``; every
-        record's H and D are scaled by ``inertia_scale`` and ``damping_scale``.
+        record's H and D are scaled by ``inertia_scale`` and ``damping_scale``; ``ra`` is each
+        machine's stator resistance on its base (PSS/E's ZSORCE R; None: 0).
 
         Raises:
             ModelError: a machine without a machine record, a record we cannot take, or one
@@ -1269,7 +1270,8 @@ class DetailedGenerators:
                 controls[ctrl.KIND] = ctrl
             vt = complex(V[k])
             i = complex(np.conj(S[k] / vt)) / ratio  # machine base
-            xm, pm_vec, efd, pm = init_machine(machine, 0.0, vt, i, wb)
+            r = float(ra[k]) if ra is not None else 0.0
+            xm, pm_vec, efd, pm = init_machine(machine, r, vt, i, wb)
             ctl = init_controls(machine, xm, pm_vec, i, abs(vt), efd, pm, controls.get("exciter"),
                                 controls.get("governor"), controls.get("stabiliser"))
             h = machine.values["H"]
@@ -1280,7 +1282,7 @@ class DetailedGenerators:
             sgp[D_OFFSET, k] = offset + k * N_EXTRA
             sgp[D_MACHINE, k] = MACHINE_CODES[machine.MODEL]
             sgp[D_RATIO, k] = ratio
-            sgp[D_R, k] = 0.0
+            sgp[D_R, k] = r
             sgp[D_X, k] = machine.xpp
             sgp[D_EFD0, k] = efd
             sgp[D_PM0, k] = pm

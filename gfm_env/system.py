@@ -107,7 +107,7 @@ class System:
             offset = len(SG_STATES) * len(c.gen_bus) + len(GFM_STATES) * len(self.gfm_buses)
             self.sg = DetailedGenerators.from_records(self.grid.dyr, c.gen_bus, c.gen_id, c.gen_mva, c.xd_p, None,
                                                       V[self.gen_rows], self._machine_power(p_gfm), offset, OMEGA_B,
-                                                      cfg.inertia_scale, cfg.damping_scale)
+                                                      cfg.inertia_scale, cfg.damping_scale, ra=c.gen_ra)
             x_sg, extra = self.sg.x_sg, self.sg.x_extra
             #: Each machine's source impedance [pu, system base]: R + jX''d (GENCLS: its X'd).
             self.z_sg = self.sg.source_reactance()

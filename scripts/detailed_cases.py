@@ -38,12 +38,12 @@ def main() -> None:
     from agents import FixedGain, RelayESC
     from gfm_env.experiments.rollouts import run_policies
     from gfm_env.experiments.sweep import sweep_gains
-    from gfm_env.paper import N_EVENTS
+    from gfm_env.paper import FIG5_DAMPED_MP, MP_RANGE, N_EVENTS
 
     logging.disable(logging.WARNING)
     constant = tuned_constant()
     relay = json.loads((V3 / "tuned.json").read_text())["tuned"]["relay_esc"]["config"]
-    gains = [float(g) for g in sweep_gains(0.0005) if g <= 0.022]
+    gains = [float(g) for g in sweep_gains(0.0005) if g <= MP_RANGE[1]]
     out = {"tuned_constant": constant, "relay_esc_tuned": relay, "cases": {}}
     print(f"tuned constant {constant:.5f} pu; tuned relay ESC {relay}")
     print(f"{'machines':9s} {'case':4s} {'tuned relay ESC':>16s} {'paper relay ESC':>16s} {'midpoint':>9s} "
@@ -52,7 +52,7 @@ def main() -> None:
         for case in (1, 2, 3):
             kw = dict(case=case, grid="ieee68_tf", machines=machines)
             policies = {"constant": FixedGain(constant), "relay_tuned": RelayESC(**relay), "relay_paper": RelayESC(),
-                        "midpoint": FixedGain(0.0125)}
+                        "midpoint": FixedGain(FIG5_DAMPED_MP)}
             runs = run_policies(policies, ENV, [0], N_EVENTS, **kw)
             sums = {k: float(v.J.sum()) for k, v in runs.items()}
             fixed = run_policies({f"{g:.4f}": FixedGain(g) for g in gains}, ENV, [0], N_EVENTS, **kw)

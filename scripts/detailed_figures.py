@@ -21,6 +21,8 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import pandas as pd  # noqa: E402
 
+from gfm_env.paper import FIG5_DAMPED_MP, MP_RANGE, REFERENCE_MP  # noqa: E402
+
 ROOT = Path(__file__).resolve().parents[1]
 LABELS = {"classical": "classical (E' behind X'd)", "genrou": "GENROU, constant Efd",
           "genrou+avr": "GENROU + exciters", "detailed": "GENROU + exciters + IEEEST (the DYR)"}
@@ -32,7 +34,7 @@ def fig3() -> Path:
     fig, axes = plt.subplots(1, len(topologies), figsize=(3.3 * len(topologies), 3.4), sharey=True, squeeze=False)
     for ax, topology in zip(axes[0], topologies):
         for k, (variant, label) in enumerate(LABELS.items()):
-            on = rows[(rows["scenario"] == topology) & (rows["variant"] == variant) & (rows["mp"] <= 0.022)]
+            on = rows[(rows["scenario"] == topology) & (rows["variant"] == variant) & (rows["mp"] <= MP_RANGE[1])]
             on = on.sort_values("mp")
             ax.plot(on["mp"], on["J"], "o-", ms=2.5, lw=1.2, color=f"C{k}", label=label)
             best = on.loc[on["J"].idxmin()]
@@ -40,7 +42,7 @@ def fig3() -> Path:
         ax.set_title(f"{topology} (ieee68_tf)", fontsize=9)
         ax.set_xlabel("droop gain mp [pu]")
         ax.grid(alpha=0.3)
-    axes[0, 0].set_ylabel("cost J (each model's reference at 0.0235)")
+    axes[0, 0].set_ylabel(f"cost J (each model's reference at {REFERENCE_MP})")
     axes[0, 0].legend(fontsize=6.5)
     fig.suptitle("Fig. 3 with detailed machines: the minimum (stars) moves to the lowest gain as the machines' "
                  "damping arrives", fontsize=9)
@@ -55,7 +57,7 @@ def fig5() -> Path:
     fig, axes = plt.subplots(2, 2, figsize=(9, 5.4), sharex=True, sharey=True)
     for r, machines in enumerate(("classical", "detailed")):
         rows = pd.read_csv(ROOT / "results" / "study" / f"tf_{machines}" / "fig5.csv")
-        for c, mp in enumerate((0.0125, 0.0235)):
+        for c, mp in enumerate((FIG5_DAMPED_MP, REFERENCE_MP)):
             sel = rows[abs(rows["mp"] - mp) < 1e-9]
             ax = axes[r, c]
             ax.fill_between(sel["t"], sel["gfm_min_hz"], sel["gfm_max_hz"], color="C0", alpha=0.3, label="35 GFMs")

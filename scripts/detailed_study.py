@@ -44,6 +44,7 @@ def variant_grid(name: str):
 
 def main() -> None:
     from gfm_env.experiments.sweep import sweep_gains, sweep_rows
+    from gfm_env.paper import FIG5_DAMPED_MP, MP_RANGE
     from gfm_env.parameters import ModelConfig
     from gfm_env.results import write_csv
 
@@ -65,19 +66,19 @@ def main() -> None:
         for r in out:
             rows.append({"variant": name, **r})
         for t in args.topologies:
-            on = sorted((r for r in out if r["scenario"] == t and r["mp"] <= 0.022), key=lambda r: r["mp"])
+            on = sorted((r for r in out if r["scenario"] == t and r["mp"] <= MP_RANGE[1]), key=lambda r: r["mp"])
             J = np.array([r["J"] for r in on])
             mp = np.array([r["mp"] for r in on])
             k = int(np.argmin(J))
             summary.append({"variant": name, "topology": t, "optimum": float(mp[k]), "J_min": float(J[k]),
-                            "J_0.003": float(J[0]), "J_0.0125": float(J[np.argmin(abs(mp - 0.0125))]),
-                            "J_0.022": float(J[-1]), "mp_critical": float(on[0]["mp_critical"]),
+                            "J_low": float(J[0]), "J_mid": float(J[np.argmin(abs(mp - FIG5_DAMPED_MP))]),
+                            "J_high": float(J[-1]), "mp_critical": float(on[0]["mp_critical"]),
                             "stable": bool(all(r["stable"] for r in on)), "seconds": seconds})
     print(f"{'variant':12s} {'topology':8s} {'optimum':>8s} {'J_min':>7s} {'J(0.003)':>9s} {'J(0.0125)':>9s} "
           f"{'J(0.022)':>9s} {'critical':>9s}")
     for s in summary:
-        print(f"{s['variant']:12s} {s['topology']:8s} {s['optimum']:8.4f} {s['J_min']:7.2f} {s['J_0.003']:9.2f} "
-              f"{s['J_0.0125']:9.2f} {s['J_0.022']:9.2f} {s['mp_critical']:9.4f}")
+        print(f"{s['variant']:12s} {s['topology']:8s} {s['optimum']:8.4f} {s['J_min']:7.2f} {s['J_low']:9.2f} "
+              f"{s['J_mid']:9.2f} {s['J_high']:9.2f} {s['mp_critical']:9.4f}")
     results = ROOT / "results"
     results.mkdir(exist_ok=True)
     (results / "detailed_study.json").write_text(json.dumps({"step": args.step, "summary": summary}, indent=1))

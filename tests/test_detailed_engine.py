@@ -28,20 +28,23 @@ def _quiet(caplog):
     caplog.set_level(logging.ERROR)  # the grids' unmodelled-record notices
 
 
-def test_the_engine_integrates_the_reference_integrators_equations():
-    """GFMs inert, H and D unscaled: the engine's SG speeds after a trip on ieee68_tf (GENROU
-    x16, DC4B x11, SEXS, IEEEST x12) are the reference integrator's (SciPy on the same
-    machines.py equations) to 1e-8 pu (2.4e-10 measured over 10 s)."""
-    grid = get_grid("ieee68_tf")
+@pytest.mark.parametrize("name", ["ieee68_tf", "kundur"])
+def test_the_engine_integrates_the_reference_integrators_equations(name):
+    """GFMs inert, H and D unscaled: the engine's SG speeds after a trip (ieee68_tf: GENROU x16,
+    DC4B x11, SEXS, IEEEST x12; kundur: GENROU + SEXS + TGOV1, ZSORCE R = 0.0025 pu) are the
+    reference integrator's (SciPy on the same machines.py equations) to 1e-8 pu (2.4e-10 and
+    1.2e-10 measured over 10 s; Kundur without its stator resistance would be 7e-5 off)."""
+    grid = get_grid(name)
     cfg = ModelConfig(sizing=GFMSizing(rating_factor=1e-9), inertia_scale=1.0, damping_scale=1.0, machines="detailed")
     system = System("S1", cfg, grid)
     branch = grid.topologies["S2"][0]
     tr = simulate(system, Disturbance(trips=(LineTrip(branch, t=1.0),)), 0.011, t_end=5.0, dt_out=0.01, rtol=1e-10,
                   atol=1e-12)
-    folder = ROOT / "gfm_env" / "grids" / "ieee68_tf"
-    ref = DetailedCase(folder / "ieee68_tf.raw", folder / "ieee68_tf.dyr")
-    a, b = (int(v) for v in branch.split("-"))
-    run = ref.simulate(5.0, [(1.0, [ref.branch(a, b)])], dt=0.01, rtol=1e-10, atol=1e-12)
+    folder = ROOT / "gfm_env" / "grids" / name
+    ref = DetailedCase(folder / f"{name}.raw", folder / f"{name}.dyr")
+    a, b = (int(v) for v in branch.split("#")[0].split("-"))
+    run = ref.simulate(5.0, [(1.0, [ref.branch(a, b, "2" if "#2" in branch else "1")])], dt=0.01, rtol=1e-10,
+                       atol=1e-12)
     n = min(len(tr.t), len(run["t"]))
     assert np.max(np.abs(tr.dw_sg[0][:n])) > 1e-4  # the trip moves the machines
     assert np.max(np.abs(tr.dw_sg[0][:n] - (run["omega"][:n] - 1.0))) < 1e-8
