@@ -255,7 +255,8 @@ class DetailedCase:
             if u.governor is not None:
                 sg = u.slices["governor"]
                 d = np.zeros(sg.stop - sg.start)
-                fn = m.tgov1_derivatives if u.governor.MODEL == "TGOV1" else m.hygov_derivatives
+                fn = {"TGOV1": m.tgov1_derivatives, "HYGOV": m.hygov_derivatives,
+                      "IEEEG1": m.ieeeg1_derivatives}[u.governor.MODEL]
                 pm = fn(x[sg], u.p_governor, xs[1], d)
                 dx[sg] = d
             d = np.zeros(sm.stop - sm.start)

@@ -32,7 +32,8 @@ power, as PSS/E does):
   **ESST1A** (no UEL/OEL), **DC4B** (IEEE 421.5's PID regulator and DC exciter) and
   **IEEET1** (IEEE Type 1; KE = 0, PSS/E's "compute KE", is refused);
 - governors **TGOV1** (1/R droop, valve lag T1 with non-windup limits VMIN..VMAX, lead-lag
-  T2/T3, turbine damping Dt) and **HYGOV** (hydro: transient droop, gate servo, penstock);
+  T2/T3, turbine damping Dt), **IEEEG1** (steam: rate- and position-limited valve, four
+  stages; one machine's shaft) and **HYGOV** (hydro: transient droop, gate servo, penstock);
 - stabiliser **IEEEST** (speed input, the filter (1 + A5 s + A6 s²)/((1 + A1 s + A2 s²)
   (1 + A3 s + A4 s²)), two lead-lags, washout KS·sT5/(1 + sT6), output limits LSMAX/LSMIN).
 
@@ -483,6 +484,31 @@ def ieeet1_derivatives(x: np.ndarray, p: np.ndarray, vt: float, vs: float, dx: n
     return efd
 
 
+# IEEEG1 p: K, T1, T2, T3, UO, UC, PMAX, PMIN, T4, K1, K2, T5, K3, K4, T6, K5, K6, T7, K7, K8, then Pref
+# x: lead-lag, valve, the four turbine stages
+@njit(cache=True)
+def ieeeg1_derivatives(x: np.ndarray, p: np.ndarray, omega: float, dx: np.ndarray) -> float:
+    """dx/dt of IEEEG1 on one machine (its high-pressure shaft: K1, K3, K5, K7); returns Pm.
+    The droop K (1 + sT2)/(1 + sT1) on the speed error, the valve's rate (within UC..UO) and
+    position (non-windup within PMIN..PMAX), four lags T4..T7 (0 bypasses a lag)."""
+    k, t1, t2, t3, uo, uc, pmax, pmin = p[0], p[1], p[2], p[3], p[4], p[5], p[6], p[7]
+    dx[0], y = _lead_lag(x[0], -(omega - 1.0), t2, t1)
+    rate = clip((k * y + p[20] - x[1]) / t3, uc, uo)
+    dx[1] = rate
+    if (x[1] >= pmax and rate > 0.0) or (x[1] <= pmin and rate < 0.0):
+        dx[1] = 0.0
+    u = clip(x[1], pmin, pmax)
+    pm = 0.0
+    for s, (t, kh) in enumerate(((p[8], p[9]), (p[11], p[12]), (p[14], p[15]), (p[17], p[18]))):
+        if t >= T_ZERO:
+            dx[2 + s] = (u - x[2 + s]) / t
+            u = x[2 + s]
+        else:
+            dx[2 + s] = 0.0
+        pm += kh * u
+    return pm
+
+
 # HYGOV p: R, r, Tr, Tf, Tg, VELM, GMAX, GMIN, TW, At, Dturb, qNL, then Pref
 # x: filter, PI (gate set-point), gate, water flow
 @njit(cache=True)
@@ -925,6 +951,48 @@ class IEEET1(Control):
 
 
 @dataclass(frozen=True)
+class IEEEG1(Control):
+    MODEL: ClassVar[str] = "IEEEG1"
+    KIND: ClassVar[str] = "governor"
+    NAMES: ClassVar[tuple[str, ...]] = ("K", "T1", "T2", "T3", "UO", "UC", "PMAX", "PMIN", "T4", "K1", "K2", "T5", "K3",
+                                        "K4", "T6", "K5", "K6", "T7", "K7", "K8")
+    N_STATES: ClassVar[int] = 6
+    FIRST: ClassVar[int] = 2  # IBUS2 (a low-pressure machine's bus) and its id
+
+    @classmethod
+    def from_dyr(cls, params: tuple[float, ...], where: str = "") -> Control:
+        if len(params) >= 2 and int(params[0]) != 0:
+            raise ModelError(f"{where}: IEEEG1 drives a second machine (IBUS2 = {int(params[0])}), which is not "
+                             "modelled: its low-pressure shaft (K2, K4, K6, K8) is")
+        return super().from_dyr(params, where)
+
+    @classmethod
+    def validate(cls, v: dict[str, float], where: str) -> None:
+        _positive(where, cls.MODEL, v, "T3")
+        for name in ("T1", "T2", "T4", "T5", "T6", "T7"):
+            if v[name] < 0.0:
+                raise ModelError(f"{where}: IEEEG1 field {name} must be >= 0 (0 bypasses its block), got {v[name]}")
+        if v["T1"] == 0.0 and v["T2"] != 0.0:
+            raise ModelError(f"{where}: IEEEG1 lead-lag T2 = {v['T2']} with T1 = 0 is a pure derivative")
+        if v["K2"] or v["K4"] or v["K6"] or v["K8"]:
+            raise ModelError(f"{where}: IEEEG1 low-pressure fractions K2, K4, K6, K8 need a second machine, which is "
+                             "not modelled")
+        _ordered(where, cls.MODEL, v, "UC", "UO")
+        _ordered(where, cls.MODEL, v, "PMIN", "PMAX")
+
+    def init(self, pm: float) -> tuple[np.ndarray, np.ndarray]:
+        v = self.values
+        share = v["K1"] + v["K3"] + v["K5"] + v["K7"]
+        if not share > 0.0:
+            raise ModelError(f"{self.where}: IEEEG1 high-pressure fractions K1 + K3 + K5 + K7 must be > 0")
+        valve = pm / share
+        if not v["PMIN"] <= valve <= v["PMAX"]:
+            raise ModelError(f"{self.where}: IEEEG1 cannot hold the initial Pm = {pm:.4f}: its valve {valve:.4f} is "
+                             f"outside PMIN..PMAX = {v['PMIN']}..{v['PMAX']}")
+        return np.array([0.0, valve, valve, valve, valve, valve]), np.array(self.vector() + [valve])
+
+
+@dataclass(frozen=True)
 class HYGOV(Control):
     MODEL: ClassVar[str] = "HYGOV"
     KIND: ClassVar[str] = "governor"
@@ -948,8 +1016,8 @@ class HYGOV(Control):
 
 
 MACHINES: dict[str, type[Machine]] = {m.MODEL: m for m in (GENCLS, GENROU, GENSAL)}
-CONTROLS: dict[str, type[Control]] = {c.MODEL: c for c in (SEXS, ESAC1A, EXST1, ESST1A, DC4B, IEEET1, TGOV1, HYGOV,
-                                                            IEEEST)}
+CONTROLS: dict[str, type[Control]] = {c.MODEL: c for c in (SEXS, ESAC1A, EXST1, ESST1A, DC4B, IEEET1, TGOV1, IEEEG1,
+                                                            HYGOV, IEEEST)}
 
 
 # -- one unit's equilibrium ------------------------------------------------------------------------
@@ -1055,23 +1123,23 @@ def init_controls(machine: Machine, x: np.ndarray, p: np.ndarray, i: complex, vt
 #: Model codes in the packed parameters (0: none; a machine's 0 is GENCLS).
 MACHINE_CODES = {"GENCLS": 0, "GENROU": 1, "GENSAL": 2}
 EXCITER_CODES = {"SEXS": 1, "ESAC1A": 2, "EXST1": 3, "ESST1A": 4, "DC4B": 5, "IEEET1": 6}
-GOVERNOR_CODES = {"TGOV1": 1, "HYGOV": 2}
+GOVERNOR_CODES = {"TGOV1": 1, "HYGOV": 2, "IEEEG1": 3}
 STABILISER_CODES = {"IEEEST": 1}
 #: The engine's packed SG parameters with detailed machines: the classical rows (M, D, E, Pm:
 #: :data:`gfm_env.devices.SG_ROWS`), then these rows, then each model's vector at its offset.
 (D_OFFSET, D_MACHINE, D_EXCITER, D_GOVERNOR, D_STABILISER, D_RATIO, D_R, D_X, D_EFD0, D_PM0) = range(4, 14)
 P_MACHINE, N_P_MACHINE = 14, 22
 P_EXCITER, N_P_EXCITER = P_MACHINE + N_P_MACHINE, 22
-P_GOVERNOR, N_P_GOVERNOR = P_EXCITER + N_P_EXCITER, 13
+P_GOVERNOR, N_P_GOVERNOR = P_EXCITER + N_P_EXCITER, 21
 P_STABILISER, N_P_STABILISER = P_GOVERNOR + N_P_GOVERNOR, 17
 N_DETAILED_ROWS = P_STABILISER + N_P_STABILISER
 #: The extra states of one machine (after the engine's delta and speed deviation): the
 #: machine's, its exciter's, its governor's and its stabiliser's, each block at its maximum size.
 X_MACHINE, N_X_MACHINE = 0, 4
 X_EXCITER, N_X_EXCITER = 4, 6
-X_GOVERNOR, N_X_GOVERNOR = 10, 4
-X_STABILISER, N_X_STABILISER = 14, 7
-N_EXTRA = 21
+X_GOVERNOR, N_X_GOVERNOR = 10, 6
+X_STABILISER, N_X_STABILISER = 16, 7
+N_EXTRA = 23
 
 
 @njit(cache=True)
@@ -1172,6 +1240,8 @@ def detailed_derivatives(x: np.ndarray, sgp: np.ndarray, Er: np.ndarray, Ei: np.
             pm = tgov1_derivatives(xg, pg, xm[1], dxg)
         elif gov_code == 2.0:
             pm = hygov_derivatives(xg, pg, xm[1], dxg)
+        elif gov_code == 3.0:
+            pm = ieeeg1_derivatives(xg, pg, xm[1], dxg)
         for k in range(2 + N_X_MACHINE):
             dxm[k] = 0.0
         if pm_code == 1.0:

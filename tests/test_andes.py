@@ -126,3 +126,57 @@ def test_detailed_machines_agree_with_andes_on_kundur(models, tmp_path):
             assert np.max(np.abs(coi_andes)) > 10 * DETAILED_COI_TOL  # the trip moves the COI (5.5e-3 pu)
         else:
             assert err_coi > DETAILED_COI_TOL  # PSS/E's convention is measurably another model
+
+
+@pytest.mark.slow
+def test_detailed_machines_agree_with_andes_on_the_39_bus(tmp_path):
+    """RLGC's 39-bus: GENROU x9 (saturated), GENCLS, IEEET1 x9, TGOV1 x3, IEEEG1 x3 (its IEESGO
+    and GAST records left out for both tools: not written here yet), line 16-17 tripped at 1 s,
+    in ANDES's swing convention. ANDES 2.0.0 reads IEEEG1's valve-rate limits UO and UC on the
+    system base (they carry no ``power=True``), PSS/E and we on the machine base: ANDES gets
+    them rescaled. Measured: COI speed 3.5e-8 pu, |V| 2.5e-6 pu (8.0e-5 and 8.5e-4 without
+    the rescaling: the rate limit acts)."""
+    pytest.importorskip("andes")
+    import dataclasses
+
+    from andes_oracle import load
+
+    from gfm_env.detailed import DetailedCase
+    from gfm_env.psse import read_dyr, read_raw, write_dyr, write_raw
+
+    data = ROOT / "tests" / "data" / "psse"
+    raw = write_raw(read_raw(data / "ieee39_rlgc_v30.raw"), tmp_path / "ieee39.raw")  # ANDES misreads v30 machines
+    records = [r for r in read_dyr(data / "ieee39_rlgc.dyr") if r.model not in ("IEESGO", "GAST")]
+    dyr = write_dyr(records, tmp_path / "ieee39.dyr")
+    mbase = {g.bus: g.mbase for g in read_raw(raw).generators}
+    rescaled = [dataclasses.replace(r, params=(*r.params[:6], *(v * mbase[r.bus] / 100.0 for v in r.params[6:8]),
+                                               *r.params[8:])) if r.model == "IEEEG1" else r for r in records]
+    andes_dyr = write_dyr(rescaled, tmp_path / "ieee39_andes.dyr")
+    runs = []
+    for h in (STEP, STEP / 2):
+        ss = load(raw, andes_dyr, setup=False, **{"TDS.tstep": h, "TDS.fixt": 1, "TDS.shrinkt": 0, "TDS.tf": 10.0,
+                                                 "TDS.no_tqdm": 1, "TDS.criteria": 0, "TDS.tol": 1e-12,
+                                                 "PFlow.tol": 1e-13})
+        line = next(i for i, a, b in zip(ss.Line.idx.v, ss.Line.bus1.v, ss.Line.bus2.v) if {a, b} == {16, 17})
+        ss.add("Toggle", {"model": "Line", "dev": line, "t": 1.0})
+        ss.setup()
+        ss.PFlow.run()
+        ss.TDS.run()
+        x = np.array(ss.dae.ts.x)
+        omega = np.concatenate([x[:, ss.GENROU.omega.a], x[:, ss.GENCLS.omega.a]], axis=1)
+        M = np.concatenate([ss.GENROU.M.v, ss.GENCLS.M.v])
+        runs.append((np.array(ss.dae.ts.t), omega @ M / M.sum() - 1.0, np.array(ss.dae.ts.y[:, ss.Bus.v.a])))
+    (t1, c1, v1), (t2, c2, v2) = runs
+    coi_andes = (4 * np.interp(t1, t2, c2) - c1) / 3
+    v_andes = (4 * np.stack([np.interp(t1, t2, v2[:, j]) for j in range(v2.shape[1])], axis=1) - v1) / 3
+    keep = np.abs(t1 - 1.0) > STEP + 1e-9
+    case = DetailedCase(raw, dyr, swing="andes")
+    assert sorted({u.governor.MODEL for u in case.units if u.governor}) == ["IEEEG1", "TGOV1"]
+    run = case.simulate(10.0, [(1.0, [case.branch(16, 17)])], dt=STEP, rtol=1e-10, atol=1e-12)
+    weight = np.array([u.machine.values["H"] * u.mbase for u in case.units])
+    coi = np.interp(t1, run["t"], run["omega"] @ weight / weight.sum() - 1.0)
+    v = np.stack([np.interp(t1, run["t"], np.abs(run["v"][:, j])) for j in range(v_andes.shape[1])], axis=1)
+    err_coi, err_v = np.max(np.abs(coi - coi_andes)[keep]), np.max(np.abs(v - v_andes)[keep])
+    print(f"ieee39 detailed: COI speed {err_coi:.1e}, |V| {err_v:.1e} pu against ANDES")
+    assert err_coi <= DETAILED_COI_TOL and err_v <= DETAILED_V_TOL, (err_coi, err_v)
+    assert np.max(np.abs(coi_andes)) > 2 * DETAILED_COI_TOL  # the trip moves the COI (7e-4 pu)

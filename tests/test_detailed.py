@@ -192,6 +192,10 @@ GENROU_OK = "102 'GENROU' 1 8.0 0.03 0.4 0.05 6.175 0.05 1.8 1.7 0.3 0.55 0.25 0
      ["IEEEST field T6 must be > 0"]),
     (GENROU_OK + "\n102 'IEEET1' 1 0 5 0.02 5.2 -4.16 0 0.83 0.0754 1.246 0 2.8 0.041 3.8 0.368 /",
      ["IEEET1 field KE = 0", "give KE"]),
+    (GENROU_OK + "\n102 'IEEEG1' 1 0 0 20 0 0 0.1 0.1 -0.5 10 0.4 0.32 0.27 0.1 10 0 0 0.13 0.25 0 0.12 0.38 0 /",
+     ["IEEEG1 low-pressure fractions", "second machine"]),
+    (GENROU_OK + "\n102 'IEEEG1' 1 0 0 20 0 0 0.1 -0.5 0.1 10 0.4 0.32 0.27 0 10 0 0 0.13 0.25 0 0.12 0.48 0 /",
+     ["IEEEG1 limits UO = -0.5 < UC = 0.1"]),
 ])
 def test_a_bad_record_is_named_with_its_field(record, words, tmp_path):
     dyr = _write(tmp_path, record)
@@ -201,11 +205,11 @@ def test_a_bad_record_is_named_with_its_field(record, words, tmp_path):
 
 
 def test_an_unmodelled_record_is_named_and_strict_refuses_it(tmp_path, caplog):
-    dyr = _write(tmp_path, GENROU_OK + "\n102 'IEEEG1' 1 0 0 20 0 0.1 0.2 0.1 -0.1 1 0 0 0.3 0 0.25 0 7 0 0.4 0 0 0 /")
+    dyr = _write(tmp_path, GENROU_OK + "\n102 'IEESGO' 1 0 0 0.02 0.673 0.1 0.1 10 0.5 0.4 1 0 /")
     with caplog.at_level(logging.WARNING, logger="gfm_env.detailed"):
         case = DetailedCase(GOLDEN / "GENROU" / "ThreeBusMulti.raw", dyr)
-    assert case.units[1].governor is None and "line 3: IEEEG1" in caplog.text and "ignored" in caplog.text
-    with pytest.raises(PsseError, match="IEEEG1 at bus 102"):
+    assert case.units[1].governor is None and "line 3: IEESGO" in caplog.text and "ignored" in caplog.text
+    with pytest.raises(PsseError, match="IEESGO at bus 102"):
         DetailedCase(GOLDEN / "GENROU" / "ThreeBusMulti.raw", dyr, strict=True)
 
 
