@@ -62,7 +62,8 @@ class Unit:
         return f"{self.machine.MODEL} at bus {self.bus} id {self.id!r}"
 
 
-_DERIVATIVES = {"GENROU": m.genrou_derivatives, "GENSAL": m.gensal_derivatives, "GENCLS": m.gencls_derivatives}
+_DERIVATIVES = {"GENROU": m.genrou_derivatives, "GENROE": m.genrou_derivatives, "GENSAL": m.gensal_derivatives,
+                "GENCLS": m.gencls_derivatives}
 
 
 _EXCITERS = {"ESAC1A": m.esac1a_derivatives, "EXST1": m.exst1_derivatives, "ESST1A": m.esst1a_derivatives}

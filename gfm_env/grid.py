@@ -456,11 +456,12 @@ def psse_case(raw: Raw, dyr: Sequence[DyrRecord] = (), strict: bool = False, not
 
 
 def _classical(rec: DyrRecord, gen: Any) -> tuple[float, float, float]:
-    """H [s], D [pu] and X'd [pu] on the machine base from a GENCLS, GENROU or GENSAL record."""
+    """H [s], D [pu] and X'd [pu] on the machine base from a GENCLS, GENROU, GENROE or GENSAL record."""
     names = {"GENCLS": ("H", "D"),
              "GENROU": ("T'do", "T''do", "T'qo", "T''qo", "H", "D", "Xd", "Xq", "X'd", "X'q", "X''d", "Xl", "S(1.0)",
                         "S(1.2)"),
              "GENSAL": ("T'do", "T''do", "T''qo", "H", "D", "Xd", "Xq", "X'd", "X''d", "Xl", "S(1.0)", "S(1.2)")}
+    names["GENROE"] = names["GENROU"]  # GENROU with exponential saturation: the same fields
     need = names[rec.model]
     if len(rec.params) < len(need):
         raise PsseError(rec.path, rec.line, f"{rec.model} at bus {rec.bus} id {rec.id!r} has {len(rec.params)} "
@@ -688,8 +689,8 @@ def write_psse(grid: Grid, raw: Path | str, dyr: Path | str, config: Any = None,
         mva = float(mva)
         if own is None or own.model == "GENCLS":  # X'd is the source reactance (the reader's rule: ZX SBASE / MBASE)
             zx = _exact(float(xdp), float(xdp) * mva / sb, lambda v, m=mva: v * (sb / m))
-        else:  # ZSORCE is X''d (GENROU's 11th, GENSAL's 9th parameter)
-            zx = own.params[10 if own.model == "GENROU" else 8]
+        else:  # ZSORCE is X''d (GENROU's and GENROE's 11th, GENSAL's 9th parameter)
+            zx = own.params[10 if own.model in ("GENROU", "GENROE") else 8]
         zr = float(c.gen_ra[k]) if c.gen_ra is not None and not classical else 0.0  # a classical machine has no R
         gens.append(Generator(int(n), gid, mw(pg), 0.0, 9999.0, -9999.0, vs, 0, mva, zr, zx, 0.0, 0.0, 1.0, 1))
         if own is None:  # H and D on the machine base (the rule: H MBASE / SBASE)

@@ -115,6 +115,29 @@ def saturation(x: float, a: float, b: float) -> float:
     return b * (x - a) * (x - a) / x
 
 
+def exponential_saturation(s10: float, s12: float, where: str = "", model: str = "GENROE") -> tuple[float, float]:
+    """PSS/E's exponential saturation Se(x) = B x^A through Se(1.0) = S10 and Se(1.2) = S12:
+    (A, B); (0, 0) when S10 = 0 (no saturation).
+
+    Raises:
+        ModelError: S10 or S12 negative, or S12 not above S10.
+    """
+    if s10 == 0.0 and s12 >= 0.0:
+        return 0.0, 0.0
+    if not (0.0 < s10 < s12):
+        raise ModelError(f"{where}: {model} saturation points are not increasing: S(1.0) = {s10}, S(1.2) = {s12} "
+                         "(need 0 < S(1.0) < S(1.2))")
+    return math.log(s12 / s10) / math.log(1.2), s10
+
+
+@njit(cache=True)
+def machine_saturation(x: float, a: float, b: float, kind: float) -> float:
+    """Se(x): quadratic (kind 0, :func:`saturation`) or exponential B x^A (kind 1, GENROE)."""
+    if kind == 1.0:
+        return b * x ** a if x > 0.0 and b != 0.0 else 0.0
+    return saturation(x, a, b)
+
+
 # -- the shaft -------------------------------------------------------------------------------------
 @njit(cache=True)
 def shaft(omega: float, te: float, pm: float, h: float, d: float, wb: float, swing: float) -> tuple[float, float]:
@@ -133,7 +156,7 @@ def shaft(omega: float, te: float, pm: float, h: float, d: float, wb: float, swi
 
 # -- GENROU ----------------------------------------------------------------------------------------
 # p: Tdo', Tdo'', Tqo', Tqo'', H, D, Xd, Xq, X'd, X'q, X''d, Xl, S10, S12, then
-#    R, gd1, gq1, gd2, gq2, gqd, A, B (derived by GENROU.pack)
+#    R, gd1, gq1, gd2, gq2, gqd, A, B, the saturation's kind (derived by GENROU.pack; GENROE: 1)
 # x: delta, omega, Eq', Ed', psi_kd, psi_kq
 @njit(cache=True)
 def genrou_source(x: np.ndarray, p: np.ndarray) -> tuple[float, float]:
@@ -149,7 +172,7 @@ def genrou_field(x: np.ndarray, p: np.ndarray, id_: float) -> float:
     """Xad·Ifd, the field current in the exciter's per unit (what ESAC1A and EXST1 read)."""
     xd, xdp, gd1, gd2, sa, sb = p[6], p[8], p[15], p[17], p[20], p[21]
     psi_q, psi_d = genrou_source(x, p)
-    se = saturation(math.sqrt(psi_d * psi_d + psi_q * psi_q), sa, sb)
+    se = machine_saturation(math.sqrt(psi_d * psi_d + psi_q * psi_q), sa, sb, p[22])
     return x[2] + (xd - xdp) * (gd1 * id_ - gd2 * x[4] + gd2 * x[2]) + se * psi_d
 
 
@@ -163,7 +186,7 @@ def genrou_derivatives(x: np.ndarray, p: np.ndarray, id_: float, iq: float, efd:
     eqp, edp, psikd, psikq = x[2], x[3], x[4], x[5]
     psi_q, psi_d = genrou_source(x, p)
     psi = math.sqrt(psi_d * psi_d + psi_q * psi_q)
-    se = saturation(psi, sa, sb)
+    se = machine_saturation(psi, sa, sb, p[22])
     xad_ifd = genrou_field(x, p, id_)
     xaq_i1q = edp + (xq - xqp) * (gq2 * edp - gq2 * psikq - gq1 * iq) + se * psi_q * gqd
     te = psi_q * id_ + psi_d * iq  # the air-gap power Re(E'' conj(I)), E'' = psi''_q + j psi''_d
@@ -577,11 +600,17 @@ class GENROU(Machine):
     def validate(cls, v: dict[str, float], where: str) -> None:
         _positive(where, cls.MODEL, v, "T'do", "T''do", "T'qo", "T''qo", "X''d")
         if v["H"] < 0.0:
-            raise ModelError(f"{where}: GENROU field H must be >= 0, got {v['H']}")
+            raise ModelError(f"{where}: {cls.MODEL} field H must be >= 0, got {v['H']}")
         if not (v["Xd"] >= v["X'd"] >= v["X''d"] > v["Xl"] >= 0.0 and v["Xq"] >= v["X'q"] >= v["X''d"]):
-            raise ModelError(f"{where}: GENROU reactances must satisfy Xd >= X'd >= X''d > Xl >= 0 and "
+            raise ModelError(f"{where}: {cls.MODEL} reactances must satisfy Xd >= X'd >= X''d > Xl >= 0 and "
                              f"Xq >= X'q >= X''d; got {', '.join(f'{k} = {v[k]}' for k in cls.NAMES[6:12])}")
-        quadratic_saturation(v["S(1.0)"], v["S(1.2)"], where, cls.MODEL)
+        cls.saturation(v, where)
+
+    @classmethod
+    def saturation(cls, v: dict[str, float], where: str) -> tuple[float, float]:
+        return quadratic_saturation(v["S(1.0)"], v["S(1.2)"], where, cls.MODEL)
+
+    SATURATION_KIND: ClassVar[float] = 0.0
 
     @property
     def xpp(self) -> float:
@@ -590,10 +619,22 @@ class GENROU(Machine):
     def pack(self, r: float = 0.0) -> np.ndarray:
         v = self.values
         xdp, xqp, xpp, xl = v["X'd"], v["X'q"], v["X''d"], v["Xl"]
-        a, b = quadratic_saturation(v["S(1.0)"], v["S(1.2)"], self.where, self.MODEL)
+        a, b = self.saturation(v, self.where)
         derived = (r, (xpp - xl) / (xdp - xl), (xpp - xl) / (xqp - xl), (xdp - xpp) / (xdp - xl) ** 2,
-                   (xqp - xpp) / (xqp - xl) ** 2, (v["Xq"] - xl) / (v["Xd"] - xl), a, b)
+                   (xqp - xpp) / (xqp - xl) ** 2, (v["Xq"] - xl) / (v["Xd"] - xl), a, b, self.SATURATION_KIND)
         return np.array([v[n] for n in self.NAMES] + list(derived))
+
+
+@dataclass(frozen=True)
+class GENROE(GENROU):
+    """GENROU with PSS/E's exponential saturation, Se(x) = B x^A on |psi''|."""
+
+    MODEL: ClassVar[str] = "GENROE"
+    SATURATION_KIND: ClassVar[float] = 1.0
+
+    @classmethod
+    def saturation(cls, v: dict[str, float], where: str) -> tuple[float, float]:
+        return exponential_saturation(v["S(1.0)"], v["S(1.2)"], where, cls.MODEL)
 
 
 @dataclass(frozen=True)
@@ -1015,7 +1056,7 @@ class HYGOV(Control):
         return np.array([0.0, q, q, q]), np.array(self.vector() + [v["R"] * q])
 
 
-MACHINES: dict[str, type[Machine]] = {m.MODEL: m for m in (GENCLS, GENROU, GENSAL)}
+MACHINES: dict[str, type[Machine]] = {m.MODEL: m for m in (GENCLS, GENROU, GENROE, GENSAL)}
 CONTROLS: dict[str, type[Control]] = {c.MODEL: c for c in (SEXS, ESAC1A, EXST1, ESST1A, DC4B, IEEET1, TGOV1, IEEEG1,
                                                             HYGOV, IEEEST)}
 
@@ -1027,9 +1068,9 @@ def _dq(z: complex, delta: float) -> tuple[float, float]:
     return float(w.real), float(w.imag)
 
 
-_SOURCES = {"GENROU": genrou_source, "GENSAL": gensal_source}
-_MACHINE_DERIVATIVES = {"GENROU": genrou_derivatives, "GENSAL": gensal_derivatives}
-_FIELDS = {"GENROU": genrou_field, "GENSAL": gensal_field}
+_SOURCES = {"GENROU": genrou_source, "GENROE": genrou_source, "GENSAL": gensal_source}
+_MACHINE_DERIVATIVES = {"GENROU": genrou_derivatives, "GENROE": genrou_derivatives, "GENSAL": gensal_derivatives}
+_FIELDS = {"GENROU": genrou_field, "GENROE": genrou_field, "GENSAL": gensal_field}
 
 
 def init_machine(machine: Machine, r: float, vt: complex, i: complex, wb: float
@@ -1068,7 +1109,7 @@ def init_machine(machine: Machine, r: float, vt: complex, i: complex, wb: float
     vd0, vq0 = _dq(vt, delta0)
     eq0 = vq0 + r * iq0 + v["X'd"] * id0
     efd0 = vq0 + r * iq0 + v["Xd"] * id0
-    if isinstance(machine, GENROU):
+    if isinstance(machine, GENROU):  # and GENROE
         ed0 = vd0 + r * id0 - v["X'q"] * iq0
         y0 = np.array([delta0, eq0, ed0, eq0 - (v["X'd"] - v["Xl"]) * id0, ed0 + (v["X'q"] - v["Xl"]) * iq0, efd0])
     else:
@@ -1121,14 +1162,14 @@ def init_controls(machine: Machine, x: np.ndarray, p: np.ndarray, i: complex, vt
 
 # -- the batched engine's detailed machines ---------------------------------------------------------
 #: Model codes in the packed parameters (0: none; a machine's 0 is GENCLS).
-MACHINE_CODES = {"GENCLS": 0, "GENROU": 1, "GENSAL": 2}
+MACHINE_CODES = {"GENCLS": 0, "GENROU": 1, "GENROE": 1, "GENSAL": 2}
 EXCITER_CODES = {"SEXS": 1, "ESAC1A": 2, "EXST1": 3, "ESST1A": 4, "DC4B": 5, "IEEET1": 6}
 GOVERNOR_CODES = {"TGOV1": 1, "HYGOV": 2, "IEEEG1": 3}
 STABILISER_CODES = {"IEEEST": 1}
 #: The engine's packed SG parameters with detailed machines: the classical rows (M, D, E, Pm:
 #: :data:`gfm_env.devices.SG_ROWS`), then these rows, then each model's vector at its offset.
 (D_OFFSET, D_MACHINE, D_EXCITER, D_GOVERNOR, D_STABILISER, D_RATIO, D_R, D_X, D_EFD0, D_PM0) = range(4, 14)
-P_MACHINE, N_P_MACHINE = 14, 22
+P_MACHINE, N_P_MACHINE = 14, 23
 P_EXCITER, N_P_EXCITER = P_MACHINE + N_P_MACHINE, 22
 P_GOVERNOR, N_P_GOVERNOR = P_EXCITER + N_P_EXCITER, 21
 P_STABILISER, N_P_STABILISER = P_GOVERNOR + N_P_GOVERNOR, 17
@@ -1306,7 +1347,7 @@ class DetailedGenerators:
         if sbase is None:  # the case keeps X'd on the system base: X'd(record) SBASE / MBASE
             sbase = next((gen_mva[k] * xd_p[k] / MACHINES[r.model].from_dyr(r.params).values["X'd"]
                           for k in range(ns) for r in by_unit.get((int(gen_bus[k]), gen_id[k] if gen_id else "1"), [])
-                          if r.model in ("GENROU", "GENSAL")), 100.0)
+                          if r.model in ("GENROU", "GENROE", "GENSAL")), 100.0)
         sgp = np.zeros((N_DETAILED_ROWS, ns))
         x_sg = np.zeros((2, ns))
         x_extra = np.zeros(ns * N_EXTRA)

@@ -31,8 +31,8 @@ logger = logging.getLogger(__name__)
 
 #: RAW versions read.
 VERSIONS = (30, 32, 33, 34)
-#: DYR models the grid takes (GENROU and GENSAL by their classical part: H, D, X'd).
-MODELED = ("GENCLS", "GENROU", "GENSAL")
+#: DYR models the grid takes (GENROU, GENROE and GENSAL by their classical part: H, D, X'd).
+MODELED = ("GENCLS", "GENROU", "GENSAL", "GENROE")
 
 
 class PsseError(ValueError):
