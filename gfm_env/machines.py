@@ -14,6 +14,7 @@ Machines (per unit on the machine base MBASE; currents out of the machine):
   psi_kd, psi_kq, and the shaft's delta, omega. The stator is a sub-transient source
   psi''_q + j psi''_d behind R + jX''d (X''q = X''d), so it is one more source of the
   algebraic network, as GENCLS is.
+- **GENROE**: GENROU with PSS/E's exponential saturation, Se = B x^A.
 - **GENSAL** (salient pole, saturation on E'q): states E'q, psi_kd, psi''q and the shaft.
   Its saliency is in the transient and q-axis dynamics only: PSS/E's GENSAL also has
   X''q = X''d, so the stator is the same source behind R + jX''d and fits the network as
