@@ -256,8 +256,8 @@ class DetailedCase:
             if u.governor is not None:
                 sg = u.slices["governor"]
                 d = np.zeros(sg.stop - sg.start)
-                fn = {"TGOV1": m.tgov1_derivatives, "HYGOV": m.hygov_derivatives,
-                      "IEEEG1": m.ieeeg1_derivatives}[u.governor.MODEL]
+                fn = {"TGOV1": m.tgov1_derivatives, "HYGOV": m.hygov_derivatives, "IEEEG1": m.ieeeg1_derivatives,
+                      "IEESGO": m.ieesgo_derivatives, "GAST": m.gast_derivatives}[u.governor.MODEL]
                 pm = fn(x[sg], u.p_governor, xs[1], d)
                 dx[sg] = d
             d = np.zeros(sm.stop - sm.start)

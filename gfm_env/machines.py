@@ -34,7 +34,8 @@ power, as PSS/E does):
   **IEEET1** (IEEE Type 1; KE = 0, PSS/E's "compute KE", is refused);
 - governors **TGOV1** (1/R droop, valve lag T1 with non-windup limits VMIN..VMAX, lead-lag
   T2/T3, turbine damping Dt), **IEEEG1** (steam: rate- and position-limited valve, four
-  stages; one machine's shaft) and **HYGOV** (hydro: transient droop, gate servo, penstock);
+  stages; one machine's shaft), **IEESGO** (standard steam), **GAST** (gas turbine with its
+  load limit) and **HYGOV** (hydro: transient droop, gate servo, penstock);
 - stabiliser **IEEEST** (speed input, the filter (1 + A5 s + A6 s²)/((1 + A1 s + A2 s²)
   (1 + A3 s + A4 s²)), two lead-lags, washout KS·sT5/(1 + sT6), output limits LSMAX/LSMIN).
 
@@ -531,6 +532,58 @@ def ieeeg1_derivatives(x: np.ndarray, p: np.ndarray, omega: float, dx: np.ndarra
             dx[2 + s] = 0.0
         pm += kh * u
     return pm
+
+
+# IEESGO p: T1, T2, T3, T4, T5, T6, K1, K2, K3, PMAX, PMIN, then Pref    x: F1, F2, F3, F4, F5
+@njit(cache=True)
+def ieesgo_derivatives(x: np.ndarray, p: np.ndarray, omega: float, dx: np.ndarray) -> float:
+    """dx/dt of IEESGO (IEEE standard steam governor); returns Pm. K1/(1 + sT1) on the speed
+    deviation, (1 + sT2)/(1 + sT3), the valve Pref - that within PMIN..PMAX, the inlet lag T4,
+    the reheater K2/(1 + sT5), the crossover K3/(1 + sT6); Pm = (1 - K2) F3 + (1 - K3) F4 + F5."""
+    t1, t2, t3, t4, t5, t6, k1, k2, k3, pmax, pmin, pref = (p[0], p[1], p[2], p[3], p[4], p[5], p[6], p[7], p[8],
+                                                           p[9], p[10], p[11])
+    u = k1 * (omega - 1.0)
+    if t1 >= T_ZERO:
+        dx[0] = (u - x[0]) / t1
+        u = x[0]
+    else:
+        dx[0] = 0.0
+    dx[1], y = _lead_lag(x[1], u, t2, t3)
+    valve = clip(pref - y, pmin, pmax)
+    if t4 >= T_ZERO:
+        dx[2] = (valve - x[2]) / t4
+        f3 = x[2]
+    else:
+        dx[2] = 0.0
+        f3 = valve
+    if t5 >= T_ZERO:
+        dx[3] = (k2 * f3 - x[3]) / t5
+        f4 = x[3]
+    else:
+        dx[3] = 0.0
+        f4 = k2 * f3
+    if t6 >= T_ZERO:
+        dx[4] = (k3 * f4 - x[4]) / t6
+        f5 = x[4]
+    else:
+        dx[4] = 0.0
+        f5 = k3 * f4
+    return (1.0 - k2) * f3 + (1.0 - k3) * f4 + f5
+
+
+# GAST p: R, T1, T2, T3, AT, KT, VMAX, VMIN, Dt, then Pref    x: valve, fuel, exhaust temperature
+@njit(cache=True)
+def gast_derivatives(x: np.ndarray, p: np.ndarray, omega: float, dx: np.ndarray) -> float:
+    """dx/dt of GAST (gas turbine); returns Pm. The droop (Pref - dω)/R, the load limit
+    AT + KT (AT - temperature) as a low-value gate, the valve 1/(1 + sT1) within VMIN..VMAX
+    (non-windup), the fuel 1/(1 + sT2), the exhaust temperature 1/(1 + sT3); Pm = fuel - Dt dω."""
+    r, t1, t2, t3, at, kt, vmax, vmin, dt, pref = p[0], p[1], p[2], p[3], p[4], p[5], p[6], p[7], p[8], p[9]
+    dw = omega - 1.0
+    demand = min((pref - dw) / r, at + kt * (at - x[2]))
+    dx[0] = lag_nonwindup(x[0], demand, 1.0, t1, vmin, vmax)
+    dx[1] = (clip(x[0], vmin, vmax) - x[1]) / t2
+    dx[2] = (x[1] - x[2]) / t3
+    return x[1] - dt * dw
 
 
 # HYGOV p: R, r, Tr, Tf, Tg, VELM, GMAX, GMIN, TW, At, Dturb, qNL, then Pref
@@ -1035,6 +1088,53 @@ class IEEEG1(Control):
 
 
 @dataclass(frozen=True)
+class IEESGO(Control):
+    MODEL: ClassVar[str] = "IEESGO"
+    KIND: ClassVar[str] = "governor"
+    NAMES: ClassVar[tuple[str, ...]] = ("T1", "T2", "T3", "T4", "T5", "T6", "K1", "K2", "K3", "PMAX", "PMIN")
+    N_STATES: ClassVar[int] = 5
+
+    @classmethod
+    def validate(cls, v: dict[str, float], where: str) -> None:
+        for name in ("T1", "T2", "T3", "T4", "T5", "T6"):
+            if v[name] < 0.0:
+                raise ModelError(f"{where}: IEESGO field {name} must be >= 0 (0 bypasses its block), got {v[name]}")
+        if v["T3"] == 0.0 and v["T2"] != 0.0:
+            raise ModelError(f"{where}: IEESGO lead-lag T2 = {v['T2']} with T3 = 0 is a pure derivative")
+        _ordered(where, cls.MODEL, v, "PMIN", "PMAX")
+
+    def init(self, pm: float) -> tuple[np.ndarray, np.ndarray]:
+        v = self.values
+        gain = (1.0 - v["K2"]) + (1.0 - v["K3"]) * v["K2"] + v["K2"] * v["K3"]  # Pm per unit of valve
+        valve = pm / gain
+        if not v["PMIN"] <= valve <= v["PMAX"]:
+            raise ModelError(f"{self.where}: IEESGO cannot hold the initial Pm = {pm:.4f}: its valve {valve:.4f} is "
+                             f"outside PMIN..PMAX = {v['PMIN']}..{v['PMAX']}")
+        return (np.array([0.0, 0.0, valve, v["K2"] * valve, v["K3"] * v["K2"] * valve]),
+                np.array(self.vector() + [valve]))
+
+
+@dataclass(frozen=True)
+class GAST(Control):
+    MODEL: ClassVar[str] = "GAST"
+    KIND: ClassVar[str] = "governor"
+    NAMES: ClassVar[tuple[str, ...]] = ("R", "T1", "T2", "T3", "AT", "KT", "VMAX", "VMIN", "Dt")
+    N_STATES: ClassVar[int] = 3
+
+    @classmethod
+    def validate(cls, v: dict[str, float], where: str) -> None:
+        _positive(where, cls.MODEL, v, "R", "T1", "T2", "T3")
+        _ordered(where, cls.MODEL, v, "VMIN", "VMAX")
+
+    def init(self, pm: float) -> tuple[np.ndarray, np.ndarray]:
+        v = self.values
+        if not (v["VMIN"] <= pm <= v["VMAX"] and pm <= v["AT"] + v["KT"] * (v["AT"] - pm)):
+            raise ModelError(f"{self.where}: GAST cannot hold the initial Pm = {pm:.4f} within VMIN..VMAX = "
+                             f"{v['VMIN']}..{v['VMAX']} under its load limit AT = {v['AT']}")
+        return np.array([pm, pm, pm]), np.array(self.vector() + [pm * v["R"]])
+
+
+@dataclass(frozen=True)
 class HYGOV(Control):
     MODEL: ClassVar[str] = "HYGOV"
     KIND: ClassVar[str] = "governor"
@@ -1059,7 +1159,7 @@ class HYGOV(Control):
 
 MACHINES: dict[str, type[Machine]] = {m.MODEL: m for m in (GENCLS, GENROU, GENROE, GENSAL)}
 CONTROLS: dict[str, type[Control]] = {c.MODEL: c for c in (SEXS, ESAC1A, EXST1, ESST1A, DC4B, IEEET1, TGOV1, IEEEG1,
-                                                            HYGOV, IEEEST)}
+                                                            IEESGO, GAST, HYGOV, IEEEST)}
 
 
 # -- one unit's equilibrium ------------------------------------------------------------------------
@@ -1165,7 +1265,7 @@ def init_controls(machine: Machine, x: np.ndarray, p: np.ndarray, i: complex, vt
 #: Model codes in the packed parameters (0: none; a machine's 0 is GENCLS).
 MACHINE_CODES = {"GENCLS": 0, "GENROU": 1, "GENROE": 1, "GENSAL": 2}
 EXCITER_CODES = {"SEXS": 1, "ESAC1A": 2, "EXST1": 3, "ESST1A": 4, "DC4B": 5, "IEEET1": 6}
-GOVERNOR_CODES = {"TGOV1": 1, "HYGOV": 2, "IEEEG1": 3}
+GOVERNOR_CODES = {"TGOV1": 1, "HYGOV": 2, "IEEEG1": 3, "IEESGO": 4, "GAST": 5}
 STABILISER_CODES = {"IEEEST": 1}
 #: The engine's packed SG parameters with detailed machines: the classical rows (M, D, E, Pm:
 #: :data:`gfm_env.devices.SG_ROWS`), then these rows, then each model's vector at its offset.
@@ -1284,6 +1384,10 @@ def detailed_derivatives(x: np.ndarray, sgp: np.ndarray, Er: np.ndarray, Ei: np.
             pm = hygov_derivatives(xg, pg, xm[1], dxg)
         elif gov_code == 3.0:
             pm = ieeeg1_derivatives(xg, pg, xm[1], dxg)
+        elif gov_code == 4.0:
+            pm = ieesgo_derivatives(xg, pg, xm[1], dxg)
+        elif gov_code == 5.0:
+            pm = gast_derivatives(xg, pg, xm[1], dxg)
         for k in range(2 + N_X_MACHINE):
             dxm[k] = 0.0
         if pm_code == 1.0:

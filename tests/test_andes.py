@@ -130,12 +130,11 @@ def test_detailed_machines_agree_with_andes_on_kundur(models, tmp_path):
 
 @pytest.mark.slow
 def test_detailed_machines_agree_with_andes_on_the_39_bus(tmp_path):
-    """RLGC's 39-bus: GENROU x9 (saturated), GENCLS, IEEET1 x9, TGOV1 x3, IEEEG1 x3 (its IEESGO
-    and GAST records left out for both tools: not written here yet), line 16-17 tripped at 1 s,
-    in ANDES's swing convention. ANDES 2.0.0 reads IEEEG1's valve-rate limits UO and UC on the
-    system base (they carry no ``power=True``), PSS/E and we on the machine base: ANDES gets
-    them rescaled. Measured: COI speed 3.5e-8 pu, |V| 2.5e-6 pu (8.0e-5 and 8.5e-4 without
-    the rescaling: the rate limit acts)."""
+    """RLGC's 39-bus as its DYR is: GENROU x9 (saturated), GENCLS, IEEET1 x9, TGOV1 x3, IEEEG1
+    x3, IEESGO x2, GAST; line 16-17 tripped at 1 s, in ANDES's swing convention. ANDES 2.0.0
+    reads IEEEG1's valve-rate limits UO, UC and IEESGO's droop gain K1 on the system base (they
+    carry no ``power=True``), PSS/E and we on the machine base: ANDES gets them rescaled.
+    Measured: COI speed 3.4e-8 pu, |V| 2.5e-6 pu (1.6e-4 and 1.3e-3 without the rescaling)."""
     pytest.importorskip("andes")
     import dataclasses
 
@@ -146,11 +145,16 @@ def test_detailed_machines_agree_with_andes_on_the_39_bus(tmp_path):
 
     data = ROOT / "tests" / "data" / "psse"
     raw = write_raw(read_raw(data / "ieee39_rlgc_v30.raw"), tmp_path / "ieee39.raw")  # ANDES misreads v30 machines
-    records = [r for r in read_dyr(data / "ieee39_rlgc.dyr") if r.model not in ("IEESGO", "GAST")]
-    dyr = write_dyr(records, tmp_path / "ieee39.dyr")
+    records = read_dyr(data / "ieee39_rlgc.dyr")
+    dyr = data / "ieee39_rlgc.dyr"
     mbase = {g.bus: g.mbase for g in read_raw(raw).generators}
-    rescaled = [dataclasses.replace(r, params=(*r.params[:6], *(v * mbase[r.bus] / 100.0 for v in r.params[6:8]),
-                                               *r.params[8:])) if r.model == "IEEEG1" else r for r in records]
+
+    def system_base(r):  # ANDES's reading: these fields on the system base
+        fields = {"IEEEG1": (6, 7), "IEESGO": (6,)}.get(r.model, ())
+        return dataclasses.replace(r, params=tuple(v * mbase[r.bus] / 100.0 if k in fields else v
+                                                   for k, v in enumerate(r.params)))
+
+    rescaled = [system_base(r) for r in records]
     andes_dyr = write_dyr(rescaled, tmp_path / "ieee39_andes.dyr")
     runs = []
     for h in (STEP, STEP / 2):
@@ -171,7 +175,7 @@ def test_detailed_machines_agree_with_andes_on_the_39_bus(tmp_path):
     v_andes = (4 * np.stack([np.interp(t1, t2, v2[:, j]) for j in range(v2.shape[1])], axis=1) - v1) / 3
     keep = np.abs(t1 - 1.0) > STEP + 1e-9
     case = DetailedCase(raw, dyr, swing="andes")
-    assert sorted({u.governor.MODEL for u in case.units if u.governor}) == ["IEEEG1", "TGOV1"]
+    assert sorted({u.governor.MODEL for u in case.units if u.governor}) == ["GAST", "IEEEG1", "IEESGO", "TGOV1"]
     run = case.simulate(10.0, [(1.0, [case.branch(16, 17)])], dt=STEP, rtol=1e-10, atol=1e-12)
     weight = np.array([u.machine.values["H"] * u.mbase for u in case.units])
     coi = np.interp(t1, run["t"], run["omega"] @ weight / weight.sum() - 1.0)

@@ -154,6 +154,15 @@ def test_kundurs_full_dyr_with_ieeet1_is_at_rest():
     assert np.max(np.abs(case.rhs(0.0, case.x0))) < 1e-12
 
 
+def test_the_39_bus_full_dyr_is_at_rest():
+    """RLGC's 39-bus DYR, every record modelled: GENROU x9 (saturated), GENCLS, IEEET1 x9 and the
+    governors TGOV1 x3, IEEEG1 x3, IEESGO x2, GAST."""
+    data = Path(__file__).parent / "data" / "psse"
+    case = DetailedCase(data / "ieee39_rlgc_v30.raw", data / "ieee39_rlgc.dyr", strict=True)
+    assert sorted({u.governor.MODEL for u in case.units if u.governor}) == ["GAST", "IEEEG1", "IEESGO", "TGOV1"]
+    assert np.max(np.abs(case.rhs(0.0, case.x0))) < 1e-8
+
+
 def test_the_result_converges_as_the_tolerance_tightens(tmp_path):
     case, (a, b) = load("TGOV1 (with ESAC1A)", tmp_path)
     event = [(T_EVENT, [case.branch(a, b)])]
@@ -209,11 +218,11 @@ def test_a_bad_record_is_named_with_its_field(record, words, tmp_path):
 
 
 def test_an_unmodelled_record_is_named_and_strict_refuses_it(tmp_path, caplog):
-    dyr = _write(tmp_path, GENROU_OK + "\n102 'IEESGO' 1 0 0 0.02 0.673 0.1 0.1 10 0.5 0.4 1 0 /")
+    dyr = _write(tmp_path, GENROU_OK + "\n102 'ESST4B' 1 0.02 3 0.3 3 1 -1 1 1 0 1 -1 0 0.3 1 0 0.1 1 0 /")
     with caplog.at_level(logging.WARNING, logger="gfm_env.detailed"):
         case = DetailedCase(GOLDEN / "GENROU" / "ThreeBusMulti.raw", dyr)
-    assert case.units[1].governor is None and "line 3: IEESGO" in caplog.text and "ignored" in caplog.text
-    with pytest.raises(PsseError, match="IEESGO at bus 102"):
+    assert case.units[1].exciter is None and "line 3: ESST4B" in caplog.text and "ignored" in caplog.text
+    with pytest.raises(PsseError, match="ESST4B at bus 102"):
         DetailedCase(GOLDEN / "GENROU" / "ThreeBusMulti.raw", dyr, strict=True)
 
 
