@@ -262,7 +262,7 @@ def test_dyr_records_we_do_not_model_get_one_message_each_and_strict_refuses(tmp
     none = tmp_path / "none.dyr"
     none.write_text("\n".join(KUNDUR_DYR.read_text().splitlines()[1:]) + "\n")
     with pytest.raises(PsseError, match=r"generator at bus 1 id '1' has no machine record \(GENCLS or GENROU or "
-                                        r"GENSAL\) in the DYR"):
+                                        r"GENSAL or GENROE\) in the DYR"):
         from_psse(SHIPPED["kundur"].with_suffix(".raw"), none)
 
 
