@@ -82,6 +82,34 @@ def _positive(where: str, model: str, values: dict[str, float], *names: str) -> 
             raise ModelError(f"{where}: {model} field {name} must be > 0, got {values[name]}")
 
 
+def _bypassable(where: str, model: str, values: dict[str, float], *names: str) -> None:
+    """Time constants and gains that may be 0 (PSS/E then bypasses their block), not negative."""
+    for name in names:
+        if values[name] < 0.0:
+            raise ModelError(f"{where}: {model} field {name} must be >= 0 (0 bypasses its block), got {values[name]}")
+
+
+def _proper(where: str, model: str, values: dict[str, float], lead: str, lag: str) -> None:
+    """A lead-lag whose lag is 0 must have no lead: it would be a pure derivative."""
+    if values[lag] == 0.0 and values[lead] != 0.0:
+        raise ModelError(f"{where}: {model} lead-lag {lead} = {values[lead]} with {lag} = 0 is a pure derivative")
+
+
+def _filtered(where: str, model: str, values: dict[str, float], gain: str, tc: str,
+              what: str = "rate feedback") -> None:
+    """A derivative path k s/(1 + sT) with a gain needs its filter T > 0."""
+    if values[gain] != 0.0 and values[tc] == 0.0:
+        raise ModelError(f"{where}: {model} {what} {gain} = {values[gain]} needs {tc} > 0")
+
+
+def exciter_saturation(values: dict[str, float], where: str, model: str) -> tuple[float, float]:
+    """(A, B) of an exciter's quadratic saturation through (E1, SE(E1)) and (E2, SE(E2));
+    none when E1 or SE(E1) is 0."""
+    if values["SE(E1)"] == 0.0 or values["E1"] == 0.0:
+        return 0.0, 0.0
+    return quadratic_saturation(values["SE(E1)"], values["SE(E2)"], where, model, values["E1"], values["E2"])
+
+
 def _ordered(where: str, model: str, values: dict[str, float], low: str, high: str) -> None:
     if values[high] < values[low]:
         raise ModelError(f"{where}: {model} limits {high} = {values[high]} < {low} = {values[low]}")
@@ -271,11 +299,8 @@ def sexs_derivatives(x: np.ndarray, p: np.ndarray, vt: float, vs: float, dx: np.
     u = vref - vt + vs
     dx[0] = (u - x[0]) / tb
     y = ratio * u + (1.0 - ratio) * x[0]
-    if te < T_ZERO:
-        dx[1] = 0.0
-        return clip(k * y, emin, emax)
-    dx[1] = lag_nonwindup(x[1], y, k, te, emin, emax)
-    return clip(x[1], emin, emax)
+    dx[1], efd = _regulator(x[1], y, k, te, emin, emax)
+    return efd
 
 
 # TGOV1 p: R, T1, VMAX, VMIN, T2, T3, Dt, then Pref    x: valve, lead-lag state
@@ -316,6 +341,30 @@ def _lead_lag(x: float, u: float, tn: float, td: float) -> tuple[float, float]:
 
 
 @njit(cache=True)
+def _transducer(x: float, vt: float, tr: float) -> tuple[float, float]:
+    """1/(1 + sTR) on the terminal voltage: (dx, Vm); TR = 0 passes Vt through."""
+    if tr >= T_ZERO:
+        return (vt - x) / tr, x
+    return 0.0, vt
+
+
+@njit(cache=True)
+def _regulator(x: float, u: float, k: float, t: float, lo: float, hi: float) -> tuple[float, float]:
+    """k/(1 + sT) with non-windup limits lo..hi: (dx, y); T = 0 is the limited gain k u."""
+    if t >= T_ZERO:
+        return lag_nonwindup(x, u, k, t, lo, hi), clip(x, lo, hi)
+    return 0.0, clip(k * u, lo, hi)
+
+
+@njit(cache=True)
+def _lag_or_bypass(x: float, u: float, k: float, t: float) -> tuple[float, float]:
+    """k/(1 + sT): (dx, y); T = 0 is the gain k u (PSS/E's bypass)."""
+    if t >= T_ZERO:
+        return (k * u - x) / t, x
+    return 0.0, k * u
+
+
+@njit(cache=True)
 def ieeest_derivatives(x: np.ndarray, p: np.ndarray, u: float, vt: float, dx: np.ndarray) -> float:
     """dx/dt of IEEEST with input u (the speed deviation); returns Vs."""
     a1, a2, a3, a4, a5, a6 = p[0], p[1], p[2], p[3], p[4], p[5]
@@ -334,12 +383,6 @@ def ieeest_derivatives(x: np.ndarray, p: np.ndarray, u: float, vt: float, dx: np
     if (vcu > 0.0 and vt > vcu) or (vcl > 0.0 and vt < vcl):
         return 0.0
     return vs
-
-
-@njit(cache=True)
-def _lag(x: float, u: float, k: float, t: float) -> float:
-    """d/dt of k/(1 + sT); T = 0 is bypassed by the caller."""
-    return (k * u - x) / t
 
 
 @njit(cache=True)
@@ -375,20 +418,10 @@ def esac1a_derivatives(x: np.ndarray, p: np.ndarray, vt: float, vs: float, ifd: 
     ve = max(x[3], 1e-9)
     vfe = kd * ifd + ke * ve + saturation(ve, sa, sb) * ve
     efd = ve * rectifier(kc * ifd / ve)
-    vm = vt
-    if tr >= T_ZERO:
-        dx[0] = (vt - x[0]) / tr
-        vm = x[0]
-    else:
-        dx[0] = 0.0
+    dx[0], vm = _transducer(x[0], vt, tr)
     dx[4], vf = _high_pass(x[4], vfe, kf, tf)
     dx[1], y = _lead_lag(x[1], vref + vs - vm - vf, tc, tb)
-    if ta >= T_ZERO:
-        dx[2] = lag_nonwindup(x[2], y, ka, ta, vamin, vamax)
-        va = clip(x[2], vamin, vamax)
-    else:
-        dx[2] = 0.0
-        va = clip(ka * y, vamin, vamax)
+    dx[2], va = _regulator(x[2], y, ka, ta, vamin, vamax)
     vr = clip(va, vrmin, vrmax)
     dx[3] = (vr - vfe) / te
     if x[3] <= 0.0 and dx[3] < 0.0:  # VE >= 0
@@ -403,20 +436,10 @@ def exst1_derivatives(x: np.ndarray, p: np.ndarray, vt: float, vs: float, ifd: f
     """dx/dt of EXST1 (IEEE ST1; the output limits Vt·VRMAX - KC·Ifd, Vt·VRMIN); returns Efd."""
     tr, vimax, vimin, tc, tb, ka, ta, vrmax, vrmin, kc, kf, tf, vref = (p[0], p[1], p[2], p[3], p[4], p[5], p[6],
                                                                         p[7], p[8], p[9], p[10], p[11], p[12])
-    vm = vt
-    if tr >= T_ZERO:
-        dx[0] = (vt - x[0]) / tr
-        vm = x[0]
-    else:
-        dx[0] = 0.0
-    vr = x[2]
-    dx[3], vf = _high_pass(x[3], vr, kf, tf)
+    dx[0], vm = _transducer(x[0], vt, tr)
+    dx[3], vf = _high_pass(x[3], x[2], kf, tf)
     dx[1], y = _lead_lag(x[1], clip(vref + vs - vm - vf, vimin, vimax), tc, tb)
-    if ta >= T_ZERO:
-        dx[2] = _lag(x[2], y, ka, ta)
-    else:
-        dx[2] = 0.0
-        vr = ka * y
+    dx[2], vr = _lag_or_bypass(x[2], y, ka, ta)
     return clip(vr, vt * vrmin, vt * vrmax - kc * ifd)
 
 
@@ -430,12 +453,7 @@ def esst1a_derivatives(x: np.ndarray, p: np.ndarray, vt: float, vs: float, ifd: 
     tr, vimax, vimin, tc, tb, tc1, tb1, ka, ta = p[0], p[1], p[2], p[3], p[4], p[5], p[6], p[7], p[8]
     vamax, vamin, vrmax, vrmin, kc, kf, tf, klr, ilr = p[9], p[10], p[11], p[12], p[13], p[14], p[15], p[16], p[17]
     vos, vref = p[18], p[19]
-    vm = vt
-    if tr >= T_ZERO:
-        dx[0] = (vt - x[0]) / tr
-        vm = x[0]
-    else:
-        dx[0] = 0.0
+    dx[0], vm = _transducer(x[0], vt, tr)
     limiter = max(klr * (ifd - ilr), 0.0)
     va = clip(x[3], vamin, vamax)
     va_sum = va - limiter + (vs if vos == 2.0 else 0.0)
@@ -458,24 +476,14 @@ def dc4b_derivatives(x: np.ndarray, p: np.ndarray, vt: float, vs: float, dx: np.
     sKF/(1 + sTF) of EFD."""
     tr, kp, ki, kd, td, vrmax, vrmin, ka, ta = p[0], p[1], p[2], p[3], p[4], p[5], p[6], p[7], p[8]
     ke, te, kf, tf, vemin, sa, sb, vref = p[9], p[10], p[11], p[12], p[13], p[18], p[19], p[20]
-    vm = vt
-    if tr >= T_ZERO:
-        dx[0] = (vt - x[0]) / tr
-        vm = x[0]
-    else:
-        dx[0] = 0.0
+    dx[0], vm = _transducer(x[0], vt, tr)
     efd = x[4]
     dx[5], vf = _high_pass(x[5], efd, kf, tf)
     err = vref + vs - vm - vf
     dx[1] = ki * err
     dx[2], yd = _high_pass(x[2], err, kd, td)
     pid = kp * err + x[1] + yd
-    if ta >= T_ZERO:
-        dx[3] = lag_nonwindup(x[3], pid, ka, ta, vrmin, vrmax)
-        vr = clip(x[3], vrmin, vrmax)
-    else:
-        dx[3] = 0.0
-        vr = clip(ka * pid, vrmin, vrmax)
+    dx[3], vr = _regulator(x[3], pid, ka, ta, vrmin, vrmax)
     dx[4] = (vr - (ke + saturation(efd, sa, sb)) * efd) / te
     if efd <= vemin and dx[4] < 0.0:
         dx[4] = 0.0
@@ -490,21 +498,11 @@ def ieeet1_derivatives(x: np.ndarray, p: np.ndarray, vt: float, vs: float, dx: n
     exciter TE dEFD/dt = VR - (KE + SE(EFD)) EFD, rate feedback sKF/(1 + sTF)); returns Efd."""
     tr, ka, ta, vrmax, vrmin, ke, te, kf, tf = p[0], p[1], p[2], p[3], p[4], p[5], p[6], p[7], p[8]
     sa, sb, vref = p[14], p[15], p[16]
-    vm = vt
-    if tr >= T_ZERO:
-        dx[0] = (vt - x[0]) / tr
-        vm = x[0]
-    else:
-        dx[0] = 0.0
+    dx[0], vm = _transducer(x[0], vt, tr)
     efd = x[2]
     dx[3], vf = _high_pass(x[3], efd, kf, tf)
     u = vref + vs - vm - vf
-    if ta >= T_ZERO:
-        dx[1] = lag_nonwindup(x[1], u, ka, ta, vrmin, vrmax)
-        vr = clip(x[1], vrmin, vrmax)
-    else:
-        dx[1] = 0.0
-        vr = clip(ka * u, vrmin, vrmax)
+    dx[1], vr = _regulator(x[1], u, ka, ta, vrmin, vrmax)
     dx[2] = (vr - (ke + saturation(efd, sa, sb)) * efd) / te
     return efd
 
@@ -525,11 +523,7 @@ def ieeeg1_derivatives(x: np.ndarray, p: np.ndarray, omega: float, dx: np.ndarra
     u = clip(x[1], pmin, pmax)
     pm = 0.0
     for s, (t, kh) in enumerate(((p[8], p[9]), (p[11], p[12]), (p[14], p[15]), (p[17], p[18]))):
-        if t >= T_ZERO:
-            dx[2 + s] = (u - x[2 + s]) / t
-            u = x[2 + s]
-        else:
-            dx[2 + s] = 0.0
+        dx[2 + s], u = _lag_or_bypass(x[2 + s], u, 1.0, t)
         pm += kh * u
     return pm
 
@@ -542,32 +536,11 @@ def ieesgo_derivatives(x: np.ndarray, p: np.ndarray, omega: float, dx: np.ndarra
     the reheater K2/(1 + sT5), the crossover K3/(1 + sT6); Pm = (1 - K2) F3 + (1 - K3) F4 + F5."""
     t1, t2, t3, t4, t5, t6, k1, k2, k3, pmax, pmin, pref = (p[0], p[1], p[2], p[3], p[4], p[5], p[6], p[7], p[8],
                                                            p[9], p[10], p[11])
-    u = k1 * (omega - 1.0)
-    if t1 >= T_ZERO:
-        dx[0] = (u - x[0]) / t1
-        u = x[0]
-    else:
-        dx[0] = 0.0
+    dx[0], u = _lag_or_bypass(x[0], omega - 1.0, k1, t1)
     dx[1], y = _lead_lag(x[1], u, t2, t3)
-    valve = clip(pref - y, pmin, pmax)
-    if t4 >= T_ZERO:
-        dx[2] = (valve - x[2]) / t4
-        f3 = x[2]
-    else:
-        dx[2] = 0.0
-        f3 = valve
-    if t5 >= T_ZERO:
-        dx[3] = (k2 * f3 - x[3]) / t5
-        f4 = x[3]
-    else:
-        dx[3] = 0.0
-        f4 = k2 * f3
-    if t6 >= T_ZERO:
-        dx[4] = (k3 * f4 - x[4]) / t6
-        f5 = x[4]
-    else:
-        dx[4] = 0.0
-        f5 = k3 * f4
+    dx[2], f3 = _lag_or_bypass(x[2], clip(pref - y, pmin, pmax), 1.0, t4)
+    dx[3], f4 = _lag_or_bypass(x[3], f3, k2, t5)
+    dx[4], f5 = _lag_or_bypass(x[4], f4, k3, t6)
     return (1.0 - k2) * f3 + (1.0 - k3) * f4 + f5
 
 
@@ -831,17 +804,14 @@ class IEEEST(Control):
 
     @classmethod
     def validate(cls, v: dict[str, float], where: str) -> None:
-        for name in ("A1", "A2", "A3", "A4", "A5", "A6", "T1", "T2", "T3", "T4", "T5", "T6"):
-            if v[name] < 0.0:
-                raise ModelError(f"{where}: IEEEST field {name} must be >= 0, got {v[name]}")
+        _bypassable(where, cls.MODEL, v, "A1", "A2", "A3", "A4", "A5", "A6", "T1", "T2", "T3", "T4", "T5", "T6")
         # PSS/E bypasses a block whose denominator time constants are zero; a numerator above
         # its denominator's order would be a pure derivative, which no record may ask for.
         if (v["A2"] == 0.0 and v["A6"] != 0.0) or (v["A1"] == 0.0 and v["A2"] == 0.0 and v["A5"] != 0.0):
             raise ModelError(f"{where}: IEEEST filter numerator (A5 = {v['A5']}, A6 = {v['A6']}) is of higher "
                              f"order than its denominator (A1 = {v['A1']}, A2 = {v['A2']})")
-        for tn, td in (("T1", "T2"), ("T3", "T4")):
-            if v[td] == 0.0 and v[tn] != 0.0:
-                raise ModelError(f"{where}: IEEEST lead-lag {tn} = {v[tn]} with {td} = 0 is a pure derivative")
+        _proper(where, cls.MODEL, v, "T1", "T2")
+        _proper(where, cls.MODEL, v, "T3", "T4")
         _positive(where, cls.MODEL, v, "T6")
         _ordered(where, cls.MODEL, v, "LSMIN", "LSMAX")
 
@@ -860,26 +830,16 @@ class ESAC1A(Control):
     @classmethod
     def validate(cls, v: dict[str, float], where: str) -> None:
         _positive(where, cls.MODEL, v, "TE", "KA")
-        for name in ("TR", "TB", "TC", "TA", "TF", "KC", "KD"):
-            if v[name] < 0.0:
-                raise ModelError(f"{where}: ESAC1A field {name} must be >= 0 (0 bypasses its block), got {v[name]}")
-        if v["TB"] == 0.0 and v["TC"] != 0.0:
-            raise ModelError(f"{where}: ESAC1A lead-lag TC = {v['TC']} with TB = 0 is a pure derivative")
-        if v["KF"] != 0.0 and v["TF"] == 0.0:
-            raise ModelError(f"{where}: ESAC1A rate feedback KF = {v['KF']} needs TF > 0")
+        _bypassable(where, cls.MODEL, v, "TR", "TB", "TC", "TA", "TF", "KC", "KD")
+        _proper(where, cls.MODEL, v, "TC", "TB")
+        _filtered(where, cls.MODEL, v, "KF", "TF")
         _ordered(where, cls.MODEL, v, "VAMIN", "VAMAX")
         _ordered(where, cls.MODEL, v, "VRMIN", "VRMAX")
-        cls._sat(v, where)
-
-    @classmethod
-    def _sat(cls, v: dict[str, float], where: str) -> tuple[float, float]:
-        if v["SE(E1)"] == 0.0 or v["E1"] == 0.0:
-            return 0.0, 0.0
-        return quadratic_saturation(v["SE(E1)"], v["SE(E2)"], where, cls.MODEL, v["E1"], v["E2"])
+        exciter_saturation(v, where, cls.MODEL)
 
     def init(self, efd: float, vt: float, ifd: float) -> tuple[np.ndarray, np.ndarray]:
         v = self.values
-        a, b = self._sat(v, self.where)
+        a, b = exciter_saturation(v, self.where, self.MODEL)
         ve = efd
         for _ in range(100):  # Efd = VE FEX(KC Ifd / VE): a fixed point, FEX in (0, 1]
             fex = rectifier(v["KC"] * ifd / ve)
@@ -906,13 +866,9 @@ class EXST1(Control):
     @classmethod
     def validate(cls, v: dict[str, float], where: str) -> None:
         _positive(where, cls.MODEL, v, "KA")
-        for name in ("TR", "TB", "TC", "TA", "TF", "KC"):
-            if v[name] < 0.0:
-                raise ModelError(f"{where}: EXST1 field {name} must be >= 0 (0 bypasses its block), got {v[name]}")
-        if v["TB"] == 0.0 and v["TC"] != 0.0:
-            raise ModelError(f"{where}: EXST1 lead-lag TC = {v['TC']} with TB = 0 is a pure derivative")
-        if v["KF"] != 0.0 and v["TF"] == 0.0:
-            raise ModelError(f"{where}: EXST1 rate feedback KF = {v['KF']} needs TF > 0")
+        _bypassable(where, cls.MODEL, v, "TR", "TB", "TC", "TA", "TF", "KC")
+        _proper(where, cls.MODEL, v, "TC", "TB")
+        _filtered(where, cls.MODEL, v, "KF", "TF")
         _ordered(where, cls.MODEL, v, "VIMIN", "VIMAX")
         _ordered(where, cls.MODEL, v, "VRMIN", "VRMAX")
 
@@ -945,14 +901,10 @@ class ESST1A(Control):
     @classmethod
     def validate(cls, v: dict[str, float], where: str) -> None:
         _positive(where, cls.MODEL, v, "KA", "TA")
-        for name in ("TR", "TB", "TC", "TB1", "TC1", "TF", "KC", "KLR"):
-            if v[name] < 0.0:
-                raise ModelError(f"{where}: ESST1A field {name} must be >= 0 (0 bypasses its block), got {v[name]}")
-        for tn, td in (("TC", "TB"), ("TC1", "TB1")):
-            if v[td] == 0.0 and v[tn] != 0.0:
-                raise ModelError(f"{where}: ESST1A lead-lag {tn} = {v[tn]} with {td} = 0 is a pure derivative")
-        if v["KF"] != 0.0 and v["TF"] == 0.0:
-            raise ModelError(f"{where}: ESST1A rate feedback KF = {v['KF']} needs TF > 0")
+        _bypassable(where, cls.MODEL, v, "TR", "TB", "TC", "TB1", "TC1", "TF", "KC", "KLR")
+        _proper(where, cls.MODEL, v, "TC", "TB")
+        _proper(where, cls.MODEL, v, "TC1", "TB1")
+        _filtered(where, cls.MODEL, v, "KF", "TF")
         for lo, hi in (("VIMIN", "VIMAX"), ("VAMIN", "VAMAX"), ("VRMIN", "VRMAX")):
             _ordered(where, cls.MODEL, v, lo, hi)
 
@@ -978,25 +930,15 @@ class DC4B(Control):
     @classmethod
     def validate(cls, v: dict[str, float], where: str) -> None:
         _positive(where, cls.MODEL, v, "TE", "KA")
-        for name in ("TR", "TD", "TA", "TF", "KI", "KD", "KF"):
-            if v[name] < 0.0:
-                raise ModelError(f"{where}: DC4B field {name} must be >= 0 (0 bypasses its block), got {v[name]}")
-        if v["KD"] != 0.0 and v["TD"] == 0.0:
-            raise ModelError(f"{where}: DC4B derivative gain KD = {v['KD']} needs TD > 0")
-        if v["KF"] != 0.0 and v["TF"] == 0.0:
-            raise ModelError(f"{where}: DC4B rate feedback KF = {v['KF']} needs TF > 0")
+        _bypassable(where, cls.MODEL, v, "TR", "TD", "TA", "TF", "KI", "KD", "KF")
+        _filtered(where, cls.MODEL, v, "KD", "TD", "derivative gain")
+        _filtered(where, cls.MODEL, v, "KF", "TF")
         _ordered(where, cls.MODEL, v, "VRMIN", "VRMAX")
-        cls._sat(v, where)
-
-    @classmethod
-    def _sat(cls, v: dict[str, float], where: str) -> tuple[float, float]:
-        if v["SE(E1)"] == 0.0 or v["E1"] == 0.0:
-            return 0.0, 0.0
-        return quadratic_saturation(v["SE(E1)"], v["SE(E2)"], where, cls.MODEL, v["E1"], v["E2"])
+        exciter_saturation(v, where, cls.MODEL)
 
     def init(self, efd: float, vt: float) -> tuple[np.ndarray, np.ndarray]:
         v = self.values
-        a, b = self._sat(v, self.where)
+        a, b = exciter_saturation(v, self.where, self.MODEL)
         vr = (v["KE"] + saturation(efd, a, b)) * efd
         if not (v["VRMIN"] <= vr <= v["VRMAX"] and efd >= v["VEMIN"]):
             raise ModelError(f"{self.where}: DC4B cannot hold the initial Efd = {efd:.4f} (VR = {vr:.4f}, "
@@ -1018,26 +960,17 @@ class IEEET1(Control):
     @classmethod
     def validate(cls, v: dict[str, float], where: str) -> None:
         _positive(where, cls.MODEL, v, "KA", "TE")
-        for name in ("TR", "TA", "TF", "KF"):
-            if v[name] < 0.0:
-                raise ModelError(f"{where}: IEEET1 field {name} must be >= 0 (0 bypasses its block), got {v[name]}")
-        if v["KF"] != 0.0 and v["TF"] == 0.0:
-            raise ModelError(f"{where}: IEEET1 rate feedback KF = {v['KF']} needs TF > 0")
+        _bypassable(where, cls.MODEL, v, "TR", "TA", "TF", "KF")
+        _filtered(where, cls.MODEL, v, "KF", "TF")
         if v["KE"] == 0.0:
             raise ModelError(f"{where}: IEEET1 field KE = 0 asks PSS/E to compute KE at initialisation, which is not "
                              "modelled: give KE")
         _ordered(where, cls.MODEL, v, "VRMIN", "VRMAX")
-        cls._sat(v, where)
-
-    @classmethod
-    def _sat(cls, v: dict[str, float], where: str) -> tuple[float, float]:
-        if v["SE(E1)"] == 0.0 or v["E1"] == 0.0:
-            return 0.0, 0.0
-        return quadratic_saturation(v["SE(E1)"], v["SE(E2)"], where, cls.MODEL, v["E1"], v["E2"])
+        exciter_saturation(v, where, cls.MODEL)
 
     def init(self, efd: float, vt: float) -> tuple[np.ndarray, np.ndarray]:
         v = self.values
-        a, b = self._sat(v, self.where)
+        a, b = exciter_saturation(v, self.where, self.MODEL)
         vr = (v["KE"] + saturation(efd, a, b)) * efd
         if not v["VRMIN"] <= vr <= v["VRMAX"]:
             raise ModelError(f"{self.where}: IEEET1 cannot hold the initial Efd = {efd:.4f} (VR = {vr:.4f}, "
@@ -1064,11 +997,8 @@ class IEEEG1(Control):
     @classmethod
     def validate(cls, v: dict[str, float], where: str) -> None:
         _positive(where, cls.MODEL, v, "T3")
-        for name in ("T1", "T2", "T4", "T5", "T6", "T7"):
-            if v[name] < 0.0:
-                raise ModelError(f"{where}: IEEEG1 field {name} must be >= 0 (0 bypasses its block), got {v[name]}")
-        if v["T1"] == 0.0 and v["T2"] != 0.0:
-            raise ModelError(f"{where}: IEEEG1 lead-lag T2 = {v['T2']} with T1 = 0 is a pure derivative")
+        _bypassable(where, cls.MODEL, v, "T1", "T2", "T4", "T5", "T6", "T7")
+        _proper(where, cls.MODEL, v, "T2", "T1")
         if v["K2"] or v["K4"] or v["K6"] or v["K8"]:
             raise ModelError(f"{where}: IEEEG1 low-pressure fractions K2, K4, K6, K8 need a second machine, which is "
                              "not modelled")
@@ -1096,11 +1026,8 @@ class IEESGO(Control):
 
     @classmethod
     def validate(cls, v: dict[str, float], where: str) -> None:
-        for name in ("T1", "T2", "T3", "T4", "T5", "T6"):
-            if v[name] < 0.0:
-                raise ModelError(f"{where}: IEESGO field {name} must be >= 0 (0 bypasses its block), got {v[name]}")
-        if v["T3"] == 0.0 and v["T2"] != 0.0:
-            raise ModelError(f"{where}: IEESGO lead-lag T2 = {v['T2']} with T3 = 0 is a pure derivative")
+        _bypassable(where, cls.MODEL, v, "T1", "T2", "T3", "T4", "T5", "T6")
+        _proper(where, cls.MODEL, v, "T2", "T3")
         _ordered(where, cls.MODEL, v, "PMIN", "PMAX")
 
     def init(self, pm: float) -> tuple[np.ndarray, np.ndarray]:
