@@ -80,7 +80,8 @@ class DetailedCase:
             ``"andes"`` (ANDES's, torque taken as power: its cross-checks), :func:`gfm_env.machines.shaft`.
 
     Raises:
-        PsseError: the reader's errors, a machine without a machine record.
+        PsseError: the reader's errors (a machine without a machine record among them), and
+            under ``strict`` a record we do not model.
         ModelError: a record whose numbers its model cannot take (names the record and field).
     """
 
@@ -99,28 +100,12 @@ class DetailedCase:
             by_unit.setdefault((rec.bus, rec.id), []).append(rec)
         self.units: list[Unit] = []
         for g in gens:
-            recs = by_unit.pop((g.bus, g.id), [])
-            machine_recs = [r for r in recs if r.model in m.MACHINES]
-            if not machine_recs:
-                raise PsseError(dyr, None, f"generator at bus {g.bus} id {g.id!r} has no machine record "
-                                           f"({' or '.join(m.MACHINES)})")
-            rec = machine_recs[0]
-            cls = m.MACHINES[rec.model]
-            machine = cls.from_dyr(rec.params, rec.where())
+            machine, controls, unmodelled = m.unit_models(by_unit.pop((g.bus, g.id), []), g.bus, g.id)
+            for rec in unmodelled:
+                self._unmodelled(rec, strict)
             if isinstance(machine, m.GENCLS):
                 machine = m.GENCLS(machine.values, machine.where, xsource=g.zx)
-            unit = Unit(g.bus, g.id, self.case.bus_index[g.bus], g.mbase, g.zr, machine)
-            for rec in recs:
-                if rec.model in m.MACHINES:
-                    continue
-                ctrl_cls = m.CONTROLS.get(rec.model)
-                if ctrl_cls is None:
-                    self._unmodelled(rec, strict)
-                    continue
-                ctrl = ctrl_cls.from_dyr(rec.params, rec.where())
-                if getattr(unit, ctrl.KIND) is not None:
-                    raise m.ModelError(f"{rec.where()}: a second {ctrl.KIND} for one machine")
-                setattr(unit, ctrl.KIND, ctrl)
+            unit = Unit(g.bus, g.id, self.case.bus_index[g.bus], g.mbase, g.zr, machine, **controls)
             self.units.append(unit)
         for recs in by_unit.values():
             for rec in recs:

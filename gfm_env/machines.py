@@ -1329,6 +1329,36 @@ def detailed_derivatives(x: np.ndarray, sgp: np.ndarray, Er: np.ndarray, Ei: np.
             dx[off + X_MACHINE + k] = dxm[2 + k]
 
 
+def unit_models(records: list, bus: int, id_: str) -> tuple[Machine, dict[str, Control], list]:
+    """One generator's models from its DYR records: the machine (its first machine record),
+    its controls by kind (``"exciter"``, ``"governor"``, ``"stabiliser"``), and the records no
+    model here takes (the caller says what it does with them).
+
+    Raises:
+        ModelError: no machine record, a record whose numbers its model cannot take, or two
+            controls of one kind.
+    """
+    mrec = next((r for r in records if r.model in MACHINES), None)
+    if mrec is None:
+        raise ModelError(f"generator at bus {bus} id {id_!r} has no machine record ({' or '.join(MACHINES)}) "
+                         "in the DYR")
+    machine = MACHINES[mrec.model].from_dyr(mrec.params, mrec.where())
+    controls: dict[str, Control] = {}
+    unmodelled = []
+    for rec in records:
+        if rec is mrec:
+            continue
+        ctrl_cls = CONTROLS.get(rec.model)
+        if ctrl_cls is None:
+            unmodelled.append(rec)
+            continue
+        ctrl = ctrl_cls.from_dyr(rec.params, rec.where())
+        if ctrl.KIND in controls:
+            raise ModelError(f"{rec.where()}: a second {ctrl.KIND} for one machine")
+        controls[ctrl.KIND] = ctrl
+    return machine, controls, unmodelled
+
+
 @dataclass(frozen=True, eq=False)
 class DetailedGenerators:
     """The grid's machines with their DYR models, for the batched engine: packed parameters
@@ -1386,31 +1416,17 @@ class DetailedGenerators:
         units = []
         for k in range(ns):
             key = (int(gen_bus[k]), gen_id[k] if gen_id is not None else "1")
-            recs = by_unit.get(key, [])
-            mrec = next((r for r in recs if r.model in MACHINES), None)
-            if mrec is None:
-                raise ModelError(f"generator at bus {key[0]} id {key[1]!r} has no machine record "
-                                 f"({' or '.join(MACHINES)}) in the DYR")
-            machine = MACHINES[mrec.model].from_dyr(mrec.params, mrec.where())
+            machine, controls, unmodelled = unit_models(by_unit.get(key, []), *key)
+            if strict and unmodelled:
+                rec = unmodelled[0]
+                raise ModelError(f"{rec.where()}: {rec.model} is not modelled (strict)")
+            # (without strict the reader has named each unmodelled record once: gfm_env.grid.psse_case)
             if inertia_scale != 1.0 or damping_scale != 1.0:
                 scaled = {"H": machine.values["H"] * inertia_scale, "D": machine.values["D"] * damping_scale}
                 machine = dataclasses.replace(machine, values={**machine.values, **scaled})
             ratio = gen_mva[k] / sbase
             if isinstance(machine, GENCLS):
                 machine = GENCLS(machine.values, machine.where, xsource=float(xd_p[k] * ratio))
-            controls: dict[str, Control] = {}
-            for rec in recs:
-                if rec is mrec:
-                    continue
-                ctrl_cls = CONTROLS.get(rec.model)
-                if ctrl_cls is None:
-                    if strict:
-                        raise ModelError(f"{rec.where()}: {rec.model} is not modelled (strict)")
-                    continue  # the reader has said so once already (gfm_env.grid.psse_case)
-                ctrl = ctrl_cls.from_dyr(rec.params, rec.where())
-                if ctrl.KIND in controls:
-                    raise ModelError(f"{rec.where()}: a second {ctrl.KIND} for one machine")
-                controls[ctrl.KIND] = ctrl
             vt = complex(V[k])
             i = complex(np.conj(S[k] / vt)) / ratio  # machine base
             r = float(ra[k]) if ra is not None else 0.0
@@ -1433,13 +1449,13 @@ class DetailedGenerators:
             x_sg[:, k] = xm[0], xm[1] - 1.0
             base = k * N_EXTRA
             x_extra[base + X_MACHINE:base + X_MACHINE + len(xm) - 2] = xm[2:]
-            for kind, codes, prow, xrow in (("exciter", EXCITER_CODES, P_EXCITER, X_EXCITER),
-                                            ("governor", GOVERNOR_CODES, P_GOVERNOR, X_GOVERNOR),
-                                            ("stabiliser", STABILISER_CODES, P_STABILISER, X_STABILISER)):
+            for kind, codes, code_row, prow, xrow in (
+                    ("exciter", EXCITER_CODES, D_EXCITER, P_EXCITER, X_EXCITER),
+                    ("governor", GOVERNOR_CODES, D_GOVERNOR, P_GOVERNOR, X_GOVERNOR),
+                    ("stabiliser", STABILISER_CODES, D_STABILISER, P_STABILISER, X_STABILISER)):
                 if kind in ctl:
                     xs, ps = ctl[kind]
-                    sgp[{"exciter": D_EXCITER, "governor": D_GOVERNOR, "stabiliser": D_STABILISER}[kind], k] = \
-                        codes[controls[kind].MODEL]
+                    sgp[code_row, k] = codes[controls[kind].MODEL]
                     sgp[prow:prow + len(ps), k] = ps
                     x_extra[base + xrow:base + xrow + len(xs)] = xs
             units.append((machine, controls.get("exciter"), controls.get("governor"), controls.get("stabiliser")))
