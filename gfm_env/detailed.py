@@ -1,10 +1,13 @@
 """A reference integrator for detailed machines: a RAW + DYR case, its machines' DYR models,
 an algebraic network, SciPy's integrator.
 
-The models are :mod:`gfm_env.machines`' compiled equations; this module wires them to a
-network and integrates them to tight tolerances, one case at a time. It is what the golden
-tests (``tests/test_detailed.py``, PSS/E's own traces) and the ANDES cross-checks run; it is
-not the batched engine (:mod:`gfm_env.solver`), which still integrates classical machines.
+The machines are packed and wired exactly as the batched engine packs them
+(:class:`gfm_env.machines.DetailedGenerators`, :func:`gfm_env.machines.machine_derivatives`):
+what differs is the network (the full bus admittance solved at each call, not Kron-reduced),
+the absence of GFMs and the integrator (SciPy's, to tight tolerances, one case at a time). So
+the golden tests (``tests/test_detailed.py``, PSS/E's own traces) and the ANDES cross-checks
+check the engine's own machine code, and ``tests/test_detailed_engine.py`` its reduction and
+solver against this.
 
 The network: every machine is a source (its sub-transient EMF, GENCLS's EMF) behind
 R + jX''d (ZSORCE's R, the model's X''d; GENCLS: ZSORCE), every load a constant admittance
@@ -22,7 +25,7 @@ from __future__ import annotations
 import logging
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -36,9 +39,9 @@ from gfm_env.psse import DyrRecord, PsseError, read_dyr, read_raw
 logger = logging.getLogger(__name__)
 
 
-@dataclass
+@dataclass(frozen=True)
 class Unit:
-    """One machine with its controls: models, packed parameters, its slice of the state."""
+    """One machine with its controls (the models read from its DYR records)."""
 
     bus: int
     id: str
@@ -46,27 +49,13 @@ class Unit:
     mbase: float
     r: float
     machine: m.Machine
-    p: np.ndarray = field(default_factory=lambda: np.zeros(0))
     exciter: m.Control | None = None
     governor: m.Control | None = None
     stabiliser: m.Control | None = None
-    p_exciter: np.ndarray = field(default_factory=lambda: np.zeros(0))
-    p_governor: np.ndarray = field(default_factory=lambda: np.zeros(0))
-    p_stabiliser: np.ndarray = field(default_factory=lambda: np.zeros(0))
-    slices: dict[str, slice] = field(default_factory=dict)
-    efd0: float = 0.0
-    pm0: float = 0.0
 
     @property
     def name(self) -> str:
         return f"{self.machine.MODEL} at bus {self.bus} id {self.id!r}"
-
-
-_DERIVATIVES = {"GENROU": m.genrou_derivatives, "GENROE": m.genrou_derivatives, "GENSAL": m.gensal_derivatives,
-                "GENCLS": m.gencls_derivatives}
-
-
-_EXCITERS = {"ESAC1A": m.esac1a_derivatives, "EXST1": m.exst1_derivatives, "ESST1A": m.esst1a_derivatives}
 
 
 class DetailedCase:
@@ -94,24 +83,14 @@ class DetailedCase:
         records = read_dyr(dyr)
         self.case, _ = psse_case(raw_rec, records, notices=logging.DEBUG)
         self.sbase, self.wb = raw_rec.sbase, 2.0 * math.pi * raw_rec.frequency
-        gens = [g for g in raw_rec.generators if g.status]
-        by_unit: dict[tuple[int, str], list[DyrRecord]] = {}
+        self.gens = [g for g in raw_rec.generators if g.status]
+        self.records = records
+        in_service = {(g.bus, g.id) for g in self.gens}
         for rec in records:
-            by_unit.setdefault((rec.bus, rec.id), []).append(rec)
-        self.units: list[Unit] = []
-        for g in gens:
-            machine, controls, unmodelled = m.unit_models(by_unit.pop((g.bus, g.id), []), g.bus, g.id)
-            for rec in unmodelled:
-                self._unmodelled(rec, strict)
-            if isinstance(machine, m.GENCLS):
-                machine = m.GENCLS(machine.values, machine.where, xsource=g.zx)
-            unit = Unit(g.bus, g.id, self.case.bus_index[g.bus], g.mbase, g.zr, machine, **controls)
-            self.units.append(unit)
-        for recs in by_unit.values():
-            for rec in recs:
+            if (rec.bus, rec.id) not in in_service:
                 self._unmodelled(rec, strict, "names no generator in service of the RAW")
         self.out: tuple[int, ...] = ()
-        self._initialise()
+        self._initialise(strict)
 
     @staticmethod
     def _unmodelled(rec: DyrRecord, strict: bool, why: str = "is not modelled") -> None:
@@ -126,12 +105,8 @@ class DetailedCase:
         """The bus admittance with the loads as admittances and the sources' admittances."""
         Y = build_ybus(self.case, self.out).copy()
         Y[np.diag_indices_from(Y)] += self.y_load
-        for u in self.units:
-            Y[u.row, u.row] += self._y_source(u)
+        np.add.at(Y, (self.rows, self.rows), self.y_src)
         return Y
-
-    def _y_source(self, u: Unit) -> complex:
-        return (u.mbase / self.sbase) / (u.r + 1j * u.machine.xpp)
 
     def set_out(self, branches: Sequence[int]) -> None:
         """Take the branch rows ``branches`` out of service (from now on)."""
@@ -161,97 +136,76 @@ class DetailedCase:
         return va * np.conj(i) * self.sbase
 
     def bus_voltages(self, x: np.ndarray) -> np.ndarray:
-        inj = np.zeros(self.case.n_bus, dtype=complex)
-        for u in self.units:
-            inj[u.row] += self._y_source(u) * self._source_ri(u, x)
-        return self._lu @ inj
+        return self._solve(x)[2]
 
-    def _source_ri(self, u: Unit, x: np.ndarray) -> complex:
-        xs = x[u.slices["machine"]]
-        ed, eq = m.source_of(u.machine, xs, u.p)
-        return complex(ed, eq) * np.exp(1j * (xs[0] - math.pi / 2))
+    def _solve(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The sources' EMFs and currents (system base) and the bus voltages at state ``x``."""
+        E = np.empty(len(self.units) * 2)
+        Er, Ei = E[:len(self.units)], E[len(self.units):]
+        m.detailed_emfs(x, self.sgp, Er, Ei)
+        e = Er + 1j * Ei
+        inj = np.zeros(self.case.n_bus, dtype=complex)
+        np.add.at(inj, self.rows, self.y_src * e)
+        V = self._lu @ inj
+        return e, self.y_src * (e - V[self.rows]), V
 
     # -- initialisation -----------------------------------------------------------------------------
-    def _initialise(self) -> None:
+    def _initialise(self, strict: bool) -> None:
+        """The machines at the power flow's equilibrium, as the batched engine packs them
+        (:class:`gfm_env.machines.DetailedGenerators`; no GFM blocks: the further states
+        follow the machines' delta and speed deviation)."""
         c = self.case
         V = base_power_flow(c, str(self.raw_path))
         self.v0 = V
-        Y = build_ybus(c)
-        s_bus = V * np.conj(Y @ V) + (c.p_load + 1j * c.q_load)  # generation per bus
         self.y_load = np.conj(c.p_load + 1j * c.q_load) / np.abs(V) ** 2
-        pg_bus: dict[int, float] = {}
-        for u, pg in zip(self.units, c.pg):
-            pg_bus[u.row] = pg_bus.get(u.row, 0.0) + pg
-        states: list[np.ndarray] = []
-        n = 0
-        for u, pg in zip(self.units, c.pg):
-            share = pg / pg_bus[u.row] if pg_bus[u.row] else 1.0 / sum(v.row == u.row for v in self.units)
-            s = s_bus[u.row] * share * self.sbase / u.mbase  # machine base
-            vt = V[u.row]
-            i = np.conj(s / vt)
-            xm, u.p, efd, pm = m.init_machine(u.machine, u.r, vt, i, self.wb)
-            u.efd0, u.pm0 = efd, pm
-            controls = m.init_controls(u.machine, xm, u.p, i, abs(vt), efd, pm, u.exciter, u.governor, u.stabiliser)
-            blocks = [("machine", xm)]
-            for kind, (xb, pb) in controls.items():
-                setattr(u, f"p_{kind}", pb)
-                blocks.append((kind, xb))
-            for name, xb in blocks:
-                u.slices[name] = slice(n, n + len(xb))
-                n += len(xb)
-                states.append(xb)
-        self.x0 = np.concatenate(states)
+        rows = np.array([c.bus_index[g.bus] for g in self.gens])
+        s_bus = V * np.conj(build_ybus(c) @ V) + (c.p_load + 1j * c.q_load)  # generation per bus
+        pg_bus = np.zeros(c.n_bus)
+        np.add.at(pg_bus, rows, c.pg)
+        n_at = np.bincount(rows, minlength=c.n_bus)
+        share = np.where(pg_bus[rows] != 0, c.pg / np.where(pg_bus[rows] != 0, pg_bus[rows], 1.0), 1.0 / n_at[rows])
+        ns = len(self.gens)
+        gens = m.DetailedGenerators.from_records(
+            self.records, c.gen_bus, c.gen_id, c.gen_mva, c.xd_p, self.sbase, V[rows], s_bus[rows] * share, 2 * ns,
+            self.wb, ra=np.array([g.zr for g in self.gens]), swing=self.swing)
+        for rec in gens.unmodelled:
+            self._unmodelled(rec, strict)
+        self.units = [Unit(g.bus, g.id, int(row), g.mbase, g.zr, *models)
+                      for g, row, models in zip(self.gens, rows, gens.units)]
+        self.rows, self.sgp = rows, gens.sgp
+        self.y_src = 1.0 / gens.source_reactance()
+        self.x0 = np.concatenate([gens.x_sg.ravel(), gens.x_extra])
+        # The states the models use: the engine's blocks are sized for the largest model of each
+        # kind, and integrating the unused (constant) ones would loosen the error norm.
+        used = [np.arange(2 * ns)]
+        for k, (machine, *controls) in enumerate(gens.units):
+            base = 2 * ns + k * m.N_EXTRA
+            used.append(base + m.X_MACHINE + np.arange(len(machine.STATES) - 2))
+            for ctrl, first in zip(controls, (m.X_EXCITER, m.X_GOVERNOR, m.X_STABILISER)):
+                if ctrl is not None:
+                    used.append(base + first + np.arange(ctrl.N_STATES))
+        self.used = np.concatenate(used)
         self.set_out(())
 
     # -- dynamics ----------------------------------------------------------------------------------
-    def rhs(self, t: float, x: np.ndarray, out: dict | None = None) -> np.ndarray:
-        V = self.bus_voltages(x)
-        dx = np.zeros_like(x)
-        for u in self.units:
-            sm = u.slices["machine"]
-            xs = x[sm]
-            e = self._source_ri(u, x)
-            i_ri = (e - V[u.row]) / (u.r + 1j * u.machine.xpp)  # machine base
-            rot = np.exp(-1j * (xs[0] - math.pi / 2))
-            i_dq = i_ri * rot
-            vt = abs(V[u.row])
-            vs = 0.0
-            if u.stabiliser is not None:
-                ss = u.slices["stabiliser"]
-                d = np.zeros(ss.stop - ss.start)
-                vs = m.ieeest_derivatives(x[ss], u.p_stabiliser, xs[1] - 1.0, vt, d)
-                dx[ss] = d
-            efd = u.efd0
-            if u.exciter is not None:
-                se = u.slices["exciter"]
-                d = np.zeros(se.stop - se.start)
-                kind = u.exciter.MODEL
-                if kind == "SEXS":
-                    efd = m.sexs_derivatives(x[se], u.p_exciter, vt, vs, d)
-                elif kind == "DC4B":
-                    efd = m.dc4b_derivatives(x[se], u.p_exciter, vt, vs, d)
-                elif kind == "IEEET1":
-                    efd = m.ieeet1_derivatives(x[se], u.p_exciter, vt, vs, d)
-                else:
-                    ifd = m.field_of(u.machine, xs, u.p, i_dq.real)
-                    fn = _EXCITERS[kind]
-                    efd = fn(x[se], u.p_exciter, vt, vs, ifd, d)
-                dx[se] = d
-            pm = u.pm0
-            if u.governor is not None:
-                sg = u.slices["governor"]
-                d = np.zeros(sg.stop - sg.start)
-                fn = {"TGOV1": m.tgov1_derivatives, "HYGOV": m.hygov_derivatives, "IEEEG1": m.ieeeg1_derivatives,
-                      "IEESGO": m.ieesgo_derivatives, "GAST": m.gast_derivatives}[u.governor.MODEL]
-                pm = fn(x[sg], u.p_governor, xs[1], d)
-                dx[sg] = d
-            d = np.zeros(sm.stop - sm.start)
-            _DERIVATIVES[u.machine.MODEL](xs, u.p, i_dq.real, i_dq.imag, efd, pm, self.wb, self.swing, d)
-            dx[sm] = d
-            if out is not None:
-                out.setdefault("efd", []).append(efd)
-                out.setdefault("pm", []).append(pm)
+    def rhs(self, t: float, x: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
+        """dx/dt at ``x``: the engine's compiled machine equations
+        (:func:`gfm_env.machines.machine_derivatives`) on this network; ``out`` (ns, 2), if
+        given, receives each machine's Efd and Pm."""
+        e, i, _ = self._solve(x)
+        dx = np.empty_like(x)
+        m.machine_derivatives(x, self.sgp, np.ascontiguousarray(e.real), np.ascontiguousarray(e.imag),
+                              np.ascontiguousarray(i.real), np.ascontiguousarray(i.imag), self.wb, dx,
+                              np.empty((0, 2)) if out is None else out)
         return dx
+
+    def _full(self, y: np.ndarray) -> np.ndarray:
+        x = self.x0.copy()
+        x[self.used] = y
+        return x
+
+    def _rhs_used(self, t: float, y: np.ndarray) -> np.ndarray:
+        return self.rhs(t, self._full(y))[self.used]
 
     def _modified_euler(self, x: np.ndarray, a: float, b: float, dt: float, pts: np.ndarray
                         ) -> tuple[np.ndarray, np.ndarray]:
@@ -264,9 +218,9 @@ class DetailedCase:
                 out.append(x.copy())
             if k == n:
                 break
-            f0 = self.rhs(t, x)
+            f0 = self._rhs_used(t, x)
             x1 = x + dt * f0
-            x = x + 0.5 * dt * (f0 + self.rhs(t + dt, x1))
+            x = x + 0.5 * dt * (f0 + self._rhs_used(t + dt, x1))
             t = a + (k + 1) * dt
         return np.array(out), x
 
@@ -288,25 +242,27 @@ class DetailedCase:
             self.set_out(outs[k])
             pts = t_grid[(t_grid >= a) & (t_grid < b)] if k < len(edges) - 2 else t_grid[t_grid >= a]
             if method == "psse":  # PSS/E's own: modified Euler, fixed step dt, samples at the steps
-                block, x = self._modified_euler(x, a, b, dt, pts)
-                xs.append((outs[k], block))
-                continue
-            sol = solve_ivp(self.rhs, (a, b), x, method=method, rtol=rtol, atol=atol, t_eval=pts, dense_output=True)
-            if not sol.success:
-                raise RuntimeError(f"integration failed at t = {sol.t[-1]:.4f} s: {sol.message}")
-            xs.append((outs[k], sol.y.T))
-            x = sol.sol(b)
-        rows = []
+                block, y = self._modified_euler(x[self.used], a, b, dt, pts)
+            else:
+                sol = solve_ivp(self._rhs_used, (a, b), x[self.used], method=method, rtol=rtol, atol=atol, t_eval=pts,
+                                dense_output=True)
+                if not sol.success:
+                    raise RuntimeError(f"integration failed at t = {sol.t[-1]:.4f} s: {sol.message}")
+                block, y = sol.y.T, sol.sol(b)
+            full = np.repeat(self.x0[None], len(block), axis=0)
+            full[:, self.used] = block
+            xs.append((outs[k], full))
+            x = self._full(y)
+        ns = len(self.units)
+        samples, voltages, outputs = [], [], []
         for out, block in xs:
             self.set_out(out)
             for xk in block:
-                V = self.bus_voltages(xk)
-                extra: dict = {}
-                self.rhs(0.0, xk, extra)
-                rows.append((xk, V, extra["efd"], extra["pm"]))
+                voltages.append(self.bus_voltages(xk))
+                outputs.append(np.empty((ns, 2)))
+                self.rhs(0.0, xk, outputs[-1])
+                samples.append(xk)
         self.set_out(())
-        X = np.array([r[0] for r in rows])
-        return {"t": t_grid, "x": X, "v": np.array([r[1] for r in rows]),
-                "delta": np.array([[xk[u.slices["machine"]][0] for u in self.units] for xk in X]),
-                "omega": np.array([[xk[u.slices["machine"]][1] for u in self.units] for xk in X]),
-                "efd": np.array([r[2] for r in rows]), "pm": np.array([r[3] for r in rows])}
+        X, Y = np.array(samples), np.array(outputs)
+        return {"t": t_grid, "x": X, "v": np.array(voltages), "delta": X[:, :ns], "omega": 1.0 + X[:, ns:2 * ns],
+                "efd": Y[:, :, 0], "pm": Y[:, :, 1]}

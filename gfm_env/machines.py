@@ -1196,8 +1196,9 @@ GOVERNOR_CODES = {"TGOV1": 1, "HYGOV": 2, "IEEEG1": 3, "IEESGO": 4, "GAST": 5}
 STABILISER_CODES = {"IEEEST": 1}
 #: The engine's packed SG parameters with detailed machines: the classical rows (M, D, E, Pm:
 #: :data:`gfm_env.devices.SG_ROWS`), then these rows, then each model's vector at its offset.
-(D_OFFSET, D_MACHINE, D_EXCITER, D_GOVERNOR, D_STABILISER, D_RATIO, D_R, D_X, D_EFD0, D_PM0) = range(4, 14)
-P_MACHINE, N_P_MACHINE = 14, 23
+(D_OFFSET, D_MACHINE, D_EXCITER, D_GOVERNOR, D_STABILISER, D_RATIO, D_R, D_X, D_EFD0, D_PM0,
+ D_SWING) = range(4, 15)
+P_MACHINE, N_P_MACHINE = 15, 23
 P_EXCITER, N_P_EXCITER = P_MACHINE + N_P_MACHINE, 22
 P_GOVERNOR, N_P_GOVERNOR = P_EXCITER + N_P_EXCITER, 21
 P_STABILISER, N_P_STABILISER = P_GOVERNOR + N_P_GOVERNOR, 17
@@ -1250,8 +1251,16 @@ def detailed_emfs(x: np.ndarray, sgp: np.ndarray, Er: np.ndarray, Ei: np.ndarray
 @njit(cache=True)
 def detailed_derivatives(x: np.ndarray, sgp: np.ndarray, Er: np.ndarray, Ei: np.ndarray, Ir: np.ndarray,
                          Ii: np.ndarray, wb: float, dx: np.ndarray) -> None:
+    """:func:`machine_derivatives` without its outputs (the engine's call)."""
+    machine_derivatives(x, sgp, Er, Ei, Ir, Ii, wb, dx, np.empty((0, 2)))
+
+
+@njit(cache=True)
+def machine_derivatives(x: np.ndarray, sgp: np.ndarray, Er: np.ndarray, Ei: np.ndarray, Ir: np.ndarray,
+                        Ii: np.ndarray, wb: float, dx: np.ndarray, out: np.ndarray) -> None:
     """dx/dt of every machine and its controls given the sources' voltages and currents
-    [pu, system base]: the machine's delta and speed deviation into ``dx[i]``, ``dx[ns + i]``,
+    [pu, system base], and (if ``out`` has rows) each machine's Efd and Pm into ``out[i]``
+    (machine base): the machine's delta and speed deviation into ``dx[i]``, ``dx[ns + i]``,
     the rest into its block."""
     ns = sgp.shape[1]
     xm = np.empty(2 + N_X_MACHINE)
@@ -1318,13 +1327,15 @@ def detailed_derivatives(x: np.ndarray, sgp: np.ndarray, Er: np.ndarray, Ei: np.
         for k in range(2 + N_X_MACHINE):
             dxm[k] = 0.0
         if pm_code == 1.0:
-            genrou_derivatives(xm, pmach, id_, iq, efd, pm, wb, SWING_PSSE, dxm)
+            genrou_derivatives(xm, pmach, id_, iq, efd, pm, wb, sgp[D_SWING, i], dxm)
         elif pm_code == 2.0:
-            gensal_derivatives(xm, pmach, id_, iq, efd, pm, wb, SWING_PSSE, dxm)
+            gensal_derivatives(xm, pmach, id_, iq, efd, pm, wb, sgp[D_SWING, i], dxm)
         else:
-            gencls_derivatives(xm, pmach, id_, iq, efd, pm, wb, SWING_PSSE, dxm)
+            gencls_derivatives(xm, pmach, id_, iq, efd, pm, wb, sgp[D_SWING, i], dxm)
         dx[i] = dxm[0]
         dx[ns + i] = dxm[1]
+        if out.shape[0] > 0:
+            out[i, 0], out[i, 1] = efd, pm
         for k in range(N_X_MACHINE):
             dx[off + X_MACHINE + k] = dxm[2 + k]
 
@@ -1370,6 +1381,7 @@ class DetailedGenerators:
         sgp: Packed parameters (N_DETAILED_ROWS, ns).
         x_sg: The engine's SG states at equilibrium (2, ns): delta, speed deviation.
         x_extra: The extra states (ns * N_EXTRA,).
+        unmodelled: The machines' DYR records no model here takes (ignored).
         M, D: 2H and D on the system base (the engine's divergence test and COI read them).
     """
 
@@ -1377,6 +1389,7 @@ class DetailedGenerators:
     sgp: np.ndarray
     x_sg: np.ndarray
     x_extra: np.ndarray
+    unmodelled: tuple = ()
 
     @property
     def n(self) -> int:
@@ -1390,13 +1403,14 @@ class DetailedGenerators:
     def from_records(cls, records, gen_bus: np.ndarray, gen_id: tuple[str, ...] | None, gen_mva: np.ndarray,
                      xd_p: np.ndarray, sbase: float | None, V: np.ndarray, S: np.ndarray, offset: int, wb: float,
                      inertia_scale: float = 1.0, damping_scale: float = 1.0, strict: bool = False,
-                     ra: np.ndarray | None = None) -> DetailedGenerators:
+                     ra: np.ndarray | None = None, swing: float = SWING_PSSE) -> DetailedGenerators:
         """The machines at buses ``gen_bus`` (ids ``gen_id``) from their DYR ``records``, at
         equilibrium with terminal voltages ``V`` and injections ``S`` [pu, system base];
         ``xd_p`` (system base) gives GENCLS its source reactance (the RAW's ZSORCE); ``sbase``
         None infers the system base from a GENROU or GENSAL record's X'd and ``xd_p``; every
         record's H and D are scaled by ``inertia_scale`` and ``damping_scale``; ``ra`` is each
-        machine's stator resistance on its base (PSS/E's ZSORCE R; None: 0).
+        machine's stator resistance on its base (PSS/E's ZSORCE R; None: 0); ``swing`` the swing
+        equation's convention (:func:`shaft`).
 
         Raises:
             ModelError: a machine without a machine record, a record we cannot take, or one
@@ -1413,10 +1427,11 @@ class DetailedGenerators:
         sgp = np.zeros((N_DETAILED_ROWS, ns))
         x_sg = np.zeros((2, ns))
         x_extra = np.zeros(ns * N_EXTRA)
-        units = []
+        units, ignored = [], []
         for k in range(ns):
             key = (int(gen_bus[k]), gen_id[k] if gen_id is not None else "1")
             machine, controls, unmodelled = unit_models(by_unit.get(key, []), *key)
+            ignored += unmodelled
             if strict and unmodelled:
                 rec = unmodelled[0]
                 raise ModelError(f"{rec.where()}: {rec.model} is not modelled (strict)")
@@ -1445,6 +1460,7 @@ class DetailedGenerators:
             sgp[D_X, k] = machine.xpp
             sgp[D_EFD0, k] = efd
             sgp[D_PM0, k] = pm
+            sgp[D_SWING, k] = swing
             sgp[P_MACHINE:P_MACHINE + len(pm_vec), k] = pm_vec
             x_sg[:, k] = xm[0], xm[1] - 1.0
             base = k * N_EXTRA
@@ -1459,7 +1475,7 @@ class DetailedGenerators:
                     sgp[prow:prow + len(ps), k] = ps
                     x_extra[base + xrow:base + xrow + len(xs)] = xs
             units.append((machine, controls.get("exciter"), controls.get("governor"), controls.get("stabiliser")))
-        return cls(tuple(units), np.ascontiguousarray(sgp), x_sg, x_extra)
+        return cls(tuple(units), np.ascontiguousarray(sgp), x_sg, x_extra, tuple(ignored))
 
     def source_reactance(self) -> np.ndarray:
         """Each machine's source impedance R + jX''d on the system base [pu]."""
