@@ -141,7 +141,7 @@ def test_the_initial_state_is_stationary(name, tmp_path):
     tolerance (a regulator's internal state moves by its gain times that: KA = 200)."""
     case, _ = load(name, tmp_path)
     assert np.max(np.abs(case.rhs(0.0, case.x0))) < 1e-12
-    run = case.simulate(5.0, rtol=1e-11, atol=1e-12)
+    run = case.simulate(5.0, rtol=1e-11, atol=1e-13)  # states near 0 (a regulator lag times KA = 200) need atol
     for key in ("delta", "omega", "v", "efd", "pm"):
         assert np.max(np.abs(run[key] - run[key][0])) < 1e-8, key
 
